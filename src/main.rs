@@ -1,0 +1,98 @@
+//! The `siloflow` command line: parses arguments, calls the library, maps errors to exit
+//! codes (2 for bad input, 1 for a failed run or check).
+
+use clap::{Parser, Subcommand};
+use siloflow::{Error, Scene, check, driver};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "siloflow",
+    version,
+    about = "Granular drainage from a silo: kinematic, void and spot models side by side"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run every model of a scene and write CSV tables and a manifest.
+    Run {
+        /// The scene file (TOML).
+        scene: PathBuf,
+        /// Output base directory; results go to DIR/<scene name>/.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Override the scene's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// No progress bars.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Self-checks against exact results; ends with PASS or FAIL.
+    Check {
+        /// Which check: ckm.
+        name: String,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match execute(cli.command) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("siloflow: {e}");
+            ExitCode::from(if e.is_bad_input() { 2 } else { 1 })
+        }
+    }
+}
+
+fn execute(command: Command) -> Result<ExitCode, Error> {
+    match command {
+        Command::Run {
+            scene,
+            out,
+            seed,
+            quiet,
+        } => {
+            let scene = Scene::load(&scene)?;
+            let seed = seed.unwrap_or(scene.seed);
+            let runs = driver::run_scene(&scene, seed, !quiet)?;
+            let dir = driver::write_outputs(&scene, seed, &runs, &out)?;
+            if !quiet {
+                for r in &runs {
+                    eprintln!(
+                        "{:>10}: drained {} V_p in {} steps, {:.3} s",
+                        r.name,
+                        r.drained,
+                        r.work.steps,
+                        r.setup_seconds + r.run_seconds
+                    );
+                }
+            }
+            println!("{}", dir.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Check { name } => {
+            let report = match name.as_str() {
+                "ckm" => check::ckm::run(false).0,
+                other => {
+                    return Err(Error::Invalid(siloflow::InvalidField::new(
+                        "check",
+                        format!("unknown check {other:?}: available: ckm"),
+                    )));
+                }
+            };
+            print!("{}", report.text);
+            Ok(if report.passed {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            })
+        }
+    }
+}

@@ -1,0 +1,219 @@
+//! The interface every model implements, and what flows between models, probes and driver.
+//!
+//! A model is built from its scene table, told by [`Model::setup`] what the probes need
+//! ([`Request`]), stepped by the driver, and observed through a read-only [`View`]. The common
+//! clock is drained volume in particle volumes, so models with unrelated step meanings line up.
+
+use crate::error::Result;
+use crate::rng::SimRng;
+use crate::silo::Silo;
+use nalgebra::Point3;
+
+/// What observations a run needs, as a set of flags.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub struct Needs(u32);
+
+impl Needs {
+    /// Nothing: no observation work at all.
+    pub const NONE: Needs = Needs(0);
+    /// Mean velocity (profiles, grid).
+    pub const VELOCITY: Needs = Needs(1);
+    /// Velocity fluctuations (granular temperature).
+    pub const TEMPERATURE: Needs = Needs(1 << 1);
+    /// Tracked tracer particles (current positions).
+    pub const TRACERS: Needs = Needs(1 << 2);
+    /// Whole tracer trajectories.
+    pub const PATHS: Needs = Needs(1 << 3);
+    /// Coloured layers for mixing.
+    pub const LAYERS: Needs = Needs(1 << 4);
+    /// Lateral displacement against distance dropped.
+    pub const DIFFUSION: Needs = Needs(1 << 5);
+    /// Packing structure.
+    pub const PACKING: Needs = Needs(1 << 6);
+
+    /// Whether every flag of `other` is set.
+    pub fn contains(self, other: Needs) -> bool {
+        self.0 & other.0 == other.0
+    }
+    /// Whether no flag is set.
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+    /// Flag names, for manifests and messages.
+    pub fn names(self) -> Vec<&'static str> {
+        const NAMES: [&str; 7] = [
+            "velocity",
+            "temperature",
+            "tracers",
+            "paths",
+            "layers",
+            "diffusion",
+            "packing",
+        ];
+        (0..NAMES.len())
+            .filter(|i| self.0 & (1 << i) != 0)
+            .map(|i| NAMES[i])
+            .collect()
+    }
+}
+
+impl std::ops::BitOr for Needs {
+    type Output = Needs;
+    fn bitor(self, rhs: Needs) -> Needs {
+        Needs(self.0 | rhs.0)
+    }
+}
+
+impl std::ops::BitOrAssign for Needs {
+    fn bitor_assign(&mut self, rhs: Needs) {
+        self.0 |= rhs.0;
+    }
+}
+
+impl std::ops::Not for Needs {
+    type Output = Needs;
+    fn not(self) -> Needs {
+        Needs(!self.0)
+    }
+}
+
+impl std::ops::BitAnd for Needs {
+    type Output = Needs;
+    fn bitand(self, rhs: Needs) -> Needs {
+        Needs(self.0 & rhs.0)
+    }
+}
+
+/// What the probes of a scene ask of every model: the union of their needs.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Request {
+    /// Observation flags.
+    pub needs: Needs,
+    /// Heights (d) at which velocity profiles are taken.
+    pub heights: Vec<f64>,
+    /// Seed points `(x, y, z)` (d) of tracers; `y` is ignored in 2D.
+    pub tracer_seeds: Vec<Point3<f64>>,
+    /// Highest point (d) any probe looks at: the model need not resolve anything above it.
+    pub top_of_interest: f64,
+}
+
+/// Work done so far, the numbers benchmarks and reports read.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WorkCounters {
+    /// Model steps taken.
+    pub steps: u64,
+    /// Finite-difference grid-point updates.
+    pub grid_point_updates: u64,
+    /// Tracer integration steps (accepted plus rejected).
+    pub tracer_steps: u64,
+    /// Void moves (void model).
+    pub void_moves: u64,
+    /// Spot moves (spot model).
+    pub spot_moves: u64,
+    /// Particle position updates.
+    pub particle_updates: u64,
+}
+
+impl WorkCounters {
+    /// `(name, value)` pairs of the counters, for manifests and tables.
+    pub fn entries(&self) -> [(&'static str, u64); 6] {
+        [
+            ("steps", self.steps),
+            ("grid_point_updates", self.grid_point_updates),
+            ("tracer_steps", self.tracer_steps),
+            ("void_moves", self.void_moves),
+            ("spot_moves", self.spot_moves),
+            ("particle_updates", self.particle_updates),
+        ]
+    }
+}
+
+/// Why a model stopped before the run's target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// The packing has emptied (draining regime).
+    Drained,
+    /// Nothing can move any more.
+    Jammed,
+    /// The run's drained-volume target is reached.
+    Target,
+}
+
+/// The outcome of one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepInfo {
+    /// Total drained volume so far, in particle volumes.
+    pub drained: f64,
+    /// Set when the model cannot or need not go on.
+    pub stop: Option<StopReason>,
+}
+
+/// A tracked particle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tracer {
+    /// Index of the seed point it started nearest to.
+    pub seed: usize,
+    /// Current position (d).
+    pub position: Point3<f64>,
+    /// Whether it has left through the orifice (its position is then where it left).
+    pub drained: bool,
+}
+
+/// One particle displacement of this step, for velocity binning.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Move {
+    /// Position before the move (d).
+    pub from: Point3<f64>,
+    /// Position after the move (d).
+    pub to: Point3<f64>,
+}
+
+/// The velocity of a steady field at a point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FieldSample {
+    /// Downward speed `v >= 0` (d per unit time).
+    pub down: f64,
+    /// Horizontal velocity `(u_x, u_y) = b grad_h v` (d per unit time).
+    pub horizontal: [f64; 2],
+}
+
+/// A steady velocity field defined everywhere in the silo (the CKM's prediction).
+pub trait SteadyField: Send + Sync {
+    /// The velocity at `p` (d); `p.y` is ignored in 2D.
+    fn sample(&self, p: Point3<f64>) -> FieldSample;
+}
+
+/// What probes may see of a model: read only.
+#[derive(Clone, Copy)]
+pub struct View<'a> {
+    /// Drained volume so far (particle volumes).
+    pub drained: f64,
+    /// The model's steady field, if it has one.
+    pub field: Option<&'a dyn SteadyField>,
+    /// Tracked tracers (empty unless tracers were requested).
+    pub tracers: &'a [Tracer],
+    /// This step's particle displacements (empty unless velocity was requested).
+    pub moves: &'a [Move],
+}
+
+/// A model of drainage. Object safe: the driver holds `Box<dyn Model>` built from a scene.
+pub trait Model: Send {
+    /// The model's name in the scene.
+    fn name(&self) -> &str;
+    /// The kind, as written in scenes (`ckm`, `void`, `spot`).
+    fn kind(&self) -> &'static str;
+    /// The observations this model can produce.
+    fn provides(&self) -> Needs;
+    /// Builds the model's state on `silo` for the observations in `request`.
+    fn setup(&mut self, silo: &Silo, request: &Request, rng: &mut SimRng) -> Result<()>;
+    /// Advances one step.
+    fn step(&mut self, rng: &mut SimRng) -> Result<StepInfo>;
+    /// What probes may observe now.
+    fn view(&self) -> View<'_>;
+    /// Work done so far.
+    fn work(&self) -> WorkCounters;
+    /// How the model was set up (method, grid, lattice), for manifests; empty by default.
+    fn describe(&self) -> String {
+        String::new()
+    }
+}

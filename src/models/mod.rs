@@ -1,0 +1,3 @@
+//! The three models of drainage, each behind the [`crate::model::Model`] trait.
+
+pub mod ckm;

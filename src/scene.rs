@@ -1,0 +1,623 @@
+//! Scene files (TOML): the silo, the models to run on it, the probes, and the run's length.
+//!
+//! Parsing is strict (`deny_unknown_fields`); [`Scene::load`] then validates what serde cannot
+//! and turns the file into checked library values. Every error is one line naming the file,
+//! the field (or line and column) and the problem.
+
+use crate::error::{Error, InvalidField, Result};
+use crate::models::ckm::blaw::BLaw;
+use crate::models::ckm::{CkmConfig, CkmMethod, CkmSource};
+use crate::probe::Probe;
+use crate::probe::profile::VelocityProfile;
+use crate::probe::streamline::Streamlines;
+use crate::probe::tracers::Tracers;
+use crate::silo::{Orifice, Silo};
+use nalgebra::Point3;
+use serde::Deserialize;
+use std::path::Path;
+
+/// The scene file as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    /// Scene format version; this program reads 1.
+    pub version: u32,
+    /// Output directory name; defaults to the file's stem.
+    pub name: Option<String>,
+    /// Seed of every random stream of the run.
+    pub seed: u64,
+    /// The silo.
+    pub silo: SiloSpec,
+    /// The models, `[[model]]` tables.
+    #[serde(default, rename = "model")]
+    pub models: Vec<ModelSpec>,
+    /// The probes, `[[probe]]` tables.
+    #[serde(default, rename = "probe")]
+    pub probes: Vec<ProbeSpec>,
+    /// How long to run.
+    pub run: RunSpec,
+}
+
+/// `[silo]`: the box, in particle diameters d.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SiloSpec {
+    /// Width across x (d).
+    pub width: f64,
+    /// Height of the fill (d).
+    pub height: f64,
+    /// Thickness across y (d); present for a 3D silo.
+    pub thickness: Option<f64>,
+    /// The orifice.
+    pub orifice: OrificeSpec,
+}
+
+/// `[silo.orifice]`, chosen by `type`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+pub enum OrificeSpec {
+    /// A slot across the whole thickness.
+    Slot {
+        /// Full width (d).
+        width: f64,
+        /// Centre across x (d); the silo's middle by default.
+        center: Option<f64>,
+    },
+    /// A rectangle (3D).
+    Rect {
+        /// Full extent across x (d).
+        width: f64,
+        /// Full extent across y (d).
+        depth: f64,
+        /// Centre `[x, y]` (d); the floor's middle by default.
+        center: Option<[f64; 2]>,
+    },
+    /// A disc (3D).
+    Disc {
+        /// Radius (d).
+        radius: f64,
+        /// Centre `[x, y]` (d); the floor's middle by default.
+        center: Option<[f64; 2]>,
+    },
+}
+
+/// A `[[model]]` table, chosen by `type`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum ModelSpec {
+    /// The continuum kinematic model.
+    Ckm(CkmSpec),
+}
+
+/// `b` as a table of heights.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BTableSpec {
+    /// Heights (d), increasing.
+    pub z: Vec<f64>,
+    /// `b` (d) at those heights.
+    pub b: Vec<f64>,
+}
+
+fn default_method() -> String {
+    "auto".into()
+}
+fn default_source() -> String {
+    "orifice".into()
+}
+fn default_tolerance() -> f64 {
+    1e-6
+}
+fn default_rannacher() -> usize {
+    2
+}
+fn default_drain_per_step() -> f64 {
+    1.0
+}
+
+/// `[[model]] type = "ckm"`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CkmSpec {
+    /// Name in outputs; defaults to the type, numbered if repeated.
+    pub name: Option<String>,
+    /// The kinematic parameter at the floor (d).
+    pub b: Option<f64>,
+    /// Growth of b with height (d of b per d of height): `b(z) = b + b_slope z`.
+    pub b_slope: Option<f64>,
+    /// b as a table of heights instead of `b` and `b_slope`.
+    pub b_table: Option<BTableSpec>,
+    /// `auto`, `exact`, `explicit`, `backward-euler`, `crank-nicolson` or `adi`.
+    #[serde(default = "default_method")]
+    pub method: String,
+    /// `orifice` (uniform speed on the orifice) or `point` (a point source at its centre).
+    #[serde(default = "default_source")]
+    pub source: String,
+    /// Cells across the width (finite differences); 8 per d by default.
+    pub cells: Option<usize>,
+    /// Cells through the thickness (3D finite differences); 8 per d by default.
+    pub cells_y: Option<usize>,
+    /// Largest z-step (d); dx by default (0.9 of the stability limit for explicit).
+    pub dz: Option<f64>,
+    /// Target relative L2 error for `auto` finite differences.
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+    /// Initial Crank-Nicolson/ADI steps replaced by two backward-Euler half-steps each.
+    #[serde(default = "default_rannacher")]
+    pub rannacher_steps: usize,
+    /// Height (d) at which finite differences start from the exact solution (0: the floor).
+    #[serde(default)]
+    pub start_height: f64,
+    /// Solid fraction (dimensionless); the lattice value (0.9069 in 2D, 0.7405 in 3D) by default.
+    pub packing_fraction: Option<f64>,
+    /// Drained volume per step (particle volumes).
+    #[serde(default = "default_drain_per_step")]
+    pub drain_per_step: f64,
+}
+
+fn default_bin() -> f64 {
+    1.0
+}
+fn default_spacing() -> f64 {
+    0.5
+}
+fn default_end_height() -> f64 {
+    0.5
+}
+fn default_every() -> u64 {
+    1
+}
+
+/// A `[[probe]]` table, chosen by `type`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ProbeSpec {
+    /// Flux-normalised `v_z(x)` at heights.
+    VelocityProfile {
+        /// Heights (d).
+        heights: Vec<f64>,
+        /// Bin width across x (d).
+        #[serde(default = "default_bin")]
+        bin: f64,
+    },
+    /// Streamlines from seed points.
+    Streamlines {
+        /// Seed points `[x, z]` (2D) or `[x, y, z]` (3D), in d.
+        seeds: Vec<Vec<f64>>,
+        /// Output spacing in height (d).
+        #[serde(default = "default_spacing")]
+        spacing: f64,
+        /// Height (d) at which streamlines end.
+        #[serde(default = "default_end_height")]
+        end_height: f64,
+    },
+    /// Tracer positions against drained volume.
+    Tracers {
+        /// Seed points `[x, z]` (2D) or `[x, y, z]` (3D), in d.
+        seeds: Vec<Vec<f64>>,
+        /// Record every this many steps.
+        #[serde(default = "default_every")]
+        every: u64,
+    },
+}
+
+/// `[run]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    /// Drained volume (particle volumes) at which the run ends.
+    pub drained: f64,
+    /// Safety cap on steps per model; none by default.
+    pub max_steps: Option<u64>,
+}
+
+/// A model ready to be built, with its validated configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ModelConfig {
+    /// The kinematic model.
+    Ckm(CkmConfig),
+}
+
+impl ModelConfig {
+    /// The model's name.
+    pub fn name(&self) -> &str {
+        match self {
+            ModelConfig::Ckm(c) => &c.name,
+        }
+    }
+}
+
+/// A loaded, validated scene.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// Output directory name.
+    pub name: String,
+    /// Seed of the run.
+    pub seed: u64,
+    /// The silo.
+    pub silo: Silo,
+    /// The models.
+    pub models: Vec<ModelConfig>,
+    /// The probe specifications (built into probes per model by [`Scene::probes`]).
+    pub probes: Vec<ProbeSpec>,
+    /// Drained volume target (particle volumes).
+    pub drained: f64,
+    /// Step cap per model.
+    pub max_steps: Option<u64>,
+    /// The scene's text as read, for the manifest.
+    pub text: String,
+    /// The file it was read from, as given (names it in errors).
+    pub file: String,
+}
+
+/// Converts a byte offset into 1-based line and column.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+fn bad(field: impl Into<String>, problem: impl Into<String>) -> InvalidField {
+    InvalidField::new(field, problem)
+}
+
+fn point(field: &str, silo: &Silo, coords: &[f64]) -> Result<Point3<f64>, InvalidField> {
+    let p = match (coords, silo.is_3d()) {
+        ([x, z], false) => Point3::new(*x, 0.0, *z),
+        ([x, y, z], true) => Point3::new(*x, *y, *z),
+        (_, false) => {
+            return Err(bad(
+                field,
+                format!("a 2D seed is [x, z] (got {} numbers)", coords.len()),
+            ));
+        }
+        (_, true) => {
+            return Err(bad(
+                field,
+                format!("a 3D seed is [x, y, z] (got {} numbers)", coords.len()),
+            ));
+        }
+    };
+    if !silo.contains(p.x, p.y, p.z) || p.z <= 0.0 || p.z > silo.height() {
+        return Err(bad(
+            field,
+            format!("seed {coords:?} d lies outside the silo"),
+        ));
+    }
+    Ok(p)
+}
+
+impl Scene {
+    /// Reads and validates the scene at `path`.
+    pub fn load(path: &Path) -> Result<Scene> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let stem = path
+            .file_stem()
+            .map_or("scene".into(), |s| s.to_string_lossy().into_owned());
+        Scene::parse(&text, &path.display().to_string(), &stem)
+    }
+
+    /// Parses and validates scene `text`; `file` names it in errors, `stem` is the default name.
+    pub fn parse(text: &str, file: &str, stem: &str) -> Result<Scene> {
+        let raw: SceneFile = toml::from_str(text).map_err(|e| {
+            let (line, column) = e.span().map_or((0, 0), |s| line_column(text, s.start));
+            Error::SceneSyntax {
+                file: file.to_string(),
+                line,
+                column,
+                message: e.message().trim().to_string(),
+            }
+        })?;
+        Scene::validate(raw, text, file, stem).map_err(|source| Error::SceneInvalid {
+            file: file.to_string(),
+            source,
+        })
+    }
+
+    fn validate(raw: SceneFile, text: &str, file: &str, stem: &str) -> Result<Scene, InvalidField> {
+        if raw.version != 1 {
+            return Err(bad(
+                "version",
+                format!("this siloflow reads version 1 scenes (got {})", raw.version),
+            ));
+        }
+        let name = raw.name.clone().unwrap_or_else(|| stem.to_string());
+        if name.is_empty()
+            || !name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+            || name.starts_with('.')
+        {
+            return Err(bad(
+                "name",
+                format!(
+                    "{name:?} must be letters, digits, '-', '_' or '.' (it names the output directory)"
+                ),
+            ));
+        }
+        let s = &raw.silo;
+        let mid_y = s.thickness.unwrap_or(0.0) / 2.0;
+        let orifice = match s.orifice {
+            OrificeSpec::Slot { width, center } => Orifice::Slot {
+                center_x: center.unwrap_or(s.width / 2.0),
+                half_width: width / 2.0,
+            },
+            OrificeSpec::Rect {
+                width,
+                depth,
+                center,
+            } => {
+                let [cx, cy] = center.unwrap_or([s.width / 2.0, mid_y]);
+                Orifice::Rect {
+                    center_x: cx,
+                    center_y: cy,
+                    half_x: width / 2.0,
+                    half_y: depth / 2.0,
+                }
+            }
+            OrificeSpec::Disc { radius, center } => {
+                let [cx, cy] = center.unwrap_or([s.width / 2.0, mid_y]);
+                Orifice::Disc {
+                    center_x: cx,
+                    center_y: cy,
+                    radius,
+                }
+            }
+        };
+        let silo = Silo::new(s.width, s.thickness, s.height, orifice)?;
+        if raw.models.is_empty() {
+            return Err(bad("model", "a scene needs at least one [[model]] table"));
+        }
+        let mut models = Vec::new();
+        for (k, spec) in raw.models.iter().enumerate() {
+            let path = format!("model[{k}]");
+            let config = match spec {
+                ModelSpec::Ckm(c) => ModelConfig::Ckm(ckm_config(c, &path, &silo, k)?),
+            };
+            if models
+                .iter()
+                .any(|m: &ModelConfig| m.name() == config.name())
+            {
+                return Err(bad(
+                    format!("{path}.name"),
+                    format!("{:?} is used by an earlier model", config.name()),
+                ));
+            }
+            models.push(config);
+        }
+        for (k, probe) in raw.probes.iter().enumerate() {
+            let path = format!("probe[{k}]");
+            match probe {
+                ProbeSpec::VelocityProfile { heights, bin } => {
+                    if heights.is_empty() {
+                        return Err(bad(format!("{path}.heights"), "give at least one height"));
+                    }
+                    if let Some(h) = heights
+                        .iter()
+                        .find(|h| !(**h > 0.0 && **h <= silo.height()))
+                    {
+                        return Err(bad(
+                            format!("{path}.heights"),
+                            format!("{h} d is outside the fill (0, {}] d", silo.height()),
+                        ));
+                    }
+                    if !(bin.is_finite() && *bin > 0.0 && *bin <= silo.width()) {
+                        return Err(bad(
+                            format!("{path}.bin"),
+                            format!("must be a positive length up to the width (got {bin})"),
+                        ));
+                    }
+                }
+                ProbeSpec::Streamlines {
+                    seeds,
+                    spacing,
+                    end_height,
+                } => {
+                    seeds_of(&format!("{path}.seeds"), &silo, seeds)?;
+                    if !(spacing.is_finite() && *spacing > 0.0) {
+                        return Err(bad(
+                            format!("{path}.spacing"),
+                            format!("must be a positive length in d (got {spacing})"),
+                        ));
+                    }
+                    if !(end_height.is_finite() && *end_height > 0.0) {
+                        return Err(bad(
+                            format!("{path}.end_height"),
+                            format!("must be a positive height in d (got {end_height})"),
+                        ));
+                    }
+                }
+                ProbeSpec::Tracers { seeds, .. } => {
+                    seeds_of(&format!("{path}.seeds"), &silo, seeds)?;
+                }
+            }
+        }
+        if !(raw.run.drained.is_finite() && raw.run.drained > 0.0) {
+            return Err(bad(
+                "run.drained",
+                format!(
+                    "must be a positive volume in particle volumes (got {})",
+                    raw.run.drained
+                ),
+            ));
+        }
+        Ok(Scene {
+            name,
+            seed: raw.seed,
+            silo,
+            models,
+            probes: raw.probes,
+            drained: raw.run.drained,
+            max_steps: raw.run.max_steps,
+            text: text.to_string(),
+            file: file.to_string(),
+        })
+    }
+
+    /// Attributes a field error found while building a model to this scene's file.
+    pub fn attribute(&self, error: Error) -> Error {
+        match error {
+            Error::Invalid(source) => Error::SceneInvalid {
+                file: self.file.clone(),
+                source,
+            },
+            other => other,
+        }
+    }
+
+    /// Fresh probe instances for one model.
+    pub fn probes(&self) -> Vec<Box<dyn Probe>> {
+        self.probes
+            .iter()
+            .map(|spec| -> Box<dyn Probe> {
+                match spec {
+                    ProbeSpec::VelocityProfile { heights, bin } => Box::new(VelocityProfile::new(
+                        heights.clone(),
+                        self.silo.width(),
+                        self.silo.thickness(),
+                        *bin,
+                    )),
+                    ProbeSpec::Streamlines {
+                        seeds,
+                        spacing,
+                        end_height,
+                    } => Box::new(Streamlines::new(
+                        seeds_of("", &self.silo, seeds).expect("validated on load"),
+                        *spacing,
+                        *end_height,
+                    )),
+                    ProbeSpec::Tracers { seeds, every } => Box::new(Tracers::new(
+                        seeds_of("", &self.silo, seeds).expect("validated on load"),
+                        *every,
+                    )),
+                }
+            })
+            .collect()
+    }
+}
+
+fn seeds_of(
+    field: &str,
+    silo: &Silo,
+    seeds: &[Vec<f64>],
+) -> Result<Vec<Point3<f64>>, InvalidField> {
+    if seeds.is_empty() {
+        return Err(bad(field, "give at least one seed point"));
+    }
+    seeds.iter().map(|s| point(field, silo, s)).collect()
+}
+
+fn ckm_config(
+    c: &CkmSpec,
+    path: &str,
+    silo: &Silo,
+    index: usize,
+) -> Result<CkmConfig, InvalidField> {
+    let field = |f: &str| format!("{path}.{f}");
+    let b = match (c.b, c.b_slope, &c.b_table) {
+        (Some(_), _, Some(_)) | (None, Some(_), Some(_)) => {
+            return Err(bad(
+                field("b_table"),
+                "give either b (and b_slope) or b_table, not both",
+            ));
+        }
+        (None, _, None) => return Err(bad(field("b"), "missing: give b (d) or b_table")),
+        (Some(b), None, None) => BLaw::Constant(b),
+        (Some(b), Some(slope), None) => BLaw::Linear { at_floor: b, slope },
+        (None, None, Some(t)) => BLaw::Table {
+            z: t.z.clone(),
+            b: t.b.clone(),
+        },
+    };
+    b.validate(
+        &field(if c.b_table.is_some() { "b_table" } else { "b" }),
+        silo.height(),
+    )?;
+    let method = CkmMethod::parse(&c.method).ok_or_else(|| {
+        bad(field("method"), format!("unknown method {:?}: use auto, exact, explicit, backward-euler, crank-nicolson or adi", c.method))
+    })?;
+    let source = match c.source.as_str() {
+        "orifice" => CkmSource::Orifice,
+        "point" => CkmSource::Point,
+        other => {
+            return Err(bad(
+                field("source"),
+                format!("unknown source {other:?}: use orifice or point"),
+            ));
+        }
+    };
+    let packing_fraction = c.packing_fraction.unwrap_or(if silo.is_3d() {
+        std::f64::consts::PI / (3.0 * 2f64.sqrt())
+    } else {
+        std::f64::consts::PI / (2.0 * 3f64.sqrt())
+    });
+    if !(packing_fraction > 0.0 && packing_fraction < 1.0) {
+        return Err(bad(
+            field("packing_fraction"),
+            format!("must lie in (0, 1) (got {packing_fraction})"),
+        ));
+    }
+    for (name, cells) in [("cells", c.cells), ("cells_y", c.cells_y)] {
+        if cells.is_some_and(|n| n < 2) {
+            return Err(bad(field(name), "needs at least 2 cells"));
+        }
+    }
+    if c.cells_y.is_some() && !silo.is_3d() {
+        return Err(bad(
+            field("cells_y"),
+            "only a 3D silo (with a thickness) has cells through the thickness",
+        ));
+    }
+    if let Some(dz) = c.dz
+        && !(dz.is_finite() && dz > 0.0)
+    {
+        return Err(bad(
+            field("dz"),
+            format!("must be a positive length in d (got {dz})"),
+        ));
+    }
+    if !(c.tolerance.is_finite() && c.tolerance > 0.0) {
+        return Err(bad(
+            field("tolerance"),
+            format!("must be positive (got {})", c.tolerance),
+        ));
+    }
+    if !(c.start_height >= 0.0 && c.start_height < silo.height()) {
+        return Err(bad(
+            field("start_height"),
+            format!(
+                "must lie in [0, {}) d (got {})",
+                silo.height(),
+                c.start_height
+            ),
+        ));
+    }
+    if !(c.drain_per_step.is_finite() && c.drain_per_step > 0.0) {
+        return Err(bad(
+            field("drain_per_step"),
+            format!("must be a positive volume (got {})", c.drain_per_step),
+        ));
+    }
+    Ok(CkmConfig {
+        name: c.name.clone().unwrap_or_else(|| {
+            if index == 0 {
+                "ckm".into()
+            } else {
+                format!("ckm{index}")
+            }
+        }),
+        field_path: path.to_string(),
+        b,
+        method,
+        source,
+        cells_x: c.cells,
+        cells_y: c.cells_y,
+        dz: c.dz,
+        tolerance: c.tolerance,
+        rannacher_steps: c.rannacher_steps,
+        start_height: c.start_height,
+        packing_fraction,
+        drain_per_step: c.drain_per_step,
+    })
+}

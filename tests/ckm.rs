@@ -1,0 +1,321 @@
+//! The kinematic model against exact solutions: orders, conservation, positivity, ringing,
+//! streamlines, height-varying b and the `auto` method without an exact solution.
+
+use approx::assert_relative_eq;
+use nalgebra::Point3;
+use siloflow::check::ckm::{self, relative_l2};
+use siloflow::model::{Model, Request, SteadyField};
+use siloflow::models::ckm::blaw::BLaw;
+use siloflow::models::ckm::fd::{FdMethod, Grid, Marcher};
+use siloflow::models::ckm::{
+    CkmConfig, CkmMethod, CkmModel, CkmSource, exact_profile, orifice_cell_averages, tracer,
+};
+use siloflow::rng;
+use siloflow::{Needs, Orifice, Silo};
+
+fn config(b: BLaw, method: CkmMethod, source: CkmSource) -> CkmConfig {
+    CkmConfig {
+        name: "ckm".into(),
+        field_path: "model[0]".into(),
+        b,
+        method,
+        source,
+        cells_x: None,
+        cells_y: None,
+        dz: None,
+        tolerance: 1e-6,
+        rannacher_steps: 2,
+        start_height: 0.0,
+        packing_fraction: 0.9,
+        drain_per_step: 1.0,
+    }
+}
+
+fn slot_silo(width: f64, orifice: f64) -> Silo {
+    Silo::new(
+        width,
+        None,
+        100.0,
+        Orifice::Slot {
+            center_x: width / 2.0,
+            half_width: orifice / 2.0,
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn convergence_orders_conservation_positivity_and_refusal() {
+    let (report, fig) = ckm::run(true);
+    assert!(report.passed, "{}", report.text);
+    assert!(
+        (fig.space_order - 2.0).abs() < 0.1,
+        "space order {}",
+        fig.space_order
+    );
+    assert!(
+        (fig.be_order - 1.0).abs() < 0.1,
+        "backward Euler order {}",
+        fig.be_order
+    );
+    assert!(
+        (fig.cn_order - 2.0).abs() < 0.1,
+        "Crank-Nicolson order {}",
+        fig.cn_order
+    );
+    assert!(
+        (fig.adi_order - 2.0).abs() < 0.1,
+        "ADI order {}",
+        fig.adi_order
+    );
+    assert!(fig.flux_drift < 1e-12, "flux drift {}", fig.flux_drift);
+    assert!(
+        fig.be_min >= 0.0,
+        "backward Euler went negative: {}",
+        fig.be_min
+    );
+    // Without the start-up Crank-Nicolson rings well below zero on a narrow top-hat; with it the
+    // undershoot is bounded (here: none at all below 1e-6).
+    assert!(
+        fig.cn_undershoot[0] > 0.1,
+        "expected ringing without start-up: {}",
+        fig.cn_undershoot[0]
+    );
+    assert!(
+        fig.cn_undershoot[1] < 1e-6,
+        "undershoot with start-up: {}",
+        fig.cn_undershoot[1]
+    );
+    assert!(fig.explicit_refused);
+}
+
+#[test]
+fn crank_nicolson_from_the_orifice_matches_the_exact_solution() {
+    let silo = slot_silo(40.0, 6.0);
+    let grid = Grid {
+        nx: 800,
+        ny: 1,
+        dx: 0.05,
+        dy: 1.0,
+    };
+    let mut v = orifice_cell_averages(&silo, grid);
+    let mut m = Marcher::new(grid, FdMethod::CrankNicolson, 2).unwrap();
+    m.march(
+        &mut v,
+        &BLaw::Constant(1.3),
+        0.0,
+        20.0,
+        0.05,
+        true,
+        |_, _| {},
+    )
+    .unwrap();
+    let exact = exact_profile(&silo, CkmSource::Orifice).unwrap();
+    let reference: Vec<f64> = (0..grid.nx)
+        .map(|i| exact.eval(grid.x(i), 0.0, 1.3 * 20.0).0)
+        .collect();
+    let e = relative_l2(&v, &reference);
+    // Second order from dx = dz = 0.05 d: the measured space constant (9.5e-6 at dx = 0.1 d,
+    // from the check) predicts about 2.4e-6; allow a factor 4 for the start from the floor.
+    assert!(e < 1e-5, "relative L2 {e}");
+}
+
+#[test]
+fn height_varying_b_matches_the_tau_substitution() {
+    // dv/dz = b(z) v_xx is the heat equation in tau = int b dz, so the exact solution still
+    // applies; finite differences march in tau and must converge to it at second order.
+    let law = BLaw::Linear {
+        at_floor: 0.8,
+        slope: 0.03,
+    };
+    let silo = slot_silo(40.0, 6.0);
+    let exact = exact_profile(&silo, CkmSource::Orifice).unwrap();
+    let mut errors = Vec::new();
+    for n in [200usize, 400] {
+        let grid = Grid {
+            nx: n,
+            ny: 1,
+            dx: 40.0 / n as f64,
+            dy: 1.0,
+        };
+        let mut v: Vec<f64> = (0..n)
+            .map(|i| exact.eval(grid.x(i), 0.0, law.tau(1.0)).0)
+            .collect();
+        let mut m = Marcher::new(grid, FdMethod::CrankNicolson, 0).unwrap();
+        m.march(&mut v, &law, 1.0, 30.0, grid.dx, false, |_, _| {})
+            .unwrap();
+        let reference: Vec<f64> = (0..n)
+            .map(|i| exact.eval(grid.x(i), 0.0, law.tau(30.0)).0)
+            .collect();
+        errors.push(relative_l2(&v, &reference));
+    }
+    let order = (errors[0] / errors[1]).log2();
+    assert!(
+        (order - 2.0).abs() < 0.1,
+        "order {order}, errors {errors:?}"
+    );
+}
+
+#[test]
+fn point_source_streamlines_are_parabolas() {
+    // Walls 1000 d away: their images are below double precision at these heights.
+    let silo = Silo::new(
+        2000.0,
+        None,
+        200.0,
+        Orifice::Slot {
+            center_x: 1000.0,
+            half_width: 0.5,
+        },
+    )
+    .unwrap();
+    let mut model = CkmModel::new(config(
+        BLaw::Constant(1.3),
+        CkmMethod::Exact,
+        CkmSource::Point,
+    ));
+    let request = Request {
+        needs: Needs::VELOCITY,
+        ..Request::default()
+    };
+    model
+        .setup(&silo, &request, &mut rng::stream(1, 0, 0))
+        .unwrap();
+    let field = model.view().field.unwrap();
+    for x0 in [3.0, 10.0] {
+        let seed = Point3::new(1000.0 + x0, 0.0, 100.0);
+        let (path, _) = tracer::streamline(field, seed, 2.0, 1.0, 1e-12);
+        let c0 = x0 * x0 / 100.0;
+        for p in &path {
+            let c = (p.x - 1000.0).powi(2) / p.z;
+            assert!(
+                ((c - c0) / c0).abs() < 1e-6,
+                "x^2/z = {c} at z = {}, seed value {c0}",
+                p.z
+            );
+        }
+    }
+}
+
+#[test]
+fn tracers_follow_the_streamline_of_their_seed() {
+    let silo = slot_silo(40.0, 6.0);
+    let mut model = CkmModel::new(config(
+        BLaw::Constant(1.3),
+        CkmMethod::Exact,
+        CkmSource::Orifice,
+    ));
+    let seed = Point3::new(14.0, 0.0, 30.0);
+    let request = Request {
+        needs: Needs::TRACERS,
+        tracer_seeds: vec![seed],
+        ..Request::default()
+    };
+    let mut rng = rng::stream(1, 0, 0);
+    model.setup(&silo, &request, &mut rng).unwrap();
+    for _ in 0..200 {
+        model.step(&mut rng).unwrap();
+    }
+    let p = model.view().tracers[0].position;
+    assert!(p.z < 25.0, "tracer hardly moved: {p}");
+    let field = model.view().field.unwrap();
+    let (path, _) = tracer::streamline(field, seed, p.z, 30.0 - p.z, 1e-12);
+    let end = path.last().unwrap();
+    assert_relative_eq!(end.z, p.z, epsilon = 1e-12);
+    assert!(
+        (end.x - p.x).abs() < 1e-6,
+        "tracer at x = {}, streamline at x = {}",
+        p.x,
+        end.x
+    );
+    // The field's flux is the orifice's: v0 = 1 over 6 d.
+    let flux: f64 = (0..4000)
+        .map(|i| {
+            field
+                .sample(Point3::new((i as f64 + 0.5) * 0.01, 0.0, 17.0))
+                .down
+                * 0.01
+        })
+        .sum();
+    assert_relative_eq!(flux, 6.0, max_relative = 1e-9);
+}
+
+#[test]
+fn auto_without_an_exact_solution_meets_its_tolerance() {
+    let silo = Silo::new(
+        16.0,
+        Some(16.0),
+        30.0,
+        Orifice::Disc {
+            center_x: 8.0,
+            center_y: 8.0,
+            radius: 2.0,
+        },
+    )
+    .unwrap();
+    let mut auto = CkmModel::new(CkmConfig {
+        tolerance: 1e-3,
+        ..config(BLaw::Constant(1.3), CkmMethod::Auto, CkmSource::Orifice)
+    });
+    let request = Request {
+        needs: Needs::VELOCITY,
+        heights: vec![10.0],
+        top_of_interest: 10.0,
+        ..Request::default()
+    };
+    auto.setup(&silo, &request, &mut rng::stream(1, 0, 0))
+        .unwrap();
+    let mut fine = CkmModel::new(CkmConfig {
+        cells_x: Some(256),
+        cells_y: Some(256),
+        dz: Some(0.0625),
+        ..config(
+            BLaw::Constant(1.3),
+            CkmMethod::Fd(FdMethod::Adi),
+            CkmSource::Orifice,
+        )
+    });
+    fine.setup(&silo, &request, &mut rng::stream(1, 0, 0))
+        .unwrap();
+    let sample = |m: &CkmModel| -> Vec<f64> {
+        let f = m.view().field.unwrap();
+        (0..64)
+            .flat_map(|j| (0..64).map(move |i| (i, j)))
+            .map(|(i, j)| {
+                f.sample(Point3::new(
+                    (i as f64 + 0.5) * 0.25,
+                    (j as f64 + 0.5) * 0.25,
+                    10.0,
+                ))
+                .down
+            })
+            .collect()
+    };
+    let e = relative_l2(&sample(&auto), &sample(&fine));
+    assert!(
+        e < 1e-3,
+        "auto is {e} from a 256^2 reference: {}",
+        auto.describe()
+    );
+}
+
+#[test]
+fn field_is_mirror_symmetric_in_a_centred_silo() {
+    let silo = slot_silo(30.0, 4.0);
+    let mut model = CkmModel::new(config(
+        BLaw::Constant(0.9),
+        CkmMethod::Exact,
+        CkmSource::Orifice,
+    ));
+    model
+        .setup(&silo, &Request::default(), &mut rng::stream(1, 0, 0))
+        .unwrap();
+    let f = model.view().field.unwrap();
+    for (x, z) in [(1.0, 3.0), (7.5, 12.0), (14.0, 40.0)] {
+        let a = f.sample(Point3::new(x, 0.0, z));
+        let b = f.sample(Point3::new(30.0 - x, 0.0, z));
+        assert_relative_eq!(a.down, b.down, max_relative = 1e-12);
+        assert_relative_eq!(a.horizontal[0], -b.horizontal[0], max_relative = 1e-10);
+    }
+    let _: &dyn SteadyField = f;
+}
