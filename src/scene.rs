@@ -7,6 +7,8 @@
 use crate::error::{Error, InvalidField, Result};
 use crate::models::ckm::blaw::BLaw;
 use crate::models::ckm::{CkmConfig, CkmMethod, CkmSource};
+use crate::models::void::lattice::LatticeKind;
+use crate::models::void::{Regime, VoidConfig};
 use crate::probe::Probe;
 use crate::probe::profile::VelocityProfile;
 use crate::probe::streamline::Streamlines;
@@ -87,6 +89,31 @@ pub enum OrificeSpec {
 pub enum ModelSpec {
     /// The continuum kinematic model.
     Ckm(CkmSpec),
+    /// The Caram-Hong void model.
+    Void(VoidSpec),
+}
+
+fn default_regime() -> String {
+    "steady".into()
+}
+fn default_kappa() -> u64 {
+    1
+}
+
+/// `[[model]] type = "void"`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VoidSpec {
+    /// Name in outputs; defaults to the type, numbered if repeated.
+    pub name: Option<String>,
+    /// `triangular` (2D), `fcc111`, `fcc001` or `bcc001` (3D).
+    pub lattice: String,
+    /// `steady` (drained particles return on top) or `draining`.
+    #[serde(default = "default_regime")]
+    pub regime: String,
+    /// One void enters every `kappa` steps.
+    #[serde(default = "default_kappa")]
+    pub kappa: u64,
 }
 
 /// `b` as a table of heights.
@@ -216,6 +243,8 @@ pub struct RunSpec {
 pub enum ModelConfig {
     /// The kinematic model.
     Ckm(CkmConfig),
+    /// The void model.
+    Void(VoidConfig),
 }
 
 impl ModelConfig {
@@ -223,8 +252,53 @@ impl ModelConfig {
     pub fn name(&self) -> &str {
         match self {
             ModelConfig::Ckm(c) => &c.name,
+            ModelConfig::Void(c) => &c.name,
         }
     }
+}
+
+/// Model presets shipped in `models/`, by name (`preset = "void-triangular"` in a scene).
+pub const PRESETS: [(&str, &str); 3] = [
+    ("ckm", include_str!("../models/ckm.toml")),
+    (
+        "void-triangular",
+        include_str!("../models/void-triangular.toml"),
+    ),
+    ("void-fcc", include_str!("../models/void-fcc.toml")),
+];
+
+/// Replaces `preset = "name"` in each `[[model]]` by the preset's keys (the scene's own keys
+/// win). Returns `None` when no model names a preset, so the text can be parsed with spans.
+fn expand_presets(text: &str) -> Result<Option<toml::Table>, InvalidField> {
+    let Ok(mut table) = text.parse::<toml::Table>() else {
+        return Ok(None);
+    };
+    let Some(toml::Value::Array(models)) = table.get_mut("model") else {
+        return Ok(None);
+    };
+    let mut any = false;
+    for (k, model) in models.iter_mut().enumerate() {
+        let Some(model) = model.as_table_mut() else {
+            continue;
+        };
+        let Some(name) = model.remove("preset") else {
+            continue;
+        };
+        any = true;
+        let name = name.as_str().unwrap_or_default().to_string();
+        let (_, preset) = PRESETS.iter().find(|(n, _)| *n == name).ok_or_else(|| {
+            let known: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
+            bad(
+                format!("model[{k}].preset"),
+                format!("unknown preset {name:?}: available: {}", known.join(", ")),
+            )
+        })?;
+        let preset: toml::Table = preset.parse().expect("shipped presets parse");
+        for (key, value) in preset {
+            model.entry(key).or_insert(value);
+        }
+    }
+    Ok(any.then_some(table))
 }
 
 /// A loaded, validated scene.
@@ -300,6 +374,22 @@ impl Scene {
 
     /// Parses and validates scene `text`; `file` names it in errors, `stem` is the default name.
     pub fn parse(text: &str, file: &str, stem: &str) -> Result<Scene> {
+        let expanded = expand_presets(text).map_err(|source| Error::SceneInvalid {
+            file: file.to_string(),
+            source,
+        })?;
+        if let Some(table) = expanded {
+            let raw = SceneFile::deserialize(table).map_err(|e| Error::SceneSyntax {
+                file: file.to_string(),
+                line: 0,
+                column: 0,
+                message: format!("after expanding presets: {}", e.message().trim()),
+            })?;
+            return Scene::validate(raw, text, file, stem).map_err(|source| Error::SceneInvalid {
+                file: file.to_string(),
+                source,
+            });
+        }
         let raw: SceneFile = toml::from_str(text).map_err(|e| {
             let (line, column) = e.span().map_or((0, 0), |s| line_column(text, s.start));
             Error::SceneSyntax {
@@ -374,6 +464,7 @@ impl Scene {
             let path = format!("model[{k}]");
             let config = match spec {
                 ModelSpec::Ckm(c) => ModelConfig::Ckm(ckm_config(c, &path, &silo, k)?),
+                ModelSpec::Void(v) => ModelConfig::Void(void_config(v, &path, k)?),
             };
             if models
                 .iter()
@@ -506,6 +597,47 @@ fn seeds_of(
         return Err(bad(field, "give at least one seed point"));
     }
     seeds.iter().map(|s| point(field, silo, s)).collect()
+}
+
+fn void_config(v: &VoidSpec, path: &str, index: usize) -> Result<VoidConfig, InvalidField> {
+    let lattice = LatticeKind::parse(&v.lattice).ok_or_else(|| {
+        bad(
+            format!("{path}.lattice"),
+            format!(
+                "unknown lattice {:?}: use triangular, fcc111, fcc001 or bcc001",
+                v.lattice
+            ),
+        )
+    })?;
+    let regime = match v.regime.as_str() {
+        "steady" => Regime::Steady,
+        "draining" => Regime::Draining,
+        other => {
+            return Err(bad(
+                format!("{path}.regime"),
+                format!("unknown regime {other:?}: use steady or draining"),
+            ));
+        }
+    };
+    if v.kappa == 0 {
+        return Err(bad(
+            format!("{path}.kappa"),
+            "must be at least 1 (one void every kappa steps)",
+        ));
+    }
+    Ok(VoidConfig {
+        name: v.name.clone().unwrap_or_else(|| {
+            if index == 0 {
+                "void".into()
+            } else {
+                format!("void{index}")
+            }
+        }),
+        field_path: path.to_string(),
+        lattice,
+        regime,
+        kappa: v.kappa,
+    })
 }
 
 fn ckm_config(

@@ -1,3 +1,4 @@
 //! The three models of drainage, each behind the [`crate::model::Model`] trait.
 
 pub mod ckm;
+pub mod void;

@@ -1,0 +1,339 @@
+//! Lattices of particle sites filling a silo, with "up" edges to the nearest neighbours in the
+//! layer above: 2D triangular, FCC with [111] up, FCC with [001] up and BCC with [001] up.
+//!
+//! The edge set is a petgraph CSR graph (`petgraph::csr::Csr`, `u32` indices): the hot loop of
+//! the void model needs exactly "the up-neighbours of site s" as a contiguous slice, which CSR
+//! gives with one offset lookup and no per-node allocation. Sites are numbered layer by layer,
+//! row by row, so a site's up-neighbours lie close to it in memory.
+
+use crate::error::InvalidField;
+use crate::silo::Silo;
+use petgraph::csr::Csr;
+use std::collections::HashMap;
+use std::f64::consts::SQRT_2;
+
+/// The lattice types.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LatticeKind {
+    /// 2D triangular: rows `sqrt(3)/2 d` apart, alternate rows offset by `d/2`.
+    Triangular,
+    /// FCC with [111] up: triangular layers `sqrt(2/3) d` apart, stacked ABC.
+    Fcc111,
+    /// FCC with [001] up: square layers of side `d`, `d/sqrt 2` apart, alternately offset.
+    Fcc001,
+    /// BCC with [001] up: square layers of side `2/sqrt(3) d`, `1/sqrt(3) d` apart.
+    Bcc001,
+}
+
+impl LatticeKind {
+    /// All kinds, for checks.
+    pub const ALL: [LatticeKind; 4] = [
+        LatticeKind::Triangular,
+        LatticeKind::Fcc111,
+        LatticeKind::Fcc001,
+        LatticeKind::Bcc001,
+    ];
+
+    /// The name used in scenes.
+    pub fn name(self) -> &'static str {
+        match self {
+            LatticeKind::Triangular => "triangular",
+            LatticeKind::Fcc111 => "fcc111",
+            LatticeKind::Fcc001 => "fcc001",
+            LatticeKind::Bcc001 => "bcc001",
+        }
+    }
+
+    /// Parses a scene name.
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
+
+    /// Whether the lattice is three-dimensional.
+    pub fn is_3d(self) -> bool {
+        self != LatticeKind::Triangular
+    }
+
+    /// Vertical distance between layers (d).
+    pub fn layer_spacing(self) -> f64 {
+        match self {
+            LatticeKind::Triangular => 3f64.sqrt() / 2.0,
+            LatticeKind::Fcc111 => (2.0f64 / 3.0).sqrt(),
+            LatticeKind::Fcc001 => 1.0 / SQRT_2,
+            LatticeKind::Bcc001 => 1.0 / 3f64.sqrt(),
+        }
+    }
+
+    /// Horizontal positions of layer `k`'s sites in an unbounded plane, as a generator over
+    /// integer indices: `(x, y)` of site `(i, j)` (d). The caller keeps those inside the box.
+    fn site(self, k: usize, i: i64, j: i64) -> (f64, f64) {
+        let (i, j) = (i as f64, j as f64);
+        match self {
+            LatticeKind::Triangular => (i + 0.5 * (k % 2) as f64, 0.0),
+            LatticeKind::Fcc111 => {
+                // ABC stacking: shifts (0, 0), (1/2, sqrt3/6), (1, sqrt3/3) of a triangular net.
+                let h = 3f64.sqrt() / 2.0;
+                let s = (k % 3) as f64;
+                (i + 0.5 * (j.rem_euclid(2.0)) + 0.5 * s, j * h + s * h / 3.0)
+            }
+            LatticeKind::Fcc001 => {
+                let s = 0.5 * (k % 2) as f64;
+                (i + s, j + s)
+            }
+            LatticeKind::Bcc001 => {
+                let a = 2.0 / 3f64.sqrt();
+                let s = 0.5 * a * (k % 2) as f64;
+                (i * a + s, j * a + s)
+            }
+        }
+    }
+
+    /// The spacing of the integer generator in x and y (d), to bound index ranges.
+    fn generator_spacing(self) -> (f64, f64) {
+        match self {
+            LatticeKind::Triangular => (1.0, 1.0),
+            LatticeKind::Fcc111 => (1.0, 3f64.sqrt() / 2.0),
+            LatticeKind::Fcc001 => (1.0, 1.0),
+            LatticeKind::Bcc001 => (2.0 / 3f64.sqrt(), 2.0 / 3f64.sqrt()),
+        }
+    }
+
+    /// The diffusion length from the geometry alone, `b = <|h|^2> / (2 d_h dz)` (d), for the
+    /// unbounded lattice (every site with its full set of up-neighbours).
+    pub fn b_geometric(self) -> f64 {
+        let (h2, dh) = match self {
+            LatticeKind::Triangular => (0.25, 1.0),
+            LatticeKind::Fcc111 => (1.0 / 3.0, 2.0),
+            LatticeKind::Fcc001 => (0.5, 2.0),
+            LatticeKind::Bcc001 => (2.0 / 3.0, 2.0),
+        };
+        h2 / (2.0 * dh * self.layer_spacing())
+    }
+}
+
+/// Sites and their up-edges for one silo.
+#[derive(Debug, Clone)]
+pub struct Lattice {
+    /// The kind.
+    pub kind: LatticeKind,
+    /// Site positions `(x, y, z)` (d), layer by layer.
+    pub positions: Vec<[f64; 3]>,
+    /// First site of each layer, plus the total at the end.
+    pub layer_start: Vec<u32>,
+    /// Up-edges: site -> nearest neighbours in the layer above.
+    pub up: Csr<(), (), petgraph::Directed, u32>,
+    /// Bottom-layer sites over the orifice.
+    pub orifice_sites: Vec<u32>,
+}
+
+/// Tolerance (d) when matching neighbour distances and wall clearances: far below any lattice
+/// spacing, far above round-off.
+const EPS: f64 = 1e-9;
+
+impl Lattice {
+    /// Fills `silo` with `kind`: particle centres at least `d/2` from walls and floor, layers up
+    /// to `d/2` below the top. Errors: a 2D lattice in a 3D silo (or the reverse), a silo too
+    /// small for one site, an orifice over no site.
+    pub fn build(kind: LatticeKind, silo: &Silo, field: &str) -> Result<Self, InvalidField> {
+        if kind.is_3d() != silo.is_3d() {
+            return Err(InvalidField::new(
+                format!("{field}.lattice"),
+                format!(
+                    "{} is a {} lattice but the silo is {}",
+                    kind.name(),
+                    if kind.is_3d() { "3D" } else { "2D" },
+                    if silo.is_3d() {
+                        "3D"
+                    } else {
+                        "2D (no thickness)"
+                    }
+                ),
+            ));
+        }
+        let (w, t) = (silo.width(), silo.thickness().unwrap_or(1.0));
+        let inside = |x: f64, y: f64| {
+            x >= 0.5 - EPS
+                && x <= w - 0.5 + EPS
+                && (!kind.is_3d() || (y >= 0.5 - EPS && y <= t - 0.5 + EPS))
+        };
+        let dz = kind.layer_spacing();
+        let layers = ((silo.height() - 1.0) / dz).floor() as i64 + 1;
+        if layers < 1 || w < 1.0 || (kind.is_3d() && t < 1.0) {
+            return Err(InvalidField::new(
+                "silo",
+                "too small for one particle site (width, thickness and height must be at least 1 d)",
+            ));
+        }
+        let (sx, sy) = kind.generator_spacing();
+        let (ni, nj) = (
+            (w / sx).ceil() as i64 + 2,
+            if kind.is_3d() {
+                (t / sy).ceil() as i64 + 2
+            } else {
+                0
+            },
+        );
+        let mut positions = Vec::new();
+        let mut layer_start = vec![0u32];
+        for k in 0..layers as usize {
+            let z = 0.5 + k as f64 * dz;
+            for j in -2..=nj {
+                for i in -2..=ni {
+                    let (x, y) = kind.site(k, i, j);
+                    // Shift so the first column sits at x = 1/2 (and y = 1/2).
+                    let (x, y) = (x + 0.5, if kind.is_3d() { y + 0.5 } else { 0.0 });
+                    if inside(x, y) {
+                        positions.push([x, y, z]);
+                    }
+                }
+                if !kind.is_3d() {
+                    break;
+                }
+            }
+            layer_start.push(positions.len() as u32);
+        }
+        // Up-edges by a hash of the layer above on a unit grid.
+        let cell = |x: f64, y: f64| ((x.floor()) as i64, (y.floor()) as i64);
+        let mut edges: Vec<(u32, u32)> = Vec::new();
+        for k in 0..layers as usize - 1 {
+            let above = layer_start[k + 1]..layer_start[k + 2];
+            let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
+            for s in above.clone() {
+                let p = positions[s as usize];
+                grid.entry(cell(p[0], p[1])).or_default().push(s);
+            }
+            for s in layer_start[k]..layer_start[k + 1] {
+                let p = positions[s as usize];
+                let (cx, cy) = cell(p[0], p[1]);
+                let mut ups = Vec::new();
+                for gy in cy - 1..=cy + 1 {
+                    for gx in cx - 1..=cx + 1 {
+                        for &q in grid.get(&(gx, gy)).map_or(&[][..], |v| v.as_slice()) {
+                            let r = positions[q as usize];
+                            let d2 = (r[0] - p[0]).powi(2)
+                                + (r[1] - p[1]).powi(2)
+                                + (r[2] - p[2]).powi(2);
+                            if (d2 - 1.0).abs() < 1e-6 {
+                                ups.push(q);
+                            }
+                        }
+                    }
+                }
+                ups.sort_unstable();
+                edges.extend(ups.into_iter().map(|q| (s, q)));
+            }
+        }
+        let mut up = Csr::from_sorted_edges(&edges).expect("edges are generated in sorted order");
+        while up.node_count() < positions.len() {
+            up.add_node(());
+        }
+        let orifice_sites: Vec<u32> = (0..layer_start[1])
+            .filter(|&s| {
+                let p = positions[s as usize];
+                silo.orifice_contains(p[0], p[1])
+            })
+            .collect();
+        if orifice_sites.is_empty() {
+            return Err(InvalidField::new(
+                "silo.orifice",
+                format!(
+                    "no site of the {} lattice's bottom layer lies over the orifice (site centres are 1/2 d from the walls, 1 d apart)",
+                    kind.name()
+                ),
+            ));
+        }
+        Ok(Self {
+            kind,
+            positions,
+            layer_start,
+            up,
+            orifice_sites,
+        })
+    }
+
+    /// Number of sites.
+    pub fn len(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// Whether there are no sites (never, for a built lattice).
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty()
+    }
+
+    /// The up-neighbours of `site`.
+    #[inline]
+    pub fn up(&self, site: u32) -> &[u32] {
+        self.up.neighbors_slice(site)
+    }
+
+    /// Layer index of `site`.
+    pub fn layer_of(&self, site: u32) -> usize {
+        self.layer_start.partition_point(|&s| s <= site) - 1
+    }
+
+    /// `<|h|^2> / (2 d_h dz)` (d) averaged over the sites whose up-edges are complete (away
+    /// from the walls): the geometric b measured on the built graph.
+    pub fn b_from_graph(&self) -> f64 {
+        let full = (0..self.len() as u32)
+            .map(|s| self.up(s).len())
+            .max()
+            .unwrap_or(0);
+        let (mut sum, mut count) = (0.0, 0usize);
+        for s in 0..self.layer_start[self.layer_start.len() - 2] {
+            let ups = self.up(s);
+            if ups.len() != full {
+                continue;
+            }
+            let p = self.positions[s as usize];
+            for &q in ups {
+                let r = self.positions[q as usize];
+                sum += (r[0] - p[0]).powi(2) + (r[1] - p[1]).powi(2);
+                count += 1;
+            }
+        }
+        let dh = if self.kind.is_3d() { 2.0 } else { 1.0 };
+        sum / count as f64 / (2.0 * dh * self.kind.layer_spacing())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::silo::Orifice;
+    use approx::assert_relative_eq;
+
+    fn silo(kind: LatticeKind) -> Silo {
+        let orifice = Orifice::Slot {
+            center_x: 6.0,
+            half_width: 1.5,
+        };
+        Silo::new(12.0, kind.is_3d().then_some(8.0), 10.0, orifice).unwrap()
+    }
+
+    #[test]
+    fn neighbour_counts_and_geometric_b() {
+        for (kind, ups, b) in [
+            (LatticeKind::Triangular, 2, 1.0 / (4.0 * 3f64.sqrt())),
+            (LatticeKind::Fcc111, 3, 0.102),
+            (LatticeKind::Fcc001, 4, 0.177),
+            (LatticeKind::Bcc001, 4, 1.0 / (2.0 * 3f64.sqrt())),
+        ] {
+            let lattice = Lattice::build(kind, &silo(kind), "model[0]").unwrap();
+            let most = (0..lattice.len() as u32)
+                .map(|s| lattice.up(s).len())
+                .max()
+                .unwrap();
+            assert_eq!(most, ups, "{}", kind.name());
+            assert_relative_eq!(
+                lattice.b_from_graph(),
+                kind.b_geometric(),
+                max_relative = 1e-12
+            );
+            assert_relative_eq!(kind.b_geometric(), b, max_relative = 5e-3);
+            for p in &lattice.positions {
+                assert!(p[0] >= 0.5 - EPS && p[0] <= 11.5 + EPS && p[2] >= 0.5);
+            }
+        }
+    }
+}

@@ -1,0 +1,290 @@
+//! The void model against exact results: the steady mean flow is the kinematic model with the
+//! lattice's b, and particles diffuse as much as voids (the model's known failure); plus the
+//! model's invariants.
+
+use proptest::prelude::*;
+use siloflow::models::ckm::exact::Source1d;
+use siloflow::models::void::lattice::{Lattice, LatticeKind};
+use siloflow::models::void::{EMPTY, Regime, VoidState};
+use siloflow::rng;
+use siloflow::{Orifice, Silo};
+
+/// Flux-normalised histograms (1 d bins, by landing site) of drops into rows `rows`, per batch;
+/// returns per row and bin the batch mean and its standard error.
+fn steady_profiles(
+    state: &mut VoidState,
+    kappa: u64,
+    rows: &[usize],
+    voids_per_batch: u64,
+    batches: usize,
+    seed: u64,
+) -> Vec<Vec<(f64, f64)>> {
+    let width = state
+        .lattice
+        .positions
+        .iter()
+        .map(|p| p[0])
+        .fold(0.0, f64::max)
+        .ceil() as usize
+        + 1;
+    let mut rng = rng::stream(seed, 0, 0);
+    for _ in 0..2_000 * kappa {
+        state.step(&mut rng, kappa, |_, _, _| {});
+    }
+    let layer_start = state.lattice.layer_start.clone();
+    let positions = state.lattice.positions.clone();
+    let mut per_batch = vec![vec![vec![0.0; width]; rows.len()]; batches];
+    for hist in per_batch.iter_mut() {
+        for _ in 0..voids_per_batch * kappa {
+            state.step(&mut rng, kappa, |_, _, to| {
+                for (k, &r) in rows.iter().enumerate() {
+                    if (layer_start[r]..layer_start[r + 1]).contains(&to) {
+                        hist[k][positions[to as usize][0] as usize] += 1.0;
+                    }
+                }
+            });
+        }
+        for h in hist.iter_mut() {
+            let total: f64 = h.iter().sum();
+            h.iter_mut().for_each(|v| *v /= total);
+        }
+    }
+    (0..rows.len())
+        .map(|k| {
+            (0..width)
+                .map(|i| {
+                    let xs: Vec<f64> = per_batch.iter().map(|b| b[k][i]).collect();
+                    let mean = xs.iter().sum::<f64>() / batches as f64;
+                    let var =
+                        xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (batches - 1) as f64;
+                    (mean, (var / batches as f64).sqrt())
+                })
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn steady_2d_profile_is_the_ckm_with_the_lattice_b() {
+    // Dilute voids (kappa = 20: a void enters every 20 steps) so that voids rarely meet: the
+    // CKM limit is the single-void walk. At kappa = 1 the exclusion rule visibly widens the
+    // profile near the orifice (chi2/dof ~ 700 at row 10 with 2e6 voids).
+    let silo = Silo::new(
+        60.0,
+        None,
+        45.0,
+        Orifice::Slot {
+            center_x: 30.0,
+            half_width: 3.0,
+        },
+    )
+    .unwrap();
+    let lattice = Lattice::build(LatticeKind::Triangular, &silo, "model[0]").unwrap();
+    let sources: Vec<f64> = lattice
+        .orifice_sites
+        .iter()
+        .map(|&o| lattice.positions[o as usize][0])
+        .collect();
+    let mut state = VoidState::full(lattice, Regime::Steady);
+    let rows = [10usize, 20, 30, 40];
+    let profiles = steady_profiles(&mut state, 20, &rows, 10_000, 20, 11);
+    let kind = LatticeKind::Triangular;
+    for (k, &r) in rows.iter().enumerate() {
+        // The exact CKM for the lattice's source: a point source at each orifice site (a void
+        // enters at a site), tau = b_lattice * height above the bottom row.
+        let tau = kind.b_geometric() * r as f64 * kind.layer_spacing();
+        let (mut chi2, mut dof) = (0.0, 0usize);
+        for (i, &(mean, se)) in profiles[k].iter().enumerate() {
+            let x = i as f64 + 0.5 * ((r + 1) % 2) as f64;
+            let ckm = sources
+                .iter()
+                .map(|&at| Source1d::Point { at }.eval(x, tau, 60.0).0)
+                .sum::<f64>()
+                / sources.len() as f64;
+            if ckm > 1e-3 {
+                chi2 += ((mean - ckm) / se).powi(2);
+                dof += 1;
+            }
+        }
+        // chi2 over <= 22 bins with 20 batch-mean errors each: a false failure above 4 dof-
+        // normalised is rarer than 1e-6 for a true match (chi2_22 exceeds 88 with p ~ 1e-9;
+        // the t-tails of 19-dof error estimates widen that by about 30 %, still < 1e-6).
+        // Measured with this seed: 2.7, 2.5, 1.4, 1.1 at rows 10..40; with 10x the voids row 10
+        // reaches 27: the binomial walk's O(1/r) shape correction, which this run size does
+        // not resolve and the lattice check reports.
+        let reduced = chi2 / dof as f64;
+        assert!(
+            reduced < 4.0,
+            "row {r}: chi2/dof = {reduced:.2} over {dof} bins"
+        );
+    }
+}
+
+#[test]
+fn particles_diffuse_as_much_as_voids() {
+    // A floor-wide orifice gives uniform plug flow, so lateral spread is diffusion alone.
+    let silo = Silo::new(
+        40.0,
+        None,
+        120.0,
+        Orifice::Slot {
+            center_x: 20.0,
+            half_width: 20.0,
+        },
+    )
+    .unwrap();
+    let lattice = Lattice::build(LatticeKind::Triangular, &silo, "model[0]").unwrap();
+    let start = lattice.positions.clone();
+    let mut state = VoidState::full(lattice, Regime::Draining);
+    let mut rng = rng::stream(5, 0, 0);
+    for _ in 0..1_200 {
+        state.step(&mut rng, 1, |_, _, _| {});
+    }
+    let (mut sum_dx2, mut sum_drop, mut count) = (0.0, 0.0, 0);
+    for (p, &site) in state.site_of.iter().enumerate() {
+        let from = start[p];
+        if site == EMPTY || !(12.0..28.0).contains(&from[0]) || from[2] < 40.0 {
+            continue;
+        }
+        let to = state.lattice.positions[site as usize];
+        sum_dx2 += (to[0] - from[0]).powi(2);
+        sum_drop += from[2] - to[2];
+        count += 1;
+    }
+    let b_p = sum_dx2 / (2.0 * sum_drop);
+    let ratio = b_p / LatticeKind::Triangular.b_geometric();
+    // About 1500 particles, each dropping ~30 rows: the ratio's standard error is a few per
+    // cent, so the 0.7..1.3 band is well over 5 sigma wide (false failure << 1e-6).
+    assert!(count > 500, "{count}");
+    eprintln!(
+        "b_p / b = {ratio:.4} from {count} particles, mean drop {:.1} d",
+        sum_drop / count as f64
+    );
+    assert!(
+        (0.7..1.3).contains(&ratio),
+        "b_p / b = {ratio:.3} from {count} particles"
+    );
+}
+
+#[test]
+fn invariants_hold_while_draining() {
+    let silo = Silo::new(
+        20.0,
+        Some(6.0),
+        15.0,
+        Orifice::Disc {
+            center_x: 10.0,
+            center_y: 3.0,
+            radius: 1.6,
+        },
+    )
+    .unwrap();
+    for kind in [
+        LatticeKind::Fcc111,
+        LatticeKind::Fcc001,
+        LatticeKind::Bcc001,
+    ] {
+        let lattice = Lattice::build(kind, &silo, "model[0]").unwrap();
+        let sites = lattice.len();
+        let orifice: std::collections::HashSet<u32> =
+            lattice.orifice_sites.iter().copied().collect();
+        let mut state = VoidState::full(lattice, Regime::Draining);
+        let mut rng = rng::stream(9, 0, 0);
+        let mut steps = 0;
+        loop {
+            let before: Vec<u32> = state.site_of.clone();
+            let active = state.step(&mut rng, 1, |_, _, _| {});
+            steps += 1;
+            // Particles leave only from orifice sites.
+            for (p, (&a, &b)) in before.iter().zip(&state.site_of).enumerate() {
+                if a != EMPTY && b == EMPTY {
+                    assert!(
+                        orifice.contains(&a),
+                        "{} particle {p} left from site {a}",
+                        kind.name()
+                    );
+                }
+            }
+            let occupied = state.particles_in_packing();
+            assert_eq!(occupied + state.drained as usize, sites, "{}", kind.name());
+            let empty = state.occupant.iter().filter(|&&o| o == EMPTY).count();
+            assert_eq!(occupied + empty, sites);
+            if !active || steps > 100_000 {
+                break;
+            }
+        }
+        assert!(steps < 100_000, "{} never stopped", kind.name());
+    }
+}
+
+#[test]
+fn same_seed_same_result_bit_for_bit() {
+    let silo = Silo::new(
+        30.0,
+        None,
+        30.0,
+        Orifice::Slot {
+            center_x: 15.0,
+            half_width: 2.0,
+        },
+    )
+    .unwrap();
+    let run = || {
+        let mut state = VoidState::full(
+            Lattice::build(LatticeKind::Triangular, &silo, "m").unwrap(),
+            Regime::Steady,
+        );
+        let mut rng = rng::stream(3, 0, 0);
+        for _ in 0..5_000 {
+            state.step(&mut rng, 1, |_, _, _| {});
+        }
+        state.site_of
+    };
+    assert_eq!(run(), run());
+}
+
+#[test]
+fn an_orifice_between_sites_is_refused() {
+    let silo = Silo::new(
+        10.0,
+        None,
+        10.0,
+        Orifice::Slot {
+            center_x: 5.0,
+            half_width: 0.2,
+        },
+    )
+    .unwrap();
+    let err = Lattice::build(LatticeKind::Triangular, &silo, "model[0]").unwrap_err();
+    assert_eq!(err.field, "silo.orifice");
+    assert!(
+        err.problem
+            .starts_with("no site of the triangular lattice's bottom layer lies over the orifice"),
+        "{}",
+        err.problem
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+    #[test]
+    fn any_valid_silo_runs_without_panic(width in 2.0f64..30.0, height in 1.0f64..20.0, frac in 0.1f64..1.0, lattice in 0usize..4, regime in 0usize..2) {
+        let kind = LatticeKind::ALL[lattice];
+        let orifice = Orifice::Slot { center_x: width / 2.0, half_width: frac * width / 2.0 };
+        let silo = Silo::new(width, kind.is_3d().then_some(4.0), height, orifice).unwrap();
+        match Lattice::build(kind, &silo, "model[0]") {
+            Ok(lattice) => {
+                let sites = lattice.len();
+                let regime = if regime == 0 { Regime::Steady } else { Regime::Draining };
+                let mut state = VoidState::full(lattice, regime);
+                let mut rng = rng::stream(1, 0, 0);
+                for _ in 0..300 {
+                    state.step(&mut rng, 1, |_, _, _| {});
+                }
+                let in_transit = if regime == Regime::Steady { state.waiting.len() } else { state.drained as usize };
+                prop_assert_eq!(state.particles_in_packing() + in_transit, sites);
+            }
+            Err(e) => prop_assert_eq!(e.field, "silo.orifice"),
+        }
+    }
+}
