@@ -35,7 +35,7 @@ enum Command {
     },
     /// Self-checks against exact results; ends with PASS or FAIL.
     Check {
-        /// Which check: ckm.
+        /// Which check: ckm or lattices.
         name: String,
     },
 }
@@ -80,10 +80,11 @@ fn execute(command: Command) -> Result<ExitCode, Error> {
         Command::Check { name } => {
             let report = match name.as_str() {
                 "ckm" => check::ckm::run(false).0,
+                "lattices" => check::lattices::run(),
                 other => {
                     return Err(Error::Invalid(siloflow::InvalidField::new(
                         "check",
-                        format!("unknown check {other:?}: available: ckm"),
+                        format!("unknown check {other:?}: available: ckm, lattices"),
                     )));
                 }
             };

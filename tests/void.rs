@@ -288,3 +288,12 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn lattice_check_passes() {
+    // b from 1e5 walks per lattice: the 95 % CI is ~0.7 % wide, so a true b fails the 2 %
+    // criterion only beyond ~5 standard errors (p < 1e-6); seeds are fixed besides.
+    let report = siloflow::check::lattices::run();
+    assert!(report.passed, "{}", report.text);
+    assert!(report.text.lines().last().unwrap().starts_with("PASS lattices"));
+}

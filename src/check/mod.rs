@@ -2,6 +2,7 @@
 //! one line `PASS name ...` or `FAIL name ...`.
 
 pub mod ckm;
+pub mod lattices;
 
 /// The outcome of a check: the report and whether every criterion held.
 #[derive(Debug, Clone)]
