@@ -11,9 +11,28 @@ use std::hint::black_box;
 
 fn warmed(kind: LatticeKind) -> (VoidState, rng::SimRng) {
     let silo = if kind.is_3d() {
-        Silo::new(100.0, Some(100.0), 82.5, Orifice::Disc { center_x: 50.0, center_y: 50.0, radius: 4.0 }).unwrap()
+        Silo::new(
+            100.0,
+            Some(100.0),
+            82.5,
+            Orifice::Disc {
+                center_x: 50.0,
+                center_y: 50.0,
+                radius: 4.0,
+            },
+        )
+        .unwrap()
     } else {
-        Silo::new(1000.0, None, 866.5, Orifice::Slot { center_x: 500.0, half_width: 5.0 }).unwrap()
+        Silo::new(
+            1000.0,
+            None,
+            866.5,
+            Orifice::Slot {
+                center_x: 500.0,
+                half_width: 5.0,
+            },
+        )
+        .unwrap()
     };
     let lattice = Lattice::build(kind, &silo, "bench").unwrap();
     let layers = lattice.layer_start.len();
@@ -29,10 +48,17 @@ fn void_moves(c: &mut Criterion) {
     for kind in [LatticeKind::Triangular, LatticeKind::Fcc111] {
         let (mut state, mut rng) = warmed(kind);
         let moves_per_step = state.voids.len() as u64;
-        eprintln!("{}: {} sites, {} voids in flight", kind.name(), state.lattice.len(), moves_per_step);
+        eprintln!(
+            "{}: {} sites, {} voids in flight",
+            kind.name(),
+            state.lattice.len(),
+            moves_per_step
+        );
         let mut group = c.benchmark_group(format!("void-{}-1e6", kind.name()));
         group.throughput(Throughput::Elements(moves_per_step));
-        group.bench_function("no-recording", |b| b.iter(|| state.step(&mut rng, 1, |_, _, _| {})));
+        group.bench_function("no-recording", |b| {
+            b.iter(|| state.step(&mut rng, 1, |_, _, _| {}))
+        });
         let mut events: Vec<(u32, u32, u32)> = Vec::with_capacity(4096);
         group.bench_function("recording", |b| {
             b.iter(|| {

@@ -295,5 +295,12 @@ fn lattice_check_passes() {
     // criterion only beyond ~5 standard errors (p < 1e-6); seeds are fixed besides.
     let report = siloflow::check::lattices::run();
     assert!(report.passed, "{}", report.text);
-    assert!(report.text.lines().last().unwrap().starts_with("PASS lattices"));
+    assert!(
+        report
+            .text
+            .lines()
+            .last()
+            .unwrap()
+            .starts_with("PASS lattices")
+    );
 }

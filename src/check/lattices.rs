@@ -17,9 +17,16 @@ pub const WALK_LAYERS: usize = 30;
 
 fn box_for(kind: LatticeKind, width: f64, height: f64, orifice_half: f64) -> Silo {
     let orifice = if kind.is_3d() {
-        Orifice::Disc { center_x: width / 2.0, center_y: width / 2.0, radius: orifice_half }
+        Orifice::Disc {
+            center_x: width / 2.0,
+            center_y: width / 2.0,
+            radius: orifice_half,
+        }
     } else {
-        Orifice::Slot { center_x: width / 2.0, half_width: orifice_half }
+        Orifice::Slot {
+            center_x: width / 2.0,
+            half_width: orifice_half,
+        }
     };
     Silo::new(width, kind.is_3d().then_some(width), height, orifice).expect("valid check silo")
 }
@@ -28,7 +35,8 @@ fn box_for(kind: LatticeKind, width: f64, height: f64, orifice_half: f64) -> Sil
 /// floor's centre, and the half-width of its 95 % confidence interval (d).
 pub fn b_from_walks(kind: LatticeKind, walks: usize, seed: u64) -> (f64, f64) {
     let height = 1.0 + (WALK_LAYERS as f64 + 0.5) * kind.layer_spacing();
-    let lattice = Lattice::build(kind, &box_for(kind, 40.0, height, 1.0), "check").expect("check lattice");
+    let lattice =
+        Lattice::build(kind, &box_for(kind, 40.0, height, 1.0), "check").expect("check lattice");
     let start = lattice.orifice_sites[lattice.orifice_sites.len() / 2];
     let origin = lattice.positions[start as usize];
     let mut rng = rng::stream(seed, 0, 0);
@@ -58,7 +66,8 @@ pub fn b_from_walks(kind: LatticeKind, walks: usize, seed: u64) -> (f64, f64) {
 pub fn b_from_profiles(kind: LatticeKind, voids: u64, seed: u64) -> f64 {
     let height = 1.0 + 32.5 * kind.layer_spacing();
     let width = if kind.is_3d() { 24.0 } else { 40.0 };
-    let lattice = Lattice::build(kind, &box_for(kind, width, height, 1.5), "check").expect("check lattice");
+    let lattice =
+        Lattice::build(kind, &box_for(kind, width, height, 1.5), "check").expect("check lattice");
     let layers: Vec<usize> = (8..=28).collect();
     let layer_start = lattice.layer_start.clone();
     let positions = lattice.positions.clone();
@@ -96,33 +105,62 @@ pub fn b_from_profiles(kind: LatticeKind, voids: u64, seed: u64) -> f64 {
         })
         .collect();
     let n = points.len() as f64;
-    let (mz, ms) = (points.iter().map(|p| p.0).sum::<f64>() / n, points.iter().map(|p| p.1).sum::<f64>() / n);
-    let slope = points.iter().map(|p| (p.0 - mz) * (p.1 - ms)).sum::<f64>() / points.iter().map(|p| (p.0 - mz).powi(2)).sum::<f64>();
+    let (mz, ms) = (
+        points.iter().map(|p| p.0).sum::<f64>() / n,
+        points.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let slope = points.iter().map(|p| (p.0 - mz) * (p.1 - ms)).sum::<f64>()
+        / points.iter().map(|p| (p.0 - mz).powi(2)).sum::<f64>();
     slope / 2.0
 }
 
 /// Runs the check.
 pub fn run() -> CheckReport {
     let mut out = String::new();
-    let _ = writeln!(out, "diffusion length b of each lattice (d): geometry, {WALKS} void walks of {WALK_LAYERS} layers (95 % CI), steady-profile fit (layers 8..28, dilute voids)");
-    let _ = writeln!(out, "{:>11} {:>10} {:>10} {:>20} {:>8} {:>12} {:>8}", "lattice", "geometry", "graph", "walks", "dev", "profile fit", "dev");
+    let _ = writeln!(
+        out,
+        "diffusion length b of each lattice (d): geometry, {WALKS} void walks of {WALK_LAYERS} layers (95 % CI), steady-profile fit (layers 8..28, dilute voids)"
+    );
+    let _ = writeln!(
+        out,
+        "{:>11} {:>10} {:>10} {:>20} {:>8} {:>12} {:>8}",
+        "lattice", "geometry", "graph", "walks", "dev", "profile fit", "dev"
+    );
     let mut passed = true;
     let mut worst: f64 = 0.0;
     for (k, kind) in LatticeKind::ALL.into_iter().enumerate() {
         let target = kind.b_geometric();
-        let lattice = Lattice::build(kind, &box_for(kind, 12.0, 8.0, 1.5), "check").expect("check lattice");
+        let lattice =
+            Lattice::build(kind, &box_for(kind, 12.0, 8.0, 1.5), "check").expect("check lattice");
         let graph = lattice.b_from_graph();
         let (walk, ci) = b_from_walks(kind, WALKS, 100 + k as u64);
         let fit = b_from_profiles(kind, 200_000, 200 + k as u64);
         let dev = (walk - target) / target;
         let fit_dev = (fit - target) / target;
         // Within 2 % including the confidence interval, and the profile fit within 5 %.
-        let ok = dev.abs() + ci / target < 0.02 && fit_dev.abs() < 0.05 && ((graph - target) / target).abs() < 1e-12;
+        let ok = dev.abs() + ci / target < 0.02
+            && fit_dev.abs() < 0.05
+            && ((graph - target) / target).abs() < 1e-12;
         passed &= ok;
         worst = worst.max(dev.abs());
-        let _ = writeln!(out, "{:>11} {target:>10.5} {graph:>10.5} {walk:>11.5} +- {ci:.5} {:>7.2}% {fit:>12.5} {:>7.2}%{}", kind.name(), 100.0 * dev, 100.0 * fit_dev, if ok { "" } else { "  <- off" });
+        let _ = writeln!(
+            out,
+            "{:>11} {target:>10.5} {graph:>10.5} {walk:>11.5} +- {ci:.5} {:>7.2}% {fit:>12.5} {:>7.2}%{}",
+            kind.name(),
+            100.0 * dev,
+            100.0 * fit_dev,
+            if ok { "" } else { "  <- off" }
+        );
     }
-    let _ = writeln!(out, "(the thesis's BCC value r_p / (2 sqrt 2) = 0.177 d is the FCC [001] one; BCC [001] measures d / (2 sqrt 3) = 0.289 d)");
-    let _ = writeln!(out, "\n{} lattices: 4 lattices, largest walk deviation {:.2} %", if passed { "PASS" } else { "FAIL" }, 100.0 * worst);
+    let _ = writeln!(
+        out,
+        "(the thesis's BCC value r_p / (2 sqrt 2) = 0.177 d is the FCC [001] one; BCC [001] measures d / (2 sqrt 3) = 0.289 d)"
+    );
+    let _ = writeln!(
+        out,
+        "\n{} lattices: 4 lattices, largest walk deviation {:.2} %",
+        if passed { "PASS" } else { "FAIL" },
+        100.0 * worst
+    );
     CheckReport { text: out, passed }
 }
