@@ -183,6 +183,21 @@ pub trait SteadyField: Send + Sync {
     fn sample(&self, p: Point3<f64>) -> FieldSample;
 }
 
+/// The particles of a particle model, by id: where each is now and where it started, from
+/// which probes derive layer colours (by starting height) and lateral displacement against
+/// distance dropped (now minus start) without the model recording anything extra.
+pub trait ParticleSet {
+    /// Number of particle ids.
+    fn count(&self) -> usize;
+    /// Current position (d), `None` while the particle is out of the packing (drained).
+    fn position(&self, id: usize) -> Option<Point3<f64>>;
+    /// Position at the start of the run (d).
+    fn origin(&self, id: usize) -> Point3<f64>;
+    /// Times the particle has been put back on the free surface (steady regime); its
+    /// displacement from `origin` is meaningful only while this is 0.
+    fn returns(&self, id: usize) -> u32;
+}
+
 /// What probes may see of a model: read only.
 #[derive(Clone, Copy)]
 pub struct View<'a> {
@@ -194,6 +209,8 @@ pub struct View<'a> {
     pub tracers: &'a [Tracer],
     /// This step's particle displacements (empty unless velocity was requested).
     pub moves: &'a [Move],
+    /// The particles, for particle models.
+    pub particles: Option<&'a dyn ParticleSet>,
 }
 
 /// A model of drainage. Object safe: the driver holds `Box<dyn Model>` built from a scene.

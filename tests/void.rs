@@ -304,3 +304,65 @@ fn lattice_check_passes() {
             .starts_with("PASS lattices")
     );
 }
+
+#[test]
+fn probes_see_positions_and_origins_through_the_view() {
+    use siloflow::model::{Model, Request};
+    use siloflow::models::void::{VoidConfig, VoidModel};
+    let silo = Silo::new(
+        40.0,
+        None,
+        120.0,
+        Orifice::Slot {
+            center_x: 20.0,
+            half_width: 20.0,
+        },
+    )
+    .unwrap();
+    let config = VoidConfig {
+        name: "void".into(),
+        field_path: "model[0]".into(),
+        lattice: LatticeKind::Triangular,
+        regime: Regime::Steady,
+        kappa: 1,
+    };
+    let mut model = VoidModel::new(config);
+    let mut rng = rng::stream(5, 0, 0);
+    model.setup(&silo, &Request::default(), &mut rng).unwrap();
+    for _ in 0..1_200 {
+        model.step(&mut rng).unwrap();
+    }
+    let view = model.view();
+    assert!(
+        view.moves.is_empty(),
+        "nothing recorded when velocity is not asked for"
+    );
+    let particles = view.particles.unwrap();
+    // Lateral displacement against distance dropped, from the view alone, for particles that
+    // were never put back: the same b_p = b as the direct measurement above.
+    let (mut dx2, mut drop, mut n) = (0.0, 0.0, 0);
+    for id in 0..particles.count() {
+        let (Some(now), start) = (particles.position(id), particles.origin(id)) else {
+            continue;
+        };
+        if particles.returns(id) > 0 || !(12.0..28.0).contains(&start.x) || start.z < 40.0 {
+            continue;
+        }
+        dx2 += (now.x - start.x).powi(2);
+        drop += start.z - now.z;
+        n += 1;
+    }
+    let ratio = dx2 / (2.0 * drop) / LatticeKind::Triangular.b_geometric();
+    assert!(
+        n > 500 && (0.7..1.3).contains(&ratio),
+        "b_p / b = {ratio} from {n}"
+    );
+    // Steady: every particle is in the packing or waiting to return.
+    let inside = (0..particles.count())
+        .filter(|&id| particles.position(id).is_some())
+        .count();
+    assert_eq!(
+        inside + model.state().unwrap().waiting.len(),
+        particles.count()
+    );
+}

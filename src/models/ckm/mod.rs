@@ -695,6 +695,7 @@ impl Model for CkmModel {
             field: self.field.as_deref(),
             tracers: &self.tracers,
             moves: &[],
+            particles: None,
         }
     }
 

@@ -19,7 +19,9 @@
 pub mod lattice;
 
 use crate::error::{Error, Result};
-use crate::model::{Model, Move, Needs, Request, StepInfo, StopReason, Tracer, View, WorkCounters};
+use crate::model::{
+    Model, Move, Needs, ParticleSet, Request, StepInfo, StopReason, Tracer, View, WorkCounters,
+};
 use crate::rng::SimRng;
 use crate::silo::Silo;
 use lattice::{Lattice, LatticeKind};
@@ -76,6 +78,8 @@ pub struct VoidState {
     pub drained: u64,
     /// Void moves so far (hops plus exits at the surface).
     pub void_moves: u64,
+    /// Times each particle was put back on the surface (steady regime).
+    pub returns: Vec<u32>,
     scratch: Vec<u32>,
 }
 
@@ -93,6 +97,7 @@ impl VoidState {
             steps: 0,
             drained: 0,
             void_moves: 0,
+            returns: vec![0; n as usize],
             scratch: Vec::with_capacity(8),
         }
     }
@@ -149,6 +154,7 @@ impl VoidState {
                 if let Some(p) = self.waiting.pop_front() {
                     self.occupant[site as usize] = p;
                     self.site_of[p as usize] = site;
+                    self.returns[p as usize] += 1;
                 }
                 self.voids.swap_remove(k);
                 continue;
@@ -190,6 +196,23 @@ impl VoidState {
     pub fn position(&self, site: u32) -> Point3<f64> {
         let p = self.lattice.positions[site as usize];
         Point3::new(p[0], p[1], p[2])
+    }
+}
+
+/// Particle `i` starts on site `i`, so origins cost nothing to keep.
+impl ParticleSet for VoidState {
+    fn count(&self) -> usize {
+        self.site_of.len()
+    }
+    fn position(&self, id: usize) -> Option<Point3<f64>> {
+        let site = self.site_of[id];
+        (site != EMPTY).then(|| self.position(site))
+    }
+    fn origin(&self, id: usize) -> Point3<f64> {
+        self.position(id as u32)
+    }
+    fn returns(&self, id: usize) -> u32 {
+        self.returns[id]
     }
 }
 
@@ -312,6 +335,7 @@ impl Model for VoidModel {
             field: None,
             tracers: &self.tracers,
             moves: &self.moves,
+            particles: self.state.as_ref().map(|s| s as &dyn ParticleSet),
         }
     }
 
