@@ -8,6 +8,7 @@
 use crate::error::{Error, Result};
 use crate::model::{Model, Needs, Request, StopReason, View, WorkCounters};
 use crate::models::ckm::CkmModel;
+use crate::models::spot::SpotModel;
 use crate::models::void::VoidModel;
 use crate::probe::{Probe, Table};
 use crate::rng;
@@ -21,6 +22,7 @@ pub fn build_model(config: &ModelConfig) -> Box<dyn Model> {
     match config {
         ModelConfig::Ckm(c) => Box::new(CkmModel::new(c.clone())),
         ModelConfig::Void(c) => Box::new(VoidModel::new(c.clone())),
+        ModelConfig::Spot(c) => Box::new(SpotModel::new(c.clone())),
     }
 }
 

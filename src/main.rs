@@ -35,7 +35,7 @@ enum Command {
     },
     /// Self-checks against exact results; ends with PASS or FAIL.
     Check {
-        /// Which check: ckm or lattices.
+        /// Which check: ckm, lattices, walks or vm-limit.
         name: String,
     },
 }
@@ -81,10 +81,14 @@ fn execute(command: Command) -> Result<ExitCode, Error> {
             let report = match name.as_str() {
                 "ckm" => check::ckm::run(false).0,
                 "lattices" => check::lattices::run(),
+                "walks" => check::walks::run(),
+                "vm-limit" => check::vm_limit::run(),
                 other => {
                     return Err(Error::Invalid(siloflow::InvalidField::new(
                         "check",
-                        format!("unknown check {other:?}: available: ckm, lattices"),
+                        format!(
+                            "unknown check {other:?}: available: ckm, lattices, walks, vm-limit"
+                        ),
                     )));
                 }
             };

@@ -7,6 +7,8 @@
 use crate::error::{Error, InvalidField, Result};
 use crate::models::ckm::blaw::BLaw;
 use crate::models::ckm::{CkmConfig, CkmMethod, CkmSource};
+use crate::models::spot::walk::{Calibration, Walk, WalkKind};
+use crate::models::spot::{Influence, SpotConfig, SpotWalk, Timing, WallRule};
 use crate::models::void::lattice::LatticeKind;
 use crate::models::void::{Regime, VoidConfig};
 use crate::probe::Probe;
@@ -91,6 +93,95 @@ pub enum ModelSpec {
     Ckm(CkmSpec),
     /// The Caram-Hong void model.
     Void(VoidSpec),
+    /// Bazant's spot model.
+    Spot(SpotSpec),
+}
+
+fn default_packing() -> String {
+    "fcc001".into()
+}
+fn default_walk() -> String {
+    "bn".into()
+}
+fn default_calibration() -> String {
+    "long-run".into()
+}
+fn default_influence() -> String {
+    "step".into()
+}
+fn default_timing() -> String {
+    "midpoint".into()
+}
+fn default_walls() -> String {
+    "truncate".into()
+}
+fn default_wall_buffer() -> f64 {
+    1.0
+}
+fn default_mode() -> String {
+    "3d".into()
+}
+
+/// `[[model]] type = "spot"`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpotSpec {
+    /// Name in outputs; defaults to the type, numbered if repeated.
+    pub name: Option<String>,
+    /// Lattice of the initial packing: `fcc001` (default), `fcc111`, `bcc001`, `triangular` (2D).
+    #[serde(default = "default_packing")]
+    pub packing: String,
+    /// Spot radius r_s (d).
+    pub radius: f64,
+    /// Excess volume a spot carries (particle volumes).
+    pub alpha: f64,
+    /// Spots enter every kappa steps.
+    #[serde(default = "default_kappa")]
+    pub kappa: u64,
+    /// Rise per step (d); the lattice walk rises a layer per step instead.
+    pub dz: Option<f64>,
+    /// `bn`, `cd`, `cbn`, `discrete` or `lattice`.
+    #[serde(default = "default_walk")]
+    pub walk: String,
+    /// Target diffusion length b of the walk (d); not used by `discrete` and `lattice`.
+    pub b: Option<f64>,
+    /// `long-run` (default), `step-variance` (the thesis's CBN) or `thesis` (the thesis's CD radius).
+    #[serde(default = "default_calibration")]
+    pub calibration: String,
+    /// CBN step correlation in [0, 1).
+    pub gamma: Option<f64>,
+    /// CBN correlation length l_c (d): gamma = exp(-dz / l_c).
+    pub correlation_length: Option<f64>,
+    /// Discrete walk step across x (d).
+    pub dx: Option<f64>,
+    /// Discrete walk step across y (d).
+    pub dy: Option<f64>,
+    /// `step` (thesis) or `bump` (smooth, compact).
+    #[serde(default = "default_influence")]
+    pub influence: String,
+    /// Range of the `bump` influence (d); 1.5 r_s by default.
+    pub cutoff: Option<f64>,
+    /// The thesis's constant occupancy phi (r_s/r_p)^3 with phi = 0.74 instead of the exact count.
+    #[serde(default)]
+    pub constant_occupancy: bool,
+    /// `midpoint` (Rycroft et al.) or `late` (thesis: one step late).
+    #[serde(default = "default_timing")]
+    pub timing: String,
+    /// `truncate` (Rycroft: wall buffer, moves truncated) or `incompressible` (thesis).
+    #[serde(default = "default_walls")]
+    pub walls: String,
+    /// Wall buffer d_w (d) for `truncate`.
+    #[serde(default = "default_wall_buffer")]
+    pub wall_buffer: f64,
+    /// `steady` or `draining`.
+    #[serde(default = "default_regime")]
+    pub regime: String,
+    /// Particles stay put; velocity probes get their would-be displacements.
+    #[serde(default)]
+    pub frozen: bool,
+    /// `3d`, or `2d`: spots keep to the slab's mid-plane and never move in y (thesis 4.4.4).
+    #[serde(default = "default_mode")]
+    pub mode: String,
 }
 
 fn default_regime() -> String {
@@ -245,6 +336,8 @@ pub enum ModelConfig {
     Ckm(CkmConfig),
     /// The void model.
     Void(VoidConfig),
+    /// The spot model.
+    Spot(SpotConfig),
 }
 
 impl ModelConfig {
@@ -253,12 +346,21 @@ impl ModelConfig {
         match self {
             ModelConfig::Ckm(c) => &c.name,
             ModelConfig::Void(c) => &c.name,
+            ModelConfig::Spot(c) => &c.name,
         }
     }
 }
 
 /// Model presets shipped in `models/`, by name (`preset = "void-triangular"` in a scene).
-pub const PRESETS: [(&str, &str); 3] = [
+pub const PRESETS: [(&str, &str); 5] = [
+    (
+        "spot-thesis-2003",
+        include_str!("../models/spot-thesis-2003.toml"),
+    ),
+    (
+        "spot-rycroft-2010",
+        include_str!("../models/spot-rycroft-2010.toml"),
+    ),
     ("ckm", include_str!("../models/ckm.toml")),
     (
         "void-triangular",
@@ -465,6 +567,7 @@ impl Scene {
             let config = match spec {
                 ModelSpec::Ckm(c) => ModelConfig::Ckm(ckm_config(c, &path, &silo, k)?),
                 ModelSpec::Void(v) => ModelConfig::Void(void_config(v, &path, k)?),
+                ModelSpec::Spot(v) => ModelConfig::Spot(spot_config(v, &path, &silo, k)?),
             };
             if models
                 .iter()
@@ -597,6 +700,218 @@ fn seeds_of(
         return Err(bad(field, "give at least one seed point"));
     }
     seeds.iter().map(|s| point(field, silo, s)).collect()
+}
+
+fn spot_config(
+    v: &SpotSpec,
+    path: &str,
+    silo: &Silo,
+    index: usize,
+) -> Result<SpotConfig, InvalidField> {
+    let field = |f: &str| format!("{path}.{f}");
+    let packing = LatticeKind::parse(&v.packing).ok_or_else(|| {
+        bad(
+            field("packing"),
+            format!(
+                "unknown packing {:?}: use fcc001, fcc111, bcc001 or triangular",
+                v.packing
+            ),
+        )
+    })?;
+    let positive = |name: &str, value: f64| {
+        if value.is_finite() && value > 0.0 {
+            Ok(value)
+        } else {
+            Err(bad(field(name), format!("must be positive (got {value})")))
+        }
+    };
+    let radius = positive("radius", v.radius)?;
+    if !(v.alpha > 0.0 && v.alpha <= 1.0) {
+        return Err(bad(
+            field("alpha"),
+            format!("must lie in (0, 1] particle volumes (got {})", v.alpha),
+        ));
+    }
+    if v.kappa == 0 {
+        return Err(bad(
+            field("kappa"),
+            "must be at least 1 (spots enter every kappa steps)",
+        ));
+    }
+    let planar = match v.mode.as_str() {
+        "3d" => false,
+        "2d" if silo.is_3d() => true,
+        "2d" => {
+            return Err(bad(
+                field("mode"),
+                "2d mode runs in a 3D slab: give silo.thickness (the thesis used 2 r_s)",
+            ));
+        }
+        other => {
+            return Err(bad(
+                field("mode"),
+                format!("unknown mode {other:?}: use 3d or 2d"),
+            ));
+        }
+    };
+    let axes = if silo.is_3d() && !planar { 2 } else { 1 };
+    let calibration = match v.calibration.as_str() {
+        "long-run" => Calibration::LongRun,
+        "step-variance" => Calibration::StepVariance,
+        "thesis" => Calibration::Thesis,
+        other => {
+            return Err(bad(
+                field("calibration"),
+                format!("unknown calibration {other:?}: use long-run, step-variance or thesis"),
+            ));
+        }
+    };
+    let walk = if v.walk == "lattice" {
+        SpotWalk::Lattice
+    } else {
+        let dz = positive(
+            "dz",
+            v.dz.ok_or_else(|| bad(field("dz"), "missing: the rise per step in d"))?,
+        )?;
+        let kind = match v.walk.as_str() {
+            "bn" => WalkKind::Bn,
+            "cd" => WalkKind::Cd,
+            "cbn" => {
+                let gamma = match (v.gamma, v.correlation_length) {
+                    (Some(_), Some(_)) => {
+                        return Err(bad(
+                            field("correlation_length"),
+                            "give gamma or correlation_length, not both",
+                        ));
+                    }
+                    (Some(g), None) => g,
+                    (None, Some(l)) => (-dz / positive("correlation_length", l)?).exp(),
+                    (None, None) => {
+                        return Err(bad(
+                            field("gamma"),
+                            "missing: a cbn walk needs gamma or correlation_length",
+                        ));
+                    }
+                };
+                if !(0.0..1.0).contains(&gamma) {
+                    return Err(bad(
+                        field("gamma"),
+                        format!("must lie in [0, 1) (got {gamma})"),
+                    ));
+                }
+                WalkKind::Cbn { gamma }
+            }
+            "discrete" => WalkKind::Discrete {
+                dx: positive(
+                    "dx",
+                    v.dx.ok_or_else(|| {
+                        bad(
+                            field("dx"),
+                            "missing: the discrete walk's step across x in d",
+                        )
+                    })?,
+                )?,
+                dy: v.dy.map_or(Ok(0.0), |d| positive("dy", d))?,
+            },
+            other => {
+                return Err(bad(
+                    field("walk"),
+                    format!("unknown walk {other:?}: use bn, cd, cbn, discrete or lattice"),
+                ));
+            }
+        };
+        let b = match kind {
+            WalkKind::Discrete { .. } => 1.0,
+            _ => positive(
+                "b",
+                v.b.ok_or_else(|| {
+                    bad(
+                        field("b"),
+                        "missing: the walk's target diffusion length in d",
+                    )
+                })?,
+            )?,
+        };
+        SpotWalk::Free(Walk::calibrated(kind, b, dz, calibration, axes))
+    };
+    let influence = match v.influence.as_str() {
+        "step" => Influence::Step,
+        "bump" => Influence::Bump {
+            cutoff: positive("cutoff", v.cutoff.unwrap_or(1.5 * radius))?,
+        },
+        other => {
+            return Err(bad(
+                field("influence"),
+                format!("unknown influence {other:?}: use step or bump"),
+            ));
+        }
+    };
+    if v.constant_occupancy && influence != Influence::Step {
+        return Err(bad(
+            field("constant_occupancy"),
+            "the thesis's constant occupancy is defined for the step influence only",
+        ));
+    }
+    let timing = match v.timing.as_str() {
+        "midpoint" => Timing::Midpoint,
+        "late" => Timing::Late,
+        other => {
+            return Err(bad(
+                field("timing"),
+                format!("unknown timing {other:?}: use midpoint or late"),
+            ));
+        }
+    };
+    let walls = match v.walls.as_str() {
+        "truncate" => WallRule::Truncate {
+            buffer: positive("wall_buffer", v.wall_buffer).or_else(|e| {
+                if v.wall_buffer == 0.0 {
+                    Ok(0.0)
+                } else {
+                    Err(e)
+                }
+            })?,
+        },
+        "incompressible" => WallRule::Incompressible,
+        other => {
+            return Err(bad(
+                field("walls"),
+                format!("unknown walls {other:?}: use truncate or incompressible"),
+            ));
+        }
+    };
+    let regime = match v.regime.as_str() {
+        "steady" => Regime::Steady,
+        "draining" => Regime::Draining,
+        other => {
+            return Err(bad(
+                field("regime"),
+                format!("unknown regime {other:?}: use steady or draining"),
+            ));
+        }
+    };
+    Ok(SpotConfig {
+        name: v.name.clone().unwrap_or_else(|| {
+            if index == 0 {
+                "spot".into()
+            } else {
+                format!("spot{index}")
+            }
+        }),
+        field_path: path.to_string(),
+        packing,
+        radius,
+        alpha: v.alpha,
+        kappa: v.kappa,
+        walk,
+        influence,
+        constant_occupancy: v.constant_occupancy.then(|| 0.74 * (radius / 0.5).powi(3)),
+        timing,
+        walls,
+        regime,
+        frozen: v.frozen,
+        planar,
+    })
 }
 
 fn void_config(v: &VoidSpec, path: &str, index: usize) -> Result<VoidConfig, InvalidField> {

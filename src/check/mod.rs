@@ -3,6 +3,8 @@
 
 pub mod ckm;
 pub mod lattices;
+pub mod vm_limit;
+pub mod walks;
 
 /// The outcome of a check: the report and whether every criterion held.
 #[derive(Debug, Clone)]

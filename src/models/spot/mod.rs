@@ -1,0 +1,734 @@
+//! Bazant's spot model: spots of excess free volume rise from the orifice on random walks and
+//! move every particle they pass a little, `d_p(i) = -alpha w_i d_s / sum_j w_j`.
+//!
+//! Done right where the 2003 thesis slipped (see the walk calibrations in [`walk`]): the sum
+//! of weights is counted exactly with a cell list (the thesis's constant occupancy
+//! `phi (r_s / r_p)^3` is an option only); the particle shift is applied either one step late
+//! (thesis) or centred on the midpoint of the spot's move (Rycroft et al.), by name.
+//!
+//! Each step, in this order (and this order of random draws): every `kappa` steps `1/alpha`
+//! spots enter (positions drawn uniformly over the orifice less the wall buffer; the lattice
+//! walk picks an occupied orifice site); then every spot moves once in a freshly shuffled
+//! order, drawing its walk step, and displaces the particles around it. With `alpha = 1`,
+//! `r_s = r_p`, step influence, a lattice walk and particles on that lattice this is exactly
+//! the void model (the `vm-limit` check).
+
+pub mod cells;
+pub mod walk;
+
+use crate::error::{Error, InvalidField, Result};
+use crate::model::{
+    Model, Move, Needs, ParticleSet, Request, StepInfo, StopReason, Tracer, View, WorkCounters,
+};
+use crate::models::void::Regime;
+use crate::models::void::lattice::{Lattice, LatticeKind};
+use crate::rng::SimRng;
+use crate::silo::Silo;
+use cells::CellList;
+use nalgebra::Point3;
+use rand::RngExt;
+use walk::Walk;
+
+/// How a spot's weight falls off with distance `r` from its centre.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Influence {
+    /// `w = 1` for `r <= r_s` (thesis). Edges are compared with a relative tolerance of 1e-9
+    /// so that particles exactly at `r_s` (the void-model limit) count robustly as inside.
+    Step,
+    /// `w = (1 - (r / cutoff)^2)^2` for `r < cutoff` (d): smooth, compact.
+    Bump {
+        /// Range beyond which `w = 0` (d).
+        cutoff: f64,
+    },
+}
+
+/// When the particle shift of a spot move is applied.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Timing {
+    /// Particles around the spot's position are shifted by its previous step's move (thesis).
+    Late,
+    /// Particles around the midpoint of this step's move are shifted by it (Rycroft et al.).
+    Midpoint,
+}
+
+/// How spots meet side walls.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum WallRule {
+    /// The spot centre stays `buffer` (d) from the walls; a move past it is truncated (Rycroft).
+    Truncate {
+        /// Wall buffer `d_w` (d).
+        buffer: f64,
+    },
+    /// Spots are incompressible: the centre stays a full radius from the walls (thesis).
+    Incompressible,
+}
+
+/// The spot's walk: a calibrated continuous walk, or hops on the packing lattice.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SpotWalk {
+    /// A random walk with constant rise.
+    Free(Walk),
+    /// Hops to an up-neighbour site of the packing lattice that holds a particle (the void
+    /// model's exclusion rule); none holds one: the spot leaves.
+    Lattice,
+}
+
+/// A spot model's configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpotConfig {
+    /// Name in the scene.
+    pub name: String,
+    /// Field path for errors, e.g. `model[2]`.
+    pub field_path: String,
+    /// Lattice of the initial packing.
+    pub packing: LatticeKind,
+    /// Spot radius `r_s` (d).
+    pub radius: f64,
+    /// Excess volume per spot in particle volumes; `1/alpha` spots enter per drained particle.
+    pub alpha: f64,
+    /// Spots enter every `kappa` steps.
+    pub kappa: u64,
+    /// The walk.
+    pub walk: SpotWalk,
+    /// Influence function.
+    pub influence: Influence,
+    /// `Some(n)`: the thesis's constant number of particles in a spot instead of the exact count.
+    pub constant_occupancy: Option<f64>,
+    /// Shift timing.
+    pub timing: Timing,
+    /// Walls.
+    pub walls: WallRule,
+    /// Draining or steady.
+    pub regime: Regime,
+    /// Particles stay put; their would-be displacements feed the velocity probes (thesis 5.5).
+    pub frozen: bool,
+    /// 2D mode in a 3D slab: spots keep to the mid-plane and never move in y.
+    pub planar: bool,
+}
+
+/// Particle radius (d).
+const R_P: f64 = 0.5;
+
+/// A spot in flight.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spot {
+    /// Centre (d).
+    pub position: [f64; 3],
+    /// Its last horizontal walk step (d), for correlated walks.
+    pub last_step: [f64; 2],
+    /// Its last full move (d), for late timing.
+    pub last_move: [f64; 3],
+    /// Lattice site (lattice walk only).
+    pub site: u32,
+}
+
+/// Counters of the particle shift of one spot move.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ShiftStats {
+    /// Particles shifted.
+    pub particles: usize,
+    /// Sum of their shifts before confinement (d); `-alpha d_s` exactly in exact arithmetic.
+    pub sum: [f64; 3],
+}
+
+/// The spot model's state, usable without the `Model` wrapper.
+#[derive(Debug, Clone)]
+pub struct SpotState {
+    /// Configuration.
+    pub config: SpotConfig,
+    /// Particle centres (d), by id.
+    pub positions: Vec<[f64; 3]>,
+    /// Where each particle started (d).
+    pub origins: Vec<[f64; 3]>,
+    /// Whether each particle is in the packing.
+    pub present: Vec<bool>,
+    /// Times each particle was put back on top (steady regime).
+    pub returns: Vec<u32>,
+    /// Spots in flight.
+    pub spots: Vec<Spot>,
+    /// Drained particles waiting to return on top (steady regime), first out first back.
+    pub waiting: std::collections::VecDeque<u32>,
+    /// The packing lattice (sites, up-edges, orifice sites).
+    pub lattice: Lattice,
+    cells: CellList,
+    silo: Silo,
+    /// Height (d) above which spots retire.
+    retire_above: f64,
+    /// Fill height (d): where returning particles are put.
+    fill_top: f64,
+    /// Steps taken.
+    pub steps: u64,
+    /// Spots inserted.
+    pub spots_inserted: u64,
+    /// Particles that left through the orifice.
+    pub drained: u64,
+    /// Spot moves.
+    pub spot_moves: u64,
+    /// Particle shifts applied (or, frozen, computed).
+    pub particle_updates: u64,
+    /// Candidate particles examined by neighbour queries.
+    pub neighbour_checks: u64,
+    gathered: Vec<(u32, f64)>,
+}
+
+fn wall_margin(config: &SpotConfig) -> f64 {
+    match config.walls {
+        WallRule::Truncate { buffer } => buffer,
+        WallRule::Incompressible => config.radius,
+    }
+}
+
+impl SpotState {
+    /// Fills `silo` with the packing and prepares the cell list. Spots retire above
+    /// `top_of_interest + range` when that is below the packing (nothing lower depends on them).
+    pub fn new(
+        config: SpotConfig,
+        silo: &Silo,
+        top_of_interest: Option<f64>,
+    ) -> Result<Self, InvalidField> {
+        let field = |f: &str| format!("{}.{f}", config.field_path);
+        let lattice = Lattice::build(config.packing, silo, &config.field_path)?;
+        let (w, t) = (silo.width(), silo.thickness().unwrap_or(0.0));
+        let margin = wall_margin(&config);
+        if 2.0 * margin >= w || (silo.is_3d() && !config.planar && 2.0 * margin >= t) {
+            return Err(InvalidField::new(
+                field(if matches!(config.walls, WallRule::Incompressible) {
+                    "radius"
+                } else {
+                    "wall_buffer"
+                }),
+                format!(
+                    "spots must stay {margin} d from the walls, which leaves no room in a silo {w} d wide{}",
+                    if silo.is_3d() {
+                        format!(" and {t} d thick")
+                    } else {
+                        String::new()
+                    }
+                ),
+            ));
+        }
+        let positions = lattice.positions.clone();
+        let range = match config.influence {
+            Influence::Step => config.radius * (1.0 + 1e-9),
+            Influence::Bump { cutoff } => cutoff,
+        };
+        let extent = [w, t.max(1.0), silo.height() + 1.0];
+        let mut cells = CellList::new(extent, range, positions.len());
+        for (id, p) in positions.iter().enumerate() {
+            cells.insert(id as u32, *p);
+        }
+        let fill_top = positions.iter().map(|p| p[2]).fold(0.0, f64::max);
+        let retire_above =
+            top_of_interest.map_or(fill_top + range, |top| (top + range).min(fill_top + range));
+        let n = positions.len();
+        Ok(Self {
+            origins: positions.clone(),
+            positions,
+            present: vec![true; n],
+            returns: vec![0; n],
+            spots: Vec::new(),
+            waiting: std::collections::VecDeque::new(),
+            lattice,
+            cells,
+            silo: silo.clone(),
+            retire_above,
+            fill_top,
+            steps: 0,
+            spots_inserted: 0,
+            drained: 0,
+            spot_moves: 0,
+            particle_updates: 0,
+            neighbour_checks: 0,
+            gathered: Vec::with_capacity(512),
+            config,
+        })
+    }
+
+    /// The influence range (d).
+    pub fn range(&self) -> f64 {
+        match self.config.influence {
+            Influence::Step => self.config.radius * (1.0 + 1e-9),
+            Influence::Bump { cutoff } => cutoff,
+        }
+    }
+
+    fn weight(&self, r2: f64) -> f64 {
+        match self.config.influence {
+            Influence::Step => 1.0,
+            Influence::Bump { cutoff } => {
+                let s = 1.0 - r2 / (cutoff * cutoff);
+                s * s
+            }
+        }
+    }
+
+    /// Particle at lattice `site`, if one sits within `r_p / 2` of it.
+    pub fn occupant_of_site(&self, site: u32) -> Option<u32> {
+        let s = self.lattice.positions[site as usize];
+        let mut found = None;
+        self.cells.for_each_near(s, 0.25, |id| {
+            let p = self.positions[id as usize];
+            if (p[0] - s[0]).powi(2) + (p[1] - s[1]).powi(2) + (p[2] - s[2]).powi(2) < 0.0625 {
+                found = Some(id);
+            }
+        });
+        found
+    }
+
+    /// Shifts the particles around `centre` (d) by `-alpha w_i d_s / sum w` for a spot move
+    /// `d_s` (d); `on_shift(id, from, to)` sees every shift. Frozen: computed, not applied.
+    pub fn shift(
+        &mut self,
+        centre: [f64; 3],
+        d_s: [f64; 3],
+        mut on_shift: impl FnMut(u32, [f64; 3], [f64; 3]),
+    ) -> ShiftStats {
+        let range = self.range();
+        let range2 = range * range;
+        let mut gathered = std::mem::take(&mut self.gathered);
+        gathered.clear();
+        let mut checks = 0u64;
+        let (positions, cells) = (&self.positions, &self.cells);
+        cells.for_each_near(centre, range, |id| {
+            checks += 1;
+            let p = positions[id as usize];
+            let r2 = (p[0] - centre[0]).powi(2)
+                + (p[1] - centre[1]).powi(2)
+                + (p[2] - centre[2]).powi(2);
+            if r2 <= range2 {
+                gathered.push((id, r2));
+            }
+        });
+        self.neighbour_checks += checks;
+        let mut stats = ShiftStats::default();
+        if gathered.is_empty() {
+            self.gathered = gathered;
+            return stats;
+        }
+        for g in gathered.iter_mut() {
+            g.1 = self.weight(g.1);
+        }
+        let total = match self.config.constant_occupancy {
+            Some(n) => n,
+            None => gathered.iter().map(|g| g.1).sum(),
+        };
+        let scale = -self.config.alpha / total;
+        for &(id, w) in &gathered {
+            let from = self.positions[id as usize];
+            let d = [scale * w * d_s[0], scale * w * d_s[1], scale * w * d_s[2]];
+            for (total, part) in stats.sum.iter_mut().zip(d) {
+                *total += part;
+            }
+            let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
+            on_shift(id, from, to);
+            if !self.config.frozen {
+                self.place(id, to);
+            }
+        }
+        stats.particles = gathered.len();
+        self.particle_updates += gathered.len() as u64;
+        self.gathered = gathered;
+        stats
+    }
+
+    /// Puts particle `id` at `p`: drains it through the orifice, or confines it to the box.
+    fn place(&mut self, id: u32, mut p: [f64; 3]) {
+        if p[2] < 0.0 && self.silo.orifice_contains(p[0], p[1]) {
+            self.cells.remove(id);
+            self.present[id as usize] = false;
+            self.drained += 1;
+            self.positions[id as usize] = p;
+            if self.config.regime == Regime::Steady {
+                self.waiting.push_back(id);
+            }
+            return;
+        }
+        let (w, t) = (self.silo.width(), self.silo.thickness().unwrap_or(0.0));
+        p[0] = p[0].clamp(R_P, w - R_P);
+        if self.silo.is_3d() {
+            p[1] = p[1].clamp(R_P, t - R_P);
+        }
+        if p[2] < R_P && !self.silo.orifice_contains(p[0], p[1]) {
+            p[2] = R_P;
+        }
+        self.positions[id as usize] = p;
+        self.cells.update(id, p);
+    }
+
+    /// Steady regime, free walks: drained particles return on top at random horizontal
+    /// positions. (Lattice walks return them where a spot leaves the surface, as voids do.)
+    fn return_drained(&mut self, rng: &mut SimRng) {
+        if matches!(self.config.walk, SpotWalk::Lattice) {
+            return;
+        }
+        let (w, t) = (self.silo.width(), self.silo.thickness().unwrap_or(0.0));
+        while let Some(id) = self.waiting.pop_front() {
+            let x = R_P + (w - 2.0 * R_P) * rng.random::<f64>();
+            let y = if self.silo.is_3d() {
+                R_P + (t - 2.0 * R_P) * rng.random::<f64>()
+            } else {
+                0.0
+            };
+            self.put_back(id, [x, y, self.fill_top]);
+        }
+    }
+
+    fn put_back(&mut self, id: u32, p: [f64; 3]) {
+        self.positions[id as usize] = p;
+        self.present[id as usize] = true;
+        self.returns[id as usize] += 1;
+        self.cells.insert(id, p);
+    }
+
+    fn insert_spots(
+        &mut self,
+        rng: &mut SimRng,
+        on_shift: &mut impl FnMut(u32, [f64; 3], [f64; 3]),
+    ) {
+        let count = (1.0 / self.config.alpha).round().max(1.0) as usize;
+        let margin = wall_margin(&self.config);
+        let (w, t) = (self.silo.width(), self.silo.thickness().unwrap_or(0.0));
+        let (cx, cy) = self.silo.orifice().center();
+        let half = self.silo.orifice().half_x();
+        for _ in 0..count {
+            if let SpotWalk::Lattice = self.config.walk {
+                // Like a void: enter at an occupied orifice site; its particle drains.
+                let occupied: Vec<(u32, u32)> = self
+                    .lattice
+                    .orifice_sites
+                    .iter()
+                    .filter_map(|&s| self.occupant_of_site(s).map(|p| (s, p)))
+                    .collect();
+                if occupied.is_empty() {
+                    continue;
+                }
+                let (site, _) = occupied[rng.random_range(0..occupied.len())];
+                let p = self.lattice.positions[site as usize];
+                let below = [p[0], p[1], p[2] - self.lattice.kind.layer_spacing()];
+                let d_s = [0.0, 0.0, p[2] - below[2]];
+                self.shift(p, d_s, &mut *on_shift);
+                self.spots.push(Spot {
+                    position: p,
+                    last_step: [0.0; 2],
+                    last_move: d_s,
+                    site,
+                });
+                self.spots_inserted += 1;
+                continue;
+            }
+            // Uniform over the orifice less the wall buffer, by rejection.
+            let (x_lo, x_hi) = ((cx - half).max(margin), (cx + half).min(w - margin));
+            let planar_y = if self.silo.is_3d() { t / 2.0 } else { 0.0 };
+            let position = loop {
+                let x = x_lo + (x_hi - x_lo) * rng.random::<f64>();
+                let y = if self.silo.is_3d() && !self.config.planar {
+                    margin + (t - 2.0 * margin) * rng.random::<f64>()
+                } else {
+                    planar_y
+                };
+                if self
+                    .silo
+                    .orifice_contains(x, if self.config.planar { cy } else { y })
+                {
+                    break [x, y, 0.0];
+                }
+            };
+            let last_step = match self.config.walk {
+                SpotWalk::Free(walk) => walk.first(rng),
+                SpotWalk::Lattice => [0.0; 2],
+            };
+            self.spots.push(Spot {
+                position,
+                last_step,
+                last_move: [0.0; 3],
+                site: u32::MAX,
+            });
+            self.spots_inserted += 1;
+        }
+    }
+
+    /// One step: insertion every `kappa` steps, then every spot moves once in a shuffled order.
+    pub fn step(&mut self, rng: &mut SimRng, mut on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
+        if self.steps.is_multiple_of(self.config.kappa) {
+            self.insert_spots(rng, &mut on_shift);
+        }
+        let n = self.spots.len();
+        for i in (1..n).rev() {
+            let j = rng.random_range(0..=i);
+            self.spots.swap(i, j);
+        }
+        let margin = wall_margin(&self.config);
+        let (w, t) = (self.silo.width(), self.silo.thickness().unwrap_or(0.0));
+        let mut k = 0;
+        while k < self.spots.len() {
+            let mut spot = self.spots[k];
+            self.spot_moves += 1;
+            let target = match self.config.walk {
+                SpotWalk::Lattice => {
+                    let mut choice = [(0u32, 0u32); 8];
+                    let mut count = 0;
+                    for &q in self.lattice.up(spot.site) {
+                        if let Some(p) = self.occupant_of_site(q) {
+                            choice[count] = (q, p);
+                            count += 1;
+                        }
+                    }
+                    if count == 0 {
+                        None
+                    } else {
+                        let (q, _) = if count == 1 {
+                            choice[0]
+                        } else {
+                            choice[rng.random_range(0..count)]
+                        };
+                        spot.site = q;
+                        Some(self.lattice.positions[q as usize])
+                    }
+                }
+                SpotWalk::Free(walk) => {
+                    let h = walk.next(spot.last_step, rng);
+                    spot.last_step = h;
+                    let mut p = [
+                        spot.position[0] + h[0],
+                        spot.position[1] + h[1],
+                        spot.position[2] + walk.dz,
+                    ];
+                    p[0] = p[0].clamp(margin, w - margin);
+                    if self.silo.is_3d() && !self.config.planar {
+                        p[1] = p[1].clamp(margin, t - margin);
+                    }
+                    (p[2] <= self.retire_above).then_some(p)
+                }
+            };
+            let Some(target) = target else {
+                if let (SpotWalk::Lattice, Some(id)) = (self.config.walk, self.waiting.pop_front())
+                {
+                    self.put_back(id, self.lattice.positions[spot.site as usize]);
+                }
+                self.spots.swap_remove(k);
+                continue;
+            };
+            let d_s = [
+                target[0] - spot.position[0],
+                target[1] - spot.position[1],
+                target[2] - spot.position[2],
+            ];
+            match self.config.timing {
+                Timing::Midpoint => {
+                    let mid = [
+                        spot.position[0] + 0.5 * d_s[0],
+                        spot.position[1] + 0.5 * d_s[1],
+                        spot.position[2] + 0.5 * d_s[2],
+                    ];
+                    self.shift(mid, d_s, &mut on_shift);
+                }
+                Timing::Late => {
+                    let late = spot.last_move;
+                    self.shift(spot.position, late, &mut on_shift);
+                }
+            }
+            spot.position = target;
+            spot.last_move = d_s;
+            self.spots[k] = spot;
+            k += 1;
+        }
+        self.return_drained(rng);
+        self.steps += 1;
+    }
+}
+
+impl ParticleSet for SpotState {
+    fn count(&self) -> usize {
+        self.positions.len()
+    }
+    fn position(&self, id: usize) -> Option<Point3<f64>> {
+        self.present[id].then(|| Point3::from(self.positions[id]))
+    }
+    fn origin(&self, id: usize) -> Point3<f64> {
+        Point3::from(self.origins[id])
+    }
+    fn returns(&self, id: usize) -> u32 {
+        self.returns[id]
+    }
+}
+
+/// The spot model behind the [`Model`] trait.
+pub struct SpotModel {
+    config: SpotConfig,
+    state: Option<SpotState>,
+    needs: Needs,
+    tracer_ids: Vec<u32>,
+    tracers: Vec<Tracer>,
+    moves: Vec<Move>,
+}
+
+impl SpotModel {
+    /// A model with `config`; the packing is built in `setup`.
+    pub fn new(config: SpotConfig) -> Self {
+        Self {
+            config,
+            state: None,
+            needs: Needs::NONE,
+            tracer_ids: Vec::new(),
+            tracers: Vec::new(),
+            moves: Vec::new(),
+        }
+    }
+
+    /// The state, once set up.
+    pub fn state(&self) -> Option<&SpotState> {
+        self.state.as_ref()
+    }
+}
+
+impl Model for SpotModel {
+    fn name(&self) -> &str {
+        &self.config.name
+    }
+
+    fn kind(&self) -> &'static str {
+        "spot"
+    }
+
+    fn provides(&self) -> Needs {
+        Needs::VELOCITY | Needs::TRACERS | Needs::PATHS
+    }
+
+    fn setup(&mut self, silo: &Silo, request: &Request, _rng: &mut SimRng) -> Result<()> {
+        // A velocity-only scene lets spots retire above the highest height it looks at.
+        let velocity_only = !request.needs.is_empty() && request.needs == Needs::VELOCITY;
+        let top =
+            (velocity_only && request.top_of_interest > 0.0).then_some(request.top_of_interest);
+        let state = SpotState::new(self.config.clone(), silo, top).map_err(Error::Invalid)?;
+        self.tracer_ids = request
+            .tracer_seeds
+            .iter()
+            .map(|seed| {
+                (0..state.positions.len() as u32)
+                    .min_by(|&a, &b| {
+                        let d = |id: u32| {
+                            (Point3::from(state.positions[id as usize]) - seed).norm_squared()
+                        };
+                        d(a).total_cmp(&d(b))
+                    })
+                    .expect("a packing has particles")
+            })
+            .collect();
+        self.tracers = self
+            .tracer_ids
+            .iter()
+            .enumerate()
+            .map(|(seed, &id)| Tracer {
+                seed,
+                position: Point3::from(state.positions[id as usize]),
+                drained: false,
+            })
+            .collect();
+        self.needs = request.needs;
+        self.state = Some(state);
+        Ok(())
+    }
+
+    fn step(&mut self, rng: &mut SimRng) -> Result<StepInfo> {
+        let state = self.state.as_mut().ok_or_else(|| Error::Model {
+            model: self.config.name.clone(),
+            message: "step called before setup".into(),
+        })?;
+        self.moves.clear();
+        if self.needs.contains(Needs::VELOCITY) {
+            let moves = &mut self.moves;
+            state.step(rng, |_, from, to| {
+                moves.push(Move {
+                    from: Point3::from(from),
+                    to: Point3::from(to),
+                })
+            });
+        } else {
+            state.step(rng, |_, _, _| {});
+        }
+        for (tracer, &id) in self.tracers.iter_mut().zip(&self.tracer_ids) {
+            if state.present[id as usize] && state.returns[id as usize] == 0 {
+                tracer.position = Point3::from(state.positions[id as usize]);
+            } else {
+                tracer.drained = true;
+            }
+        }
+        let drained = if self.config.frozen {
+            self.config.alpha * state.spots_inserted as f64
+        } else {
+            state.drained as f64
+        };
+        let stalled = state.spots.is_empty()
+            && state.steps > self.config.kappa
+            && matches!(self.config.walk, SpotWalk::Lattice)
+            && state
+                .lattice
+                .orifice_sites
+                .iter()
+                .all(|&s| state.occupant_of_site(s).is_none());
+        Ok(StepInfo {
+            drained,
+            stop: stalled.then_some(StopReason::Drained),
+        })
+    }
+
+    fn view(&self) -> View<'_> {
+        let drained = self.state.as_ref().map_or(0.0, |s| {
+            if self.config.frozen {
+                self.config.alpha * s.spots_inserted as f64
+            } else {
+                s.drained as f64
+            }
+        });
+        View {
+            drained,
+            field: None,
+            tracers: &self.tracers,
+            moves: &self.moves,
+            particles: self.state.as_ref().map(|s| s as &dyn ParticleSet),
+        }
+    }
+
+    fn work(&self) -> WorkCounters {
+        let s = self.state.as_ref();
+        WorkCounters {
+            steps: s.map_or(0, |s| s.steps),
+            spot_moves: s.map_or(0, |s| s.spot_moves),
+            particle_updates: s.map_or(0, |s| s.particle_updates),
+            ..WorkCounters::default()
+        }
+    }
+
+    fn describe(&self) -> String {
+        let c = &self.config;
+        let walk = match c.walk {
+            SpotWalk::Free(w) => format!(
+                "{:?} walk (sigma {:.4} d, rho {:.4} d, dz {} d, long-run b {:.4} d)",
+                w.kind,
+                w.sigma,
+                w.rho,
+                w.dz,
+                w.b_long_run()
+            ),
+            SpotWalk::Lattice => "lattice walk".into(),
+        };
+        format!(
+            "{} particles on {}, r_s = {} d, alpha = {}, kappa = {}, {walk}, {:?} influence, {}, {:?} timing, {:?}, {:?}{}{}",
+            self.state.as_ref().map_or(0, |s| s.positions.len()),
+            c.packing.name(),
+            c.radius,
+            c.alpha,
+            c.kappa,
+            c.influence,
+            c.constant_occupancy
+                .map_or("exact occupancy".into(), |n| format!(
+                    "constant occupancy {n}"
+                )),
+            c.timing,
+            c.walls,
+            c.regime,
+            if c.frozen { ", frozen" } else { "" },
+            if c.planar { ", 2D mode" } else { "" },
+        )
+    }
+}
