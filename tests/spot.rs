@@ -1,0 +1,292 @@
+//! The spot model against exact results: the shift sums to `-alpha d_s`, particles stay in the
+//! box, the frozen mean flow is the CKM convolved with the spot, particles diffuse as
+//! `b_p = (alpha / |S|) b`, and the void model is its special case.
+
+use siloflow::check::vm_limit;
+use siloflow::models::ckm::exact::Source1d;
+use siloflow::models::spot::walk::{Calibration, Walk, WalkKind};
+use siloflow::models::spot::{Influence, SpotConfig, SpotState, SpotWalk, Timing, WallRule};
+use siloflow::models::void::Regime;
+use siloflow::models::void::lattice::LatticeKind;
+use siloflow::rng;
+use siloflow::{Orifice, Silo};
+
+fn config(radius: f64, alpha: f64, walk: Walk, influence: Influence) -> SpotConfig {
+    SpotConfig {
+        name: "spot".into(),
+        field_path: "model[0]".into(),
+        packing: LatticeKind::Fcc001,
+        radius,
+        alpha,
+        kappa: 1,
+        walk: SpotWalk::Free(walk),
+        influence,
+        constant_occupancy: None,
+        timing: Timing::Midpoint,
+        walls: WallRule::Truncate { buffer: 1.0 },
+        regime: Regime::Draining,
+        frozen: false,
+        planar: false,
+    }
+}
+
+#[test]
+fn every_shift_sums_to_minus_alpha_d_s() {
+    let silo = Silo::new(
+        20.0,
+        Some(20.0),
+        20.0,
+        Orifice::Disc {
+            center_x: 10.0,
+            center_y: 10.0,
+            radius: 3.0,
+        },
+    )
+    .unwrap();
+    let walk = Walk::calibrated(WalkKind::Bn, 1.0, 0.1, Calibration::LongRun, 2);
+    for influence in [Influence::Step, Influence::Bump { cutoff: 3.9 }] {
+        let mut state = SpotState::new(config(2.6, 0.18, walk, influence), &silo, None).unwrap();
+        let mut rng = rng::stream(4, 0, 0);
+        use rand::RngExt;
+        for _ in 0..2_000 {
+            let centre = [
+                5.0 + 10.0 * rng.random::<f64>(),
+                5.0 + 10.0 * rng.random::<f64>(),
+                5.0 + 10.0 * rng.random::<f64>(),
+            ];
+            let d_s = [
+                0.3 * (rng.random::<f64>() - 0.5),
+                0.3 * (rng.random::<f64>() - 0.5),
+                0.1,
+            ];
+            let stats = state.shift(centre, d_s, |_, _, _| {});
+            assert!(stats.particles > 40, "{} particles", stats.particles);
+            for (sum, d) in stats.sum.iter().zip(d_s) {
+                let expected = -0.18 * d;
+                assert!(
+                    (sum - expected).abs() <= 1e-12 * 0.18 * 0.3,
+                    "{sum} vs {expected}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn particles_stay_in_the_box_and_runs_repeat_bit_for_bit() {
+    let silo = Silo::new(
+        12.0,
+        Some(8.0),
+        16.0,
+        Orifice::Slot {
+            center_x: 6.0,
+            half_width: 2.0,
+        },
+    )
+    .unwrap();
+    let walk = Walk::calibrated(
+        WalkKind::Cbn { gamma: 0.7 },
+        1.0,
+        0.2,
+        Calibration::LongRun,
+        2,
+    );
+    let run = || {
+        let mut state = SpotState::new(
+            SpotConfig {
+                regime: Regime::Steady,
+                ..config(2.0, 0.3, walk, Influence::Step)
+            },
+            &silo,
+            None,
+        )
+        .unwrap();
+        let mut rng = rng::stream(8, 0, 0);
+        for _ in 0..600 {
+            state.step(&mut rng, |_, _, _| {});
+            for (p, &present) in state.positions.iter().zip(&state.present) {
+                if present {
+                    assert!(p.iter().all(|c| c.is_finite()));
+                    assert!(
+                        (0.5..=11.5).contains(&p[0]) && (0.5..=7.5).contains(&p[1]) && p[2] >= 0.0,
+                        "{p:?}"
+                    );
+                }
+            }
+        }
+        assert!(state.drained > 50, "drained {}", state.drained);
+        state.positions
+    };
+    let (a, b) = (run(), run());
+    assert!(
+        a.iter()
+            .zip(&b)
+            .all(|(x, y)| x.iter().zip(y).all(|(u, v)| u.to_bits() == v.to_bits()))
+    );
+}
+
+#[test]
+fn particle_diffusion_is_alpha_over_occupancy_times_b() {
+    // Plug flow: the orifice is the whole floor, so lateral spread is diffusion alone
+    // (Bazant 2006: b_p = w b with w = alpha / |S| for the step influence).
+    let silo = Silo::new(
+        20.0,
+        Some(20.0),
+        30.0,
+        Orifice::Rect {
+            center_x: 10.0,
+            center_y: 10.0,
+            half_x: 10.0,
+            half_y: 10.0,
+        },
+    )
+    .unwrap();
+    // b_p = w b assumes a spot crosses a particle without wandering off sideways; here the
+    // lateral excursion during a crossing, sqrt(4 b r_s) = 1.5 d, is below r_s = 2 d (measured
+    // ratio 1.05-1.08 over seeds). With b = 1 d, r_s = 1.5 d it drops to 0.81-0.85.
+    let (b, r_s, seed) = (0.3, 2.0, 6);
+    let walk = Walk::calibrated(WalkKind::Bn, b, 0.1, Calibration::LongRun, 2);
+    let mut state = SpotState::new(config(r_s, 0.5, walk, Influence::Step), &silo, None).unwrap();
+    let mut rng = rng::stream(seed, 0, 0);
+    let mut occupancy = (0.0, 0.0);
+    for step in 0..5_000 {
+        state.step(&mut rng, |_, _, _| {});
+        if step % 100 == 99 {
+            // Mean |S| sampled inside the bulk.
+            for k in 0..20 {
+                let c = [6.0 + 0.4 * k as f64, 9.7, 15.0 + 0.3 * k as f64];
+                occupancy.0 += state.shift(c, [0.0; 3], |_, _, _| {}).particles as f64;
+                occupancy.1 += 1.0;
+            }
+        }
+    }
+    let mean_occupancy = occupancy.0 / occupancy.1;
+    let (mut dx2, mut drop) = (0.0, 0.0);
+    let mut n = 0;
+    for (id, p) in state.positions.iter().enumerate() {
+        let o = state.origins[id];
+        if !state.present[id]
+            || !(4.0..16.0).contains(&o[0])
+            || !(4.0..16.0).contains(&o[1])
+            || o[2] < 12.0
+            || p[2] > 26.0
+        {
+            continue;
+        }
+        dx2 += 0.5 * ((p[0] - o[0]).powi(2) + (p[1] - o[1]).powi(2));
+        drop += o[2] - p[2];
+        n += 1;
+    }
+    let b_p = dx2 / (2.0 * drop);
+    let predicted = 0.5 / mean_occupancy * b;
+    let ratio = b_p / predicted;
+    eprintln!(
+        "b_p = {b_p:.5} d, alpha/|S| b = {predicted:.5} d (|S| = {mean_occupancy:.1}), ratio {ratio:.3}, {n} particles dropping {:.2} d",
+        drop / n as f64
+    );
+    // Thousands of particles each crossing many spots: the ratio's spread is a few per cent,
+    // so the 20 % band is far wider than the statistics.
+    assert!(n > 1_000);
+    assert!(
+        (0.8..1.2).contains(&ratio),
+        "b_p / (alpha b / |S|) = {ratio:.3}"
+    );
+}
+
+#[test]
+fn the_void_model_is_the_spot_models_special_case() {
+    for (kind, silo) in vm_limit::cases() {
+        let same = vm_limit::run_pair(kind, &silo, 10_000, 50, 42, 42);
+        assert!(same.voids >= 1_000);
+        assert_eq!(same.mismatched, 0, "{}", kind.name());
+        assert_eq!(same.max_difference, 0.0, "{}", kind.name());
+        assert_eq!(same.moves.0, same.moves.1);
+        // The comparison can see a difference: another seed for the spot model breaks it.
+        let other = vm_limit::run_pair(kind, &silo, 2_000, 50, 42, 43);
+        assert!(
+            other.max_difference > 0.5 || other.mismatched > 0,
+            "{}",
+            kind.name()
+        );
+    }
+}
+
+#[test]
+fn frozen_mean_flow_is_the_ckm_convolved_with_the_spot() {
+    // Frozen particles: the velocity at a particle is the spot density convolved with the
+    // normalised influence. Spot centres diffuse with the walk's b from a uniform source on
+    // the orifice; a uniform ball of radius r_s adds r_s^2 / 5 to the profile's variance per
+    // axis, i.e. tau = b z + r_s^2 / 10. 2D mode in a 2 r_s slab, walls far away.
+    let r_s = 1.5;
+    let silo = Silo::new(
+        60.0,
+        Some(2.0 * r_s),
+        30.0,
+        Orifice::Slot {
+            center_x: 30.0,
+            half_width: 3.0,
+        },
+    )
+    .unwrap();
+    let (b, dz) = (0.8, 0.1);
+    let walk = Walk::calibrated(WalkKind::Bn, b, dz, Calibration::LongRun, 1);
+    let cfg = SpotConfig {
+        frozen: true,
+        planar: true,
+        regime: Regime::Steady,
+        walls: WallRule::Truncate { buffer: 0.0 },
+        ..config(r_s, 0.5, walk, Influence::Step)
+    };
+    let mut state = SpotState::new(cfg, &silo, Some(20.0)).unwrap();
+    let mut rng = rng::stream(12, 0, 0);
+    let heights = [10.0, 20.0];
+    let batches = 20;
+    let width = 60usize;
+    let mut hist = vec![vec![vec![0.0; width]; heights.len()]; batches];
+    for _ in 0..300 {
+        state.step(&mut rng, |_, _, _| {});
+    }
+    for batch in hist.iter_mut() {
+        for _ in 0..400 {
+            state.step(&mut rng, |_, from, to| {
+                let z = 0.5 * (from[2] + to[2]);
+                for (k, &h) in heights.iter().enumerate() {
+                    if (z - h).abs() < 0.5 {
+                        batch[k][(0.5 * (from[0] + to[0])) as usize] += from[2] - to[2];
+                    }
+                }
+            });
+        }
+    }
+    for (k, &h) in heights.iter().enumerate() {
+        let norm: Vec<Vec<f64>> = hist
+            .iter()
+            .map(|b| {
+                let total: f64 = b[k].iter().sum();
+                b[k].iter().map(|v| v / total).collect()
+            })
+            .collect();
+        let tau = b * h + r_s * r_s / 10.0;
+        let slot = Source1d::Interval { lo: 27.0, hi: 33.0 };
+        let (mut chi2, mut dof) = (0.0, 0);
+        for i in 0..width {
+            let xs: Vec<f64> = norm.iter().map(|b| b[i]).collect();
+            let mean = xs.iter().sum::<f64>() / batches as f64;
+            let se = (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>()
+                / ((batches - 1) * batches) as f64)
+                .sqrt();
+            // Bin average of the exact profile, normalised to unit flux.
+            let ckm: f64 = (0..8)
+                .map(|q| slot.eval(i as f64 + (q as f64 + 0.5) / 8.0, tau, 60.0).0 / 8.0)
+                .sum::<f64>()
+                / 6.0;
+            if ckm > 2e-3 {
+                chi2 += ((mean - ckm) / se).powi(2);
+                dof += 1;
+            }
+        }
+        let reduced = chi2 / dof as f64;
+        eprintln!("height {h}: chi2/dof = {reduced:.2} over {dof} bins");
+        assert!(reduced < 4.0, "height {h}: chi2/dof = {reduced:.2}");
+    }
+}
