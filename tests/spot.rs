@@ -104,18 +104,18 @@ fn particles_stay_in_the_box_and_runs_repeat_bit_for_bit() {
         let mut rng = rng::stream(8, 0, 0);
         for _ in 0..600 {
             state.step(&mut rng, |_, _, _| {});
-            for (p, &present) in state.positions.iter().zip(&state.present) {
-                if present {
-                    assert!(p.iter().all(|c| c.is_finite()));
-                    assert!(
-                        (0.5..=11.5).contains(&p[0]) && (0.5..=7.5).contains(&p[1]) && p[2] >= 0.0,
-                        "{p:?}"
-                    );
-                }
+            for p in (0..state.origins.len() as u32).filter_map(|id| state.position(id)) {
+                assert!(p.iter().all(|c| c.is_finite()));
+                assert!(
+                    (0.5..=11.5).contains(&p[0]) && (0.5..=7.5).contains(&p[1]) && p[2] >= 0.0,
+                    "{p:?}"
+                );
             }
         }
         assert!(state.drained > 50, "drained {}", state.drained);
-        state.positions
+        (0..state.origins.len() as u32)
+            .map(|id| state.position(id).unwrap_or([f64::NAN; 3]))
+            .collect::<Vec<_>>()
     };
     let (a, b) = (run(), run());
     assert!(
@@ -163,10 +163,11 @@ fn particle_diffusion_is_alpha_over_occupancy_times_b() {
     let mean_occupancy = occupancy.0 / occupancy.1;
     let (mut dx2, mut drop) = (0.0, 0.0);
     let mut n = 0;
-    for (id, p) in state.positions.iter().enumerate() {
-        let o = state.origins[id];
-        if !state.present[id]
-            || !(4.0..16.0).contains(&o[0])
+    for (id, &o) in state.origins.iter().enumerate() {
+        let Some(p) = state.position(id as u32) else {
+            continue;
+        };
+        if !(4.0..16.0).contains(&o[0])
             || !(4.0..16.0).contains(&o[1])
             || o[2] < 12.0
             || p[2] > 26.0
@@ -289,4 +290,14 @@ fn frozen_mean_flow_is_the_ckm_convolved_with_the_spot() {
         eprintln!("height {h}: chi2/dof = {reduced:.2} over {dof} bins");
         assert!(reduced < 4.0, "height {h}: chi2/dof = {reduced:.2}");
     }
+}
+
+#[test]
+fn walk_check_passes() {
+    // 4e5 paths per walk: the standard error is ~0.2 % (1D) and ~0.15 % (2D), so the 2 %
+    // criterion sits ~10 standard errors out and the 5-SE consistency test fails a true
+    // calibration with p < 1e-6; seeds are fixed besides.
+    let report = siloflow::check::walks::run();
+    assert!(report.passed, "{}", report.text);
+    assert!(report.text.contains("CD, thesis rho = sqrt(4 b dz)"));
 }

@@ -75,11 +75,10 @@ pub fn run_pair(
         spot.step(&mut rs, |_, _, _| {});
         if step % every == 0 || step == steps {
             for (id, &site) in void.site_of.iter().enumerate() {
-                match (site == EMPTY, spot.present[id]) {
-                    (true, false) => {}
-                    (false, true) => {
+                match (site == EMPTY, spot.position(id as u32)) {
+                    (true, None) => {}
+                    (false, Some(b)) => {
                         let a = void.lattice.positions[site as usize];
-                        let b = spot.positions[id];
                         for k in 0..3 {
                             run.max_difference = run.max_difference.max((a[k] - b[k]).abs());
                         }

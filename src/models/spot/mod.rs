@@ -24,7 +24,7 @@ use crate::models::void::Regime;
 use crate::models::void::lattice::{Lattice, LatticeKind};
 use crate::rng::SimRng;
 use crate::silo::Silo;
-use cells::CellList;
+use cells::{CellList, Found};
 use nalgebra::Point3;
 use rand::RngExt;
 use walk::Walk;
@@ -136,12 +136,8 @@ pub struct ShiftStats {
 pub struct SpotState {
     /// Configuration.
     pub config: SpotConfig,
-    /// Particle centres (d), by id.
-    pub positions: Vec<[f64; 3]>,
     /// Where each particle started (d).
     pub origins: Vec<[f64; 3]>,
-    /// Whether each particle is in the packing.
-    pub present: Vec<bool>,
     /// Times each particle was put back on top (steady regime).
     pub returns: Vec<u32>,
     /// Spots in flight.
@@ -156,6 +152,8 @@ pub struct SpotState {
     retire_above: f64,
     /// Fill height (d): where returning particles are put.
     fill_top: f64,
+    /// Width and thickness (d; thickness 0 in 2D), for confinement in the hot loop.
+    walls: [f64; 2],
     /// Steps taken.
     pub steps: u64,
     /// Spots inserted.
@@ -166,9 +164,9 @@ pub struct SpotState {
     pub spot_moves: u64,
     /// Particle shifts applied (or, frozen, computed).
     pub particle_updates: u64,
-    /// Candidate particles examined by neighbour queries.
-    pub neighbour_checks: u64,
-    gathered: Vec<(u32, f64)>,
+    found: Vec<Found>,
+    rebin: Vec<u32>,
+    leaving: Vec<u32>,
 }
 
 fn wall_margin(config: &SpotConfig) -> f64 {
@@ -222,9 +220,7 @@ impl SpotState {
             top_of_interest.map_or(fill_top + range, |top| (top + range).min(fill_top + range));
         let n = positions.len();
         Ok(Self {
-            origins: positions.clone(),
-            positions,
-            present: vec![true; n],
+            origins: positions,
             returns: vec![0; n],
             spots: Vec::new(),
             waiting: std::collections::VecDeque::new(),
@@ -233,13 +229,15 @@ impl SpotState {
             silo: silo.clone(),
             retire_above,
             fill_top,
+            walls: [silo.width(), silo.thickness().unwrap_or(0.0)],
             steps: 0,
             spots_inserted: 0,
             drained: 0,
             spot_moves: 0,
             particle_updates: 0,
-            neighbour_checks: 0,
-            gathered: Vec::with_capacity(512),
+            found: Vec::with_capacity(512),
+            rebin: Vec::new(),
+            leaving: Vec::new(),
             config,
         })
     }
@@ -264,15 +262,18 @@ impl SpotState {
 
     /// Particle at lattice `site`, if one sits within `r_p / 2` of it.
     pub fn occupant_of_site(&self, site: u32) -> Option<u32> {
-        let s = self.lattice.positions[site as usize];
-        let mut found = None;
-        self.cells.for_each_near(s, 0.25, |id| {
-            let p = self.positions[id as usize];
-            if (p[0] - s[0]).powi(2) + (p[1] - s[1]).powi(2) + (p[2] - s[2]).powi(2) < 0.0625 {
-                found = Some(id);
-            }
-        });
-        found
+        self.cells
+            .first_within(self.lattice.positions[site as usize], 0.25)
+    }
+
+    /// Where particle `id` is (d), if it is in the packing.
+    pub fn position(&self, id: u32) -> Option<[f64; 3]> {
+        self.cells.position(id)
+    }
+
+    /// Whether particle `id` is in the packing.
+    pub fn present(&self, id: u32) -> bool {
+        self.cells.position(id).is_some()
     }
 
     /// Shifts the particles around `centre` (d) by `-alpha w_i d_s / sum w` for a spot move
@@ -283,76 +284,85 @@ impl SpotState {
         d_s: [f64; 3],
         mut on_shift: impl FnMut(u32, [f64; 3], [f64; 3]),
     ) -> ShiftStats {
-        let range = self.range();
-        let range2 = range * range;
-        let mut gathered = std::mem::take(&mut self.gathered);
-        gathered.clear();
-        let mut checks = 0u64;
-        let (positions, cells) = (&self.positions, &self.cells);
-        cells.for_each_near(centre, range, |id| {
-            checks += 1;
-            let p = positions[id as usize];
-            let r2 = (p[0] - centre[0]).powi(2)
-                + (p[1] - centre[1]).powi(2)
-                + (p[2] - centre[2]).powi(2);
-            if r2 <= range2 {
-                gathered.push((id, r2));
-            }
-        });
-        self.neighbour_checks += checks;
-        let mut stats = ShiftStats::default();
-        if gathered.is_empty() {
-            self.gathered = gathered;
+        let mut scratch = std::mem::take(&mut self.found);
+        let count = self.cells.query(centre, self.range(), &mut scratch);
+        let found = &scratch[..count];
+        let mut stats = ShiftStats {
+            particles: count,
+            ..ShiftStats::default()
+        };
+        if count == 0 {
+            self.found = scratch;
             return stats;
         }
-        for g in gathered.iter_mut() {
-            g.1 = self.weight(g.1);
-        }
+        let step = matches!(self.config.influence, Influence::Step);
+        // Weights are cheap: computed again in the loop rather than stored.
         let total = match self.config.constant_occupancy {
             Some(n) => n,
-            None => gathered.iter().map(|g| g.1).sum(),
+            None if step => count as f64,
+            None => found.iter().map(|f| self.weight(f.r2)).sum(),
         };
         let scale = -self.config.alpha / total;
-        for &(id, w) in &gathered {
-            let from = self.positions[id as usize];
+        let frozen = self.config.frozen;
+        for f in found.iter() {
+            let w = if step { 1.0 } else { self.weight(f.r2) };
+            let entry = self.cells.entry(f);
+            let from = entry.position;
             let d = [scale * w * d_s[0], scale * w * d_s[1], scale * w * d_s[2]];
             for (total, part) in stats.sum.iter_mut().zip(d) {
                 *total += part;
             }
             let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
-            on_shift(id, from, to);
-            if !self.config.frozen {
-                self.place(id, to);
+            on_shift(entry.id, from, to);
+            if !frozen {
+                let (to, leaves) = self.confine(to);
+                if leaves {
+                    self.leaving.push(entry.id);
+                }
+                let step = d[0].abs().max(d[1].abs()).max(d[2].abs());
+                if self.cells.set_position(f, to, step) {
+                    self.rebin.push(entry.id);
+                }
             }
         }
-        stats.particles = gathered.len();
-        self.particle_updates += gathered.len() as u64;
-        self.gathered = gathered;
-        stats
-    }
-
-    /// Puts particle `id` at `p`: drains it through the orifice, or confines it to the box.
-    fn place(&mut self, id: u32, mut p: [f64; 3]) {
-        if p[2] < 0.0 && self.silo.orifice_contains(p[0], p[1]) {
+        self.particle_updates += count as u64;
+        self.found = scratch;
+        // Entries move only now that the query's slots are no longer needed.
+        for id in std::mem::take(&mut self.rebin) {
+            self.cells.rebin(id);
+        }
+        let leaving = std::mem::take(&mut self.leaving);
+        for &id in &leaving {
             self.cells.remove(id);
-            self.present[id as usize] = false;
             self.drained += 1;
-            self.positions[id as usize] = p;
             if self.config.regime == Regime::Steady {
                 self.waiting.push_back(id);
             }
-            return;
         }
-        let (w, t) = (self.silo.width(), self.silo.thickness().unwrap_or(0.0));
+        self.leaving = leaving;
+        self.leaving.clear();
+        stats
+    }
+
+    /// Confines a shifted centre to the box; returns it and whether it left through the
+    /// orifice (its centre crossed the floor over the opening).
+    #[inline(always)]
+    fn confine(&self, mut p: [f64; 3]) -> ([f64; 3], bool) {
+        let [w, t] = self.walls;
         p[0] = p[0].clamp(R_P, w - R_P);
-        if self.silo.is_3d() {
+        if t > 0.0 {
             p[1] = p[1].clamp(R_P, t - R_P);
         }
-        if p[2] < R_P && !self.silo.orifice_contains(p[0], p[1]) {
-            p[2] = R_P;
+        if p[2] < R_P {
+            let open = self.silo.orifice_contains(p[0], p[1]);
+            if p[2] < 0.0 && open {
+                return (p, true);
+            }
+            if !open {
+                p[2] = R_P;
+            }
         }
-        self.positions[id as usize] = p;
-        self.cells.update(id, p);
+        (p, false)
     }
 
     /// Steady regime, free walks: drained particles return on top at random horizontal
@@ -374,8 +384,6 @@ impl SpotState {
     }
 
     fn put_back(&mut self, id: u32, p: [f64; 3]) {
-        self.positions[id as usize] = p;
-        self.present[id as usize] = true;
         self.returns[id as usize] += 1;
         self.cells.insert(id, p);
     }
@@ -393,16 +401,15 @@ impl SpotState {
         for _ in 0..count {
             if let SpotWalk::Lattice = self.config.walk {
                 // Like a void: enter at an occupied orifice site; its particle drains.
-                let occupied: Vec<(u32, u32)> = self
-                    .lattice
-                    .orifice_sites
-                    .iter()
-                    .filter_map(|&s| self.occupant_of_site(s).map(|p| (s, p)))
+                let sites = self.lattice.orifice_sites.clone();
+                let occupied: Vec<u32> = sites
+                    .into_iter()
+                    .filter(|&s| self.occupant_of_site(s).is_some())
                     .collect();
                 if occupied.is_empty() {
                     continue;
                 }
-                let (site, _) = occupied[rng.random_range(0..occupied.len())];
+                let site = occupied[rng.random_range(0..occupied.len())];
                 let p = self.lattice.positions[site as usize];
                 let below = [p[0], p[1], p[2] - self.lattice.kind.layer_spacing()];
                 let d_s = [0.0, 0.0, p[2] - below[2]];
@@ -539,10 +546,10 @@ impl SpotState {
 
 impl ParticleSet for SpotState {
     fn count(&self) -> usize {
-        self.positions.len()
+        self.origins.len()
     }
     fn position(&self, id: usize) -> Option<Point3<f64>> {
-        self.present[id].then(|| Point3::from(self.positions[id]))
+        self.cells.position(id as u32).map(Point3::from)
     }
     fn origin(&self, id: usize) -> Point3<f64> {
         Point3::from(self.origins[id])
@@ -604,10 +611,10 @@ impl Model for SpotModel {
             .tracer_seeds
             .iter()
             .map(|seed| {
-                (0..state.positions.len() as u32)
+                (0..state.origins.len() as u32)
                     .min_by(|&a, &b| {
                         let d = |id: u32| {
-                            (Point3::from(state.positions[id as usize]) - seed).norm_squared()
+                            (Point3::from(state.origins[id as usize]) - seed).norm_squared()
                         };
                         d(a).total_cmp(&d(b))
                     })
@@ -620,7 +627,7 @@ impl Model for SpotModel {
             .enumerate()
             .map(|(seed, &id)| Tracer {
                 seed,
-                position: Point3::from(state.positions[id as usize]),
+                position: Point3::from(state.origins[id as usize]),
                 drained: false,
             })
             .collect();
@@ -647,10 +654,9 @@ impl Model for SpotModel {
             state.step(rng, |_, _, _| {});
         }
         for (tracer, &id) in self.tracers.iter_mut().zip(&self.tracer_ids) {
-            if state.present[id as usize] && state.returns[id as usize] == 0 {
-                tracer.position = Point3::from(state.positions[id as usize]);
-            } else {
-                tracer.drained = true;
+            match state.position(id) {
+                Some(p) if state.returns[id as usize] == 0 => tracer.position = Point3::from(p),
+                _ => tracer.drained = true,
             }
         }
         let drained = if self.config.frozen {
@@ -714,7 +720,7 @@ impl Model for SpotModel {
         };
         format!(
             "{} particles on {}, r_s = {} d, alpha = {}, kappa = {}, {walk}, {:?} influence, {}, {:?} timing, {:?}, {:?}{}{}",
-            self.state.as_ref().map_or(0, |s| s.positions.len()),
+            self.state.as_ref().map_or(0, |s| s.origins.len()),
             c.packing.name(),
             c.radius,
             c.alpha,
