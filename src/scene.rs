@@ -564,10 +564,23 @@ impl Scene {
         let mut models = Vec::new();
         for (k, spec) in raw.models.iter().enumerate() {
             let path = format!("model[{k}]");
+            // Unnamed models are called by their type, numbered by position if that is taken.
+            let kind = match spec {
+                ModelSpec::Ckm(_) => "ckm",
+                ModelSpec::Void(_) => "void",
+                ModelSpec::Spot(_) => "spot",
+            };
+            let default_name = if models.iter().any(|m: &ModelConfig| m.name() == kind) {
+                format!("{kind}{k}")
+            } else {
+                kind.to_string()
+            };
             let config = match spec {
-                ModelSpec::Ckm(c) => ModelConfig::Ckm(ckm_config(c, &path, &silo, k)?),
-                ModelSpec::Void(v) => ModelConfig::Void(void_config(v, &path, k)?),
-                ModelSpec::Spot(v) => ModelConfig::Spot(spot_config(v, &path, &silo, k)?),
+                ModelSpec::Ckm(c) => ModelConfig::Ckm(ckm_config(c, &path, &silo, default_name)?),
+                ModelSpec::Void(v) => ModelConfig::Void(void_config(v, &path, default_name)?),
+                ModelSpec::Spot(v) => {
+                    ModelConfig::Spot(spot_config(v, &path, &silo, default_name)?)
+                }
             };
             if models
                 .iter()
@@ -706,7 +719,7 @@ fn spot_config(
     v: &SpotSpec,
     path: &str,
     silo: &Silo,
-    index: usize,
+    default_name: String,
 ) -> Result<SpotConfig, InvalidField> {
     let field = |f: &str| format!("{path}.{f}");
     let packing = LatticeKind::parse(&v.packing).ok_or_else(|| {
@@ -891,13 +904,7 @@ fn spot_config(
         }
     };
     Ok(SpotConfig {
-        name: v.name.clone().unwrap_or_else(|| {
-            if index == 0 {
-                "spot".into()
-            } else {
-                format!("spot{index}")
-            }
-        }),
+        name: v.name.clone().unwrap_or(default_name),
         field_path: path.to_string(),
         packing,
         radius,
@@ -914,7 +921,7 @@ fn spot_config(
     })
 }
 
-fn void_config(v: &VoidSpec, path: &str, index: usize) -> Result<VoidConfig, InvalidField> {
+fn void_config(v: &VoidSpec, path: &str, default_name: String) -> Result<VoidConfig, InvalidField> {
     let lattice = LatticeKind::parse(&v.lattice).ok_or_else(|| {
         bad(
             format!("{path}.lattice"),
@@ -941,13 +948,7 @@ fn void_config(v: &VoidSpec, path: &str, index: usize) -> Result<VoidConfig, Inv
         ));
     }
     Ok(VoidConfig {
-        name: v.name.clone().unwrap_or_else(|| {
-            if index == 0 {
-                "void".into()
-            } else {
-                format!("void{index}")
-            }
-        }),
+        name: v.name.clone().unwrap_or(default_name),
         field_path: path.to_string(),
         lattice,
         regime,
@@ -959,7 +960,7 @@ fn ckm_config(
     c: &CkmSpec,
     path: &str,
     silo: &Silo,
-    index: usize,
+    default_name: String,
 ) -> Result<CkmConfig, InvalidField> {
     let field = |f: &str| format!("{path}.{f}");
     let b = match (c.b, c.b_slope, &c.b_table) {
@@ -1047,13 +1048,7 @@ fn ckm_config(
         ));
     }
     Ok(CkmConfig {
-        name: c.name.clone().unwrap_or_else(|| {
-            if index == 0 {
-                "ckm".into()
-            } else {
-                format!("ckm{index}")
-            }
-        }),
+        name: c.name.clone().unwrap_or(default_name),
         field_path: path.to_string(),
         b,
         method,

@@ -301,3 +301,48 @@ fn walk_check_passes() {
     assert!(report.passed, "{}", report.text);
     assert!(report.text.contains("CD, thesis rho = sqrt(4 b dz)"));
 }
+
+mod random_scenes {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        /// Any valid spot model on any valid silo either refuses with a field error or runs
+        /// without panicking, keeping every particle finite and inside the box.
+        #[test]
+        fn valid_scenes_run_or_refuse_cleanly(
+            width in 3.0f64..16.0, thickness in 2.0f64..8.0, height in 2.0f64..14.0,
+            orifice in 0.05f64..1.0, radius in 0.4f64..4.0, alpha in 0.05f64..1.0,
+            walk in 0usize..4, incompressible in any::<bool>(), disc in any::<bool>(), planar in any::<bool>(),
+        ) {
+            let o = if disc {
+                Orifice::Disc { center_x: width / 2.0, center_y: thickness / 2.0, radius: orifice * thickness.min(width) / 2.0 }
+            } else {
+                Orifice::Slot { center_x: width / 2.0, half_width: orifice * width / 2.0 }
+            };
+            let silo = Silo::new(width, Some(thickness), height, o).unwrap();
+            let kind = [WalkKind::Bn, WalkKind::Cd, WalkKind::Cbn { gamma: 0.6 }, WalkKind::Discrete { dx: 0.3, dy: 0.3 }][walk];
+            let w = Walk::calibrated(kind, 0.8, 0.2, Calibration::LongRun, if planar { 1 } else { 2 });
+            let cfg = SpotConfig {
+                walls: if incompressible { WallRule::Incompressible } else { WallRule::Truncate { buffer: 0.5 } },
+                planar,
+                regime: Regime::Steady,
+                ..config(radius, alpha, w, Influence::Bump { cutoff: 1.5 * radius })
+            };
+            match SpotState::new(cfg, &silo, None) {
+                Ok(mut state) => {
+                    let mut rng = rng::stream(2, 0, 0);
+                    for _ in 0..60 {
+                        state.step(&mut rng, |_, _, _| {});
+                    }
+                    for p in (0..state.origins.len() as u32).filter_map(|id| state.position(id)) {
+                        prop_assert!(p.iter().all(|c| c.is_finite()));
+                        prop_assert!(p[0] >= 0.5 && p[0] <= width - 0.5 && p[1] >= 0.5 && p[1] <= thickness - 0.5 && p[2] >= 0.0);
+                    }
+                }
+                Err(e) => prop_assert!(e.field.starts_with("model[0].") || e.field.starts_with("silo"), "{}", e.field),
+            }
+        }
+    }
+}

@@ -23,7 +23,7 @@ use crate::model::{
 use crate::models::void::Regime;
 use crate::models::void::lattice::{Lattice, LatticeKind};
 use crate::rng::SimRng;
-use crate::silo::Silo;
+use crate::silo::{Orifice, Silo};
 use cells::{CellList, Found};
 use nalgebra::Point3;
 use rand::RngExt;
@@ -176,6 +176,33 @@ fn wall_margin(config: &SpotConfig) -> f64 {
     }
 }
 
+/// Whether the orifice keeps an area (a length in 2D mode) at least `margin` (d) from the walls,
+/// where spots can be inserted.
+fn entry_has_room(silo: &Silo, margin: f64, planar: bool) -> bool {
+    let (w, t) = (silo.width(), silo.thickness().unwrap_or(0.0));
+    let (cx, cy) = silo.orifice().center();
+    let x =
+        (cx - silo.orifice().half_x()).max(margin)..(cx + silo.orifice().half_x()).min(w - margin);
+    if x.is_empty() {
+        return false;
+    }
+    if !silo.is_3d() || planar {
+        // Spots keep to y = cy (the mid-plane of the orifice), where the orifice spans x.
+        return true;
+    }
+    let (ylo, yhi) = (margin, t - margin);
+    match silo.orifice() {
+        Orifice::Slot { .. } => ylo < yhi,
+        Orifice::Rect { half_y, .. } => (cy - half_y).max(ylo) < (cy + half_y).min(yhi),
+        Orifice::Disc { radius, .. } => {
+            // Nearest point of the admissible box to the disc's centre.
+            let nx = cx.clamp(margin, w - margin);
+            let ny = cy.clamp(ylo, yhi);
+            ylo < yhi && (nx - cx).powi(2) + (ny - cy).powi(2) < radius * radius
+        }
+    }
+}
+
 impl SpotState {
     /// Fills `silo` with the packing and prepares the cell list. Spots retire above
     /// `top_of_interest + range` when that is below the packing (nothing lower depends on them).
@@ -202,6 +229,19 @@ impl SpotState {
                     } else {
                         String::new()
                     }
+                ),
+            ));
+        }
+        if !matches!(config.walk, SpotWalk::Lattice) && !entry_has_room(silo, margin, config.planar)
+        {
+            return Err(InvalidField::new(
+                field(if matches!(config.walls, WallRule::Incompressible) {
+                    "radius"
+                } else {
+                    "wall_buffer"
+                }),
+                format!(
+                    "spots cannot enter: no part of the orifice lies {margin} d or more from the walls"
                 ),
             ));
         }

@@ -132,21 +132,16 @@ const EPS: f64 = 1e-9;
 
 impl Lattice {
     /// Fills `silo` with `kind`: particle centres at least `d/2` from walls and floor, layers up
-    /// to `d/2` below the top. Errors: a 2D lattice in a 3D silo (or the reverse), a silo too
-    /// small for one site, an orifice over no site.
+    /// to `d/2` below the top; a 2D lattice in a 3D silo fills the mid-plane (quasi-2D).
+    /// Errors: a 3D lattice in a 2D silo, a silo too small for one site, an orifice over no site.
     pub fn build(kind: LatticeKind, silo: &Silo, field: &str) -> Result<Self, InvalidField> {
-        if kind.is_3d() != silo.is_3d() {
+        // A 2D lattice in a 3D silo is the quasi-2D case: one layer in the slab's mid-plane.
+        if kind.is_3d() && !silo.is_3d() {
             return Err(InvalidField::new(
                 format!("{field}.lattice"),
                 format!(
-                    "{} is a {} lattice but the silo is {}",
-                    kind.name(),
-                    if kind.is_3d() { "3D" } else { "2D" },
-                    if silo.is_3d() {
-                        "3D"
-                    } else {
-                        "2D (no thickness)"
-                    }
+                    "{} is a 3D lattice but the silo is 2D (give silo.thickness)",
+                    kind.name()
                 ),
             ));
         }
@@ -156,6 +151,7 @@ impl Lattice {
                 && x <= w - 0.5 + EPS
                 && (!kind.is_3d() || (y >= 0.5 - EPS && y <= t - 0.5 + EPS))
         };
+        let mid_plane = silo.thickness().map_or(0.0, |t| t / 2.0);
         let dz = kind.layer_spacing();
         let layers = ((silo.height() - 1.0) / dz).floor() as i64 + 1;
         if layers < 1 || w < 1.0 || (kind.is_3d() && t < 1.0) {
@@ -181,7 +177,7 @@ impl Lattice {
                 for i in -2..=ni {
                     let (x, y) = kind.site(k, i, j);
                     // Shift so the first column sits at x = 1/2 (and y = 1/2).
-                    let (x, y) = (x + 0.5, if kind.is_3d() { y + 0.5 } else { 0.0 });
+                    let (x, y) = (x + 0.5, if kind.is_3d() { y + 0.5 } else { mid_plane });
                     if inside(x, y) {
                         positions.push([x, y, z]);
                     }
