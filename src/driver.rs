@@ -43,6 +43,8 @@ pub struct ModelRun {
     pub setup_seconds: f64,
     /// Wall-clock seconds of stepping and observing.
     pub run_seconds: f64,
+    /// CPU seconds of the whole job (setup, run, probes) on its thread.
+    pub cpu_seconds: f64,
     /// Drained volume reached (particle volumes).
     pub drained: f64,
     /// Why it stopped.
@@ -51,7 +53,10 @@ pub struct ModelRun {
 
 /// The union of the probes' requests; each probe's tracer seeds start at the returned offset.
 fn union_request(probes: &[Box<dyn Probe>]) -> (Request, Vec<usize>) {
-    let mut all = Request::default();
+    let mut all = Request {
+        tracer_every: u64::MAX,
+        ..Request::default()
+    };
     let mut offsets = Vec::new();
     for p in probes {
         let r = p.request();
@@ -60,6 +65,7 @@ fn union_request(probes: &[Box<dyn Probe>]) -> (Request, Vec<usize>) {
         all.heights.extend(r.heights);
         all.tracer_seeds.extend(r.tracer_seeds);
         all.top_of_interest = all.top_of_interest.max(r.top_of_interest);
+        all.tracer_every = all.tracer_every.min(r.tracer_every);
     }
     all.heights.sort_by(f64::total_cmp);
     all.heights.dedup();
@@ -89,11 +95,37 @@ fn probe_view<'a>(
     }
 }
 
-/// Runs model `index` of `scene` with `seed`; `progress` shows a bar on stderr.
-pub fn run_model(scene: &Scene, index: usize, seed: u64, progress: bool) -> Result<ModelRun> {
-    let config = &scene.models[index];
-    let mut model = build_model(config);
-    let mut probes = scene.probes();
+/// A progress bar for one model's run, or a hidden one.
+pub fn progress_bar(scene: &Scene, label: &str, visible: bool) -> ProgressBar {
+    let bar = if visible {
+        ProgressBar::with_draw_target(
+            Some(scene.drained.ceil() as u64),
+            ProgressDrawTarget::stderr(),
+        )
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} V_p drained ({eta})")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(label.to_string());
+    bar
+}
+
+/// Runs model `index` of `scene` as replica `replica` of `seed`, observed by `probes`, and
+/// returns its run and the model in its final state (for observables read at the end).
+pub fn run_job(
+    scene: &Scene,
+    index: usize,
+    replica: usize,
+    seed: u64,
+    mut probes: Vec<Box<dyn Probe>>,
+    bar: &ProgressBar,
+) -> Result<(ModelRun, Box<dyn Model>)> {
+    let cpu = cpu_time::ThreadTime::now();
+    let mut model = build_model(&scene.models[index]);
     let (request, offsets) = union_request(&probes);
     let counts: Vec<usize> = probes
         .iter()
@@ -106,26 +138,12 @@ pub fn run_model(scene: &Scene, index: usize, seed: u64, progress: bool) -> Resu
             message: format!("cannot provide {}", missing.names().join(", ")),
         });
     }
-    let mut rng = rng::stream(seed, index, 0);
+    let mut rng = rng::stream(seed, index, replica);
     let started = Instant::now();
     model
         .setup(&scene.silo, &request, &mut rng)
         .map_err(|e| scene.attribute(e))?;
     let setup_seconds = started.elapsed().as_secs_f64();
-    let bar = if progress {
-        ProgressBar::with_draw_target(
-            Some(scene.drained.ceil() as u64),
-            ProgressDrawTarget::stderr(),
-        )
-    } else {
-        ProgressBar::hidden()
-    };
-    bar.set_style(
-        ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos}/{len} V_p drained ({eta})")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    bar.set_prefix(model.name().to_string());
     let mut scratch = Vec::new();
     let started = Instant::now();
     {
@@ -154,13 +172,14 @@ pub fn run_model(scene: &Scene, index: usize, seed: u64, progress: bool) -> Resu
         }
     };
     bar.finish_and_clear();
+    model.finish();
     let view = model.view();
     let tables = probes
         .iter_mut()
         .enumerate()
         .map(|(k, p)| p.finish(&probe_view(&view, offsets[k], counts[k], &mut scratch)))
         .collect();
-    Ok(ModelRun {
+    let run = ModelRun {
         name: model.name().to_string(),
         kind: model.kind().to_string(),
         description: model.describe(),
@@ -168,9 +187,18 @@ pub fn run_model(scene: &Scene, index: usize, seed: u64, progress: bool) -> Resu
         work: model.work(),
         setup_seconds,
         run_seconds: started.elapsed().as_secs_f64(),
+        cpu_seconds: cpu.elapsed().as_secs_f64(),
         drained: view.drained,
         stop,
-    })
+    };
+    Ok((run, model))
+}
+
+/// Runs model `index` of `scene` with `seed` and the scene's probes; `progress` shows a bar.
+pub fn run_model(scene: &Scene, index: usize, seed: u64, progress: bool) -> Result<ModelRun> {
+    let name = scene.models[index].name().to_string();
+    let bar = progress_bar(scene, &name, progress);
+    Ok(run_job(scene, index, 0, seed, scene.probes(), &bar)?.0)
 }
 
 /// Runs every model of `scene`.
@@ -195,7 +223,8 @@ pub fn merged_tables(runs: &[ModelRun]) -> Vec<Table> {
     merged
 }
 
-fn write_csv(path: &Path, table: &Table) -> Result<()> {
+/// Writes `table` as CSV, header row first.
+pub fn write_csv(path: &Path, table: &Table) -> Result<()> {
     let mut w = csv::Writer::from_path(path).map_err(|e| Error::io(path, e.into()))?;
     let io = |e: csv::Error| Error::io(path, e.into());
     w.write_record(&table.header).map_err(io)?;
@@ -227,6 +256,7 @@ pub fn manifest(scene: &Scene, seed: u64, runs: &[ModelRun], files: &[String]) -
             m.insert("setup".into(), r.description.clone().into());
             m.insert("setup_wall_seconds".into(), r.setup_seconds.into());
             m.insert("run_wall_seconds".into(), r.run_seconds.into());
+            m.insert("cpu_seconds".into(), r.cpu_seconds.into());
             m.insert("drained".into(), r.drained.into());
             m.insert("stop".into(), format!("{:?}", r.stop).into());
             let mut work = toml::Table::new();
@@ -244,19 +274,30 @@ pub fn manifest(scene: &Scene, seed: u64, runs: &[ModelRun], files: &[String]) -
 
 /// Writes the run's tables and manifest to `base/<scene name>/`, atomically.
 pub fn write_outputs(scene: &Scene, seed: u64, runs: &[ModelRun], base: &Path) -> Result<PathBuf> {
+    write_directory(scene, base, |dir| {
+        let mut files = Vec::new();
+        for table in merged_tables(runs) {
+            let file = format!("{}.csv", table.name);
+            write_csv(&dir.join(&file), &table)?;
+            files.push(file);
+        }
+        let path = dir.join("manifest.toml");
+        std::fs::write(&path, manifest(scene, seed, runs, &files)).map_err(|e| Error::io(&path, e))
+    })
+}
+
+/// Creates `base/<scene name>/` atomically: `fill` writes into a temporary sibling directory,
+/// which replaces any earlier result only once `fill` has succeeded.
+pub fn write_directory(
+    scene: &Scene,
+    base: &Path,
+    fill: impl FnOnce(&Path) -> Result<()>,
+) -> Result<PathBuf> {
     let final_dir = base.join(&scene.name);
     let partial = base.join(format!(".{}.partial-{}", scene.name, std::process::id()));
     let result = (|| {
         std::fs::create_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
-        let mut files = Vec::new();
-        for table in merged_tables(runs) {
-            let file = format!("{}.csv", table.name);
-            write_csv(&partial.join(&file), &table)?;
-            files.push(file);
-        }
-        let path = partial.join("manifest.toml");
-        std::fs::write(&path, manifest(scene, seed, runs, &files))
-            .map_err(|e| Error::io(&path, e))?;
+        fill(&partial)?;
         let old = base.join(format!(".{}.old-{}", scene.name, std::process::id()));
         if final_dir.exists() {
             std::fs::rename(&final_dir, &old).map_err(|e| Error::io(&final_dir, e))?;

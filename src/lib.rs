@@ -6,11 +6,13 @@
 //! (3D), `z` up from the floor. The common clock is drained volume in particle volumes.
 
 pub mod check;
+pub mod compare;
 pub mod driver;
 pub mod error;
 pub mod model;
 pub mod models;
 pub mod probe;
+pub mod report;
 pub mod rng;
 pub mod scene;
 pub mod silo;

@@ -2,7 +2,7 @@
 //! codes (2 for bad input, 1 for a failed run or check).
 
 use clap::{Parser, Subcommand};
-use siloflow::{Error, Scene, check, driver};
+use siloflow::{Error, Scene, check, compare, driver};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -29,6 +29,23 @@ enum Command {
         /// Override the scene's seed.
         #[arg(long)]
         seed: Option<u64>,
+        /// No progress bars.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Run every model of a scene side by side, score them and write a report.
+    Compare {
+        /// The scene file (TOML).
+        scene: PathBuf,
+        /// Output base directory; results go to DIR/<scene name>/.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Override the scene's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Worker threads (0: one per core); the result does not depend on it.
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
         /// No progress bars.
         #[arg(long)]
         quiet: bool,
@@ -72,6 +89,25 @@ fn execute(command: Command) -> Result<ExitCode, Error> {
                         r.work.steps,
                         r.setup_seconds + r.run_seconds
                     );
+                }
+            }
+            println!("{}", dir.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Compare {
+            scene,
+            out,
+            seed,
+            threads,
+            quiet,
+        } => {
+            let scene = Scene::load(&scene)?;
+            let seed = seed.unwrap_or(scene.seed);
+            let comparison = compare::compare(&scene, seed, threads, !quiet)?;
+            let dir = compare::write(&scene, seed, &comparison, &out)?;
+            if !quiet {
+                for v in comparison.band_violations(&scene) {
+                    eprintln!("band not met: {v}");
                 }
             }
             println!("{}", dir.display());

@@ -95,6 +95,9 @@ pub struct Request {
     pub tracer_seeds: Vec<Point3<f64>>,
     /// Highest point (d) any probe looks at: the model need not resolve anything above it.
     pub top_of_interest: f64,
+    /// Tracer positions are looked at every this many steps (and at the end); 0 or 1: every
+    /// step. A model whose tracers cost work (the CKM integrates them) may skip the others.
+    pub tracer_every: u64,
 }
 
 /// Work done so far, the numbers benchmarks and reports read.
@@ -229,6 +232,8 @@ pub trait Model: Send {
     fn view(&self) -> View<'_>;
     /// Work done so far.
     fn work(&self) -> WorkCounters;
+    /// Brings everything probes read at the end up to date (after the last step).
+    fn finish(&mut self) {}
     /// How the model was set up (method, grid, lattice), for manifests; empty by default.
     fn describe(&self) -> String {
         String::new()

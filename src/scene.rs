@@ -40,6 +40,70 @@ pub struct SceneFile {
     pub probes: Vec<ProbeSpec>,
     /// How long to run.
     pub run: RunSpec,
+    /// What `siloflow compare` scores, against what, with which bands.
+    pub compare: Option<CompareSpec>,
+}
+
+fn default_replicas() -> usize {
+    1
+}
+fn default_fit_from() -> f64 {
+    1.0
+}
+
+/// `[compare]`: the comparison driver's settings.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct CompareSpec {
+    /// Model whose mean flow and streamlines are the reference; the first CKM by default.
+    pub reference: Option<String>,
+    /// Independent replicas of each stochastic model (confidence intervals need 2 or more).
+    #[serde(default = "default_replicas")]
+    pub replicas: usize,
+    /// Replicas per model name where they should differ (cheap models can afford more).
+    #[serde(default)]
+    pub model_replicas: std::collections::BTreeMap<String, usize>,
+    /// Thickness (d) of the coloured horizontal layers for the mixing score; none: no mixing.
+    pub layer_thickness: Option<f64>,
+    /// Region and fit window of the diffusivity score; none: no diffusivity.
+    pub diffusion: Option<DiffusionSpec>,
+    /// Seed points `[x, z]` / `[x, y, z]` (d) of the streamline score; none: no streamlines.
+    pub streamline_seeds: Option<Vec<Vec<f64>>>,
+    /// Directory (relative to the scene file) of measured or DEM data in the documented CSV
+    /// format, scored like a model.
+    pub reference_data: Option<String>,
+    /// Score bands a test holds the scene to.
+    #[serde(default, rename = "band")]
+    pub bands: Vec<BandSpec>,
+}
+
+/// `[compare.diffusion]`: where b_p is measured.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiffusionSpec {
+    /// Particles starting with x in this range (d).
+    pub x: [f64; 2],
+    /// ... and z in this range (d).
+    pub z: [f64; 2],
+    /// The fit starts at this drop (d), past the super-diffusive start (Choi et al. 2004).
+    #[serde(default = "default_fit_from")]
+    pub fit_from: f64,
+}
+
+/// `[[compare.band]]`: a score must lie in `[min, max]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BandSpec {
+    /// Score name, as in `scores.csv`.
+    pub score: String,
+    /// Model name.
+    pub model: String,
+    /// Height (d) for per-height scores.
+    pub height: Option<f64>,
+    /// Lower bound.
+    pub min: Option<f64>,
+    /// Upper bound.
+    pub max: Option<f64>,
 }
 
 /// `[silo]`: the box, in particle diameters d.
@@ -341,6 +405,15 @@ pub enum ModelConfig {
 }
 
 impl ModelConfig {
+    /// The model's kind, as written in scenes.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            ModelConfig::Ckm(_) => "ckm",
+            ModelConfig::Void(_) => "void",
+            ModelConfig::Spot(_) => "spot",
+        }
+    }
+
     /// The model's name.
     pub fn name(&self) -> &str {
         match self {
@@ -424,6 +497,8 @@ pub struct Scene {
     pub text: String,
     /// The file it was read from, as given (names it in errors).
     pub file: String,
+    /// The comparison settings (defaults when the scene has no `[compare]`).
+    pub compare: CompareSpec,
 }
 
 /// Converts a byte offset into 1-based line and column.
@@ -640,6 +715,11 @@ impl Scene {
                 }
             }
         }
+        let compare = raw.compare.clone().unwrap_or(CompareSpec {
+            replicas: 1,
+            ..CompareSpec::default()
+        });
+        validate_compare(&compare, &models, &silo)?;
         if !(raw.run.drained.is_finite() && raw.run.drained > 0.0) {
             return Err(bad(
                 "run.drained",
@@ -659,6 +739,7 @@ impl Scene {
             max_steps: raw.run.max_steps,
             text: text.to_string(),
             file: file.to_string(),
+            compare,
         })
     }
 
@@ -713,6 +794,87 @@ fn seeds_of(
         return Err(bad(field, "give at least one seed point"));
     }
     seeds.iter().map(|s| point(field, silo, s)).collect()
+}
+
+fn validate_compare(
+    c: &CompareSpec,
+    models: &[ModelConfig],
+    silo: &Silo,
+) -> Result<(), InvalidField> {
+    if c.replicas == 0 || c.replicas > 1000 {
+        return Err(bad(
+            "compare.replicas",
+            format!("must lie in 1..=1000 (got {})", c.replicas),
+        ));
+    }
+    for (name, &n) in &c.model_replicas {
+        if !models.iter().any(|m| m.name() == name) {
+            return Err(bad(
+                "compare.model_replicas",
+                format!("{name:?} names no model of the scene"),
+            ));
+        }
+        if n == 0 || n > 1000 {
+            return Err(bad(
+                format!("compare.model_replicas.{name}"),
+                format!("must lie in 1..=1000 (got {n})"),
+            ));
+        }
+    }
+    if let Some(r) = &c.reference
+        && !models.iter().any(|m| m.name() == r)
+    {
+        return Err(bad(
+            "compare.reference",
+            format!("{r:?} names no model of the scene"),
+        ));
+    }
+    if let Some(l) = c.layer_thickness
+        && !(l.is_finite() && l > 0.0 && l < silo.height())
+    {
+        return Err(bad(
+            "compare.layer_thickness",
+            format!("must lie in (0, {}) d (got {l})", silo.height()),
+        ));
+    }
+    if let Some(d) = &c.diffusion {
+        if !(d.x[0] < d.x[1]
+            && d.z[0] < d.z[1]
+            && d.x[0] >= 0.0
+            && d.x[1] <= silo.width()
+            && d.z[0] >= 0.0
+            && d.z[1] <= silo.height())
+        {
+            return Err(bad(
+                "compare.diffusion",
+                format!(
+                    "the window x = {:?}, z = {:?} d must be increasing ranges inside the silo",
+                    d.x, d.z
+                ),
+            ));
+        }
+        if d.fit_from.is_nan() || d.fit_from < 0.0 {
+            return Err(bad(
+                "compare.diffusion.fit_from",
+                format!("must be a non-negative drop in d (got {})", d.fit_from),
+            ));
+        }
+    }
+    if let Some(seeds) = &c.streamline_seeds {
+        seeds_of("compare.streamline_seeds", silo, seeds)?;
+    }
+    for (k, band) in c.bands.iter().enumerate() {
+        if !models.iter().any(|m| m.name() == band.model) && band.model != "data" {
+            return Err(bad(
+                format!("compare.band[{k}].model"),
+                format!("{:?} names no model of the scene", band.model),
+            ));
+        }
+        if band.min.is_none() && band.max.is_none() {
+            return Err(bad(format!("compare.band[{k}]"), "give min, max or both"));
+        }
+    }
+    Ok(())
 }
 
 fn spot_config(

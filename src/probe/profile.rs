@@ -79,6 +79,7 @@ impl Probe for VelocityProfile {
             needs: Needs::VELOCITY,
             heights: self.heights.clone(),
             tracer_seeds: Vec::new(),
+            tracer_every: u64::MAX,
             top_of_interest: self.heights.iter().copied().fold(0.0, f64::max),
         }
     }

@@ -35,6 +35,7 @@ impl Probe for Streamlines {
             needs: Needs::PATHS | Needs::TRACERS,
             heights: Vec::new(),
             tracer_seeds: self.seeds.clone(),
+            tracer_every: u64::MAX,
             top_of_interest: self.seeds.iter().map(|p| p.z).fold(0.0, f64::max),
         }
     }

@@ -47,6 +47,7 @@ impl Probe for Tracers {
             needs: Needs::TRACERS,
             heights: Vec::new(),
             tracer_seeds: self.seeds.clone(),
+            tracer_every: self.every,
             top_of_interest: self.seeds.iter().map(|p| p.z).fold(0.0, f64::max),
         }
     }

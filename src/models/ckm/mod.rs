@@ -314,6 +314,10 @@ pub struct CkmModel {
     tracers: Vec<Tracer>,
     /// Drained particle volumes per unit model time.
     drain_rate: f64,
+    /// Tracers are advected every this many steps (and at the end).
+    tracer_every: u64,
+    /// Model time not yet applied to the tracers.
+    pending_time: f64,
     drained: f64,
     work: WorkCounters,
 }
@@ -328,9 +332,28 @@ impl CkmModel {
             solution: String::new(),
             tracers: Vec::new(),
             drain_rate: 1.0,
+            tracer_every: 1,
+            pending_time: 0.0,
             drained: 0.0,
             work: WorkCounters::default(),
         }
+    }
+
+    /// Moves the tracers through the time accumulated since they last moved.
+    fn advect_tracers(&mut self) {
+        let (Some(field), dt) = (self.field.as_deref(), self.pending_time) else {
+            return;
+        };
+        if dt <= 0.0 {
+            return;
+        }
+        for tracer in self.tracers.iter_mut().filter(|t| !t.drained) {
+            let (p, drained, tries) = tracer::advect(field, tracer.position, dt, TRACER_TOLERANCE);
+            tracer.position = p;
+            tracer.drained = drained;
+            self.work.tracer_steps += tries;
+        }
+        self.pending_time = 0.0;
     }
 
     fn invalid(&self, field: &str, problem: impl Into<String>) -> Error {
@@ -662,6 +685,7 @@ impl Model for CkmModel {
             CkmSource::Point => silo.thickness().filter(|_| !silo.is_3d()).unwrap_or(1.0),
         };
         self.drain_rate = cfg.packing_fraction * flux / particle_volume;
+        self.tracer_every = request.tracer_every.max(1);
         self.work.grid_point_updates = updates;
         self.field = Some(field);
         self.solution = solution;
@@ -670,23 +694,26 @@ impl Model for CkmModel {
     }
 
     fn step(&mut self, _rng: &mut SimRng) -> Result<StepInfo> {
-        let field = self.field.as_deref().ok_or_else(|| Error::Model {
-            model: self.config.name.clone(),
-            message: "step called before setup".into(),
-        })?;
-        let dt = self.config.drain_per_step / self.drain_rate;
-        for tracer in self.tracers.iter_mut().filter(|t| !t.drained) {
-            let (p, drained, tries) = tracer::advect(field, tracer.position, dt, TRACER_TOLERANCE);
-            tracer.position = p;
-            tracer.drained = drained;
-            self.work.tracer_steps += tries;
+        if self.field.is_none() {
+            return Err(Error::Model {
+                model: self.config.name.clone(),
+                message: "step called before setup".into(),
+            });
         }
+        self.pending_time += self.config.drain_per_step / self.drain_rate;
         self.work.steps += 1;
+        if self.work.steps.is_multiple_of(self.tracer_every) {
+            self.advect_tracers();
+        }
         self.drained += self.config.drain_per_step;
         Ok(StepInfo {
             drained: self.drained,
             stop: None,
         })
+    }
+
+    fn finish(&mut self) {
+        self.advect_tracers();
     }
 
     fn view(&self) -> View<'_> {

@@ -227,6 +227,10 @@ pub struct VoidModel {
     moves: Vec<Move>,
     /// This step's drops as (from site, to site), reused between steps.
     events: Vec<(u32, u32)>,
+    /// Particle volumes one site stands for: 1, or for a 2D lattice in a 3D slab the slab's
+    /// column behind it, `T (sqrt 3 / 2) sqrt 2` (an FCC packing's number density `sqrt 2`
+    /// per d^3), so that the drained-volume clock means the same bulk drop for every model.
+    volume_per_site: f64,
 }
 
 impl VoidModel {
@@ -240,6 +244,7 @@ impl VoidModel {
             tracers: Vec::new(),
             moves: Vec::new(),
             events: Vec::new(),
+            volume_per_site: 1.0,
         }
     }
 
@@ -291,6 +296,10 @@ impl Model for VoidModel {
             })
             .collect();
         self.needs = request.needs;
+        self.volume_per_site = match (self.config.lattice.is_3d(), silo.thickness()) {
+            (false, Some(t)) => t * self.config.lattice.layer_spacing() * 2f64.sqrt(),
+            _ => 1.0,
+        };
         self.state = Some(state);
         Ok(())
     }
@@ -324,14 +333,17 @@ impl Model for VoidModel {
             }
         }
         Ok(StepInfo {
-            drained: state.drained as f64,
+            drained: state.drained as f64 * self.volume_per_site,
             stop: (!active).then_some(StopReason::Drained),
         })
     }
 
     fn view(&self) -> View<'_> {
         View {
-            drained: self.state.as_ref().map_or(0.0, |s| s.drained as f64),
+            drained: self
+                .state
+                .as_ref()
+                .map_or(0.0, |s| s.drained as f64 * self.volume_per_site),
             field: None,
             tracers: &self.tracers,
             moves: &self.moves,

@@ -1,0 +1,1252 @@
+//! `siloflow compare`: every model of a scene on its one silo, run to the same drained volume
+//! with only the probes the requested scores need, scored against a reference (another model,
+//! literature values, or measured/DEM data) and written up as CSV series, SVG charts and a
+//! Markdown report.
+//!
+//! Models and replicas run in parallel (rayon); each job draws from its own stream
+//! (`rng::stream(seed, model, replica)`) and results are gathered in job order, so the output
+//! is identical, bit for bit, whatever the number of threads.
+
+use crate::driver::{self, ModelRun};
+use crate::error::{Error, Result};
+use crate::model::{Model, ParticleSet};
+use crate::probe::profile::VelocityProfile;
+use crate::probe::streamline::Streamlines;
+use crate::probe::tracers::Tracers;
+use crate::probe::{Probe, Table};
+use crate::report::svg::{self, Chart, STYLES, Series};
+use crate::scene::{ProbeSpec, Scene};
+use nalgebra::Point3;
+use rayon::prelude::*;
+use statrs::distribution::{ContinuousCDF, StudentsT};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Literature reference values, with their sources.
+pub const LITERATURE: [(&str, &str, f64, &str); 3] = [
+    (
+        "b",
+        "",
+        1.3,
+        "kinematic b of 3 mm glass beads, quasi-2D silo: Choi's experiments, Bazant 2006",
+    ),
+    ("b_p_ratio", "", 0.0025, "b_p / b from DEM: Bazant 2006"),
+    (
+        "b_p_ratio",
+        "experiment",
+        0.0024,
+        "b_p / b, Peclet number 321: Choi et al., PRL 2004",
+    ),
+];
+
+/// One score of one model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Score {
+    /// Model name (or `data`, `literature`).
+    pub model: String,
+    /// Score name.
+    pub score: String,
+    /// Height (d) for per-height scores.
+    pub height: Option<f64>,
+    /// Value; NaN when the model does not predict it.
+    pub value: f64,
+    /// Half-width of the 95 % confidence interval over replicas, when there are 2 or more.
+    pub ci95: Option<f64>,
+    /// Unit, fit window, source, or "not predicted".
+    pub note: String,
+}
+
+/// Everything a comparison produced.
+#[derive(Debug, Clone)]
+pub struct Comparison {
+    /// Scores.
+    pub scores: Vec<Score>,
+    /// Series behind every chart, as CSV tables.
+    pub tables: Vec<Table>,
+    /// Charts: file name and SVG text.
+    pub charts: Vec<(String, String)>,
+    /// The Markdown report.
+    pub report: String,
+    /// Per job: model index, replica, run summary.
+    pub runs: Vec<(usize, usize, ModelRun)>,
+}
+
+impl Comparison {
+    /// The value of `score` for `model` (at `height`), if scored.
+    pub fn get(&self, model: &str, score: &str, height: Option<f64>) -> Option<&Score> {
+        self.scores.iter().find(|s| {
+            s.model == model
+                && s.score == score
+                && match (s.height, height) {
+                    (Some(a), Some(b)) => (a - b).abs() < 1e-9,
+                    (None, None) => true,
+                    _ => false,
+                }
+        })
+    }
+
+    /// Bands of the scene that the scores break, one message each.
+    pub fn band_violations(&self, scene: &Scene) -> Vec<String> {
+        scene
+            .compare
+            .bands
+            .iter()
+            .filter_map(|b| {
+                let found = self.get(&b.model, &b.score, b.height);
+                let value = found.map_or(f64::NAN, |s| s.value);
+                let ok = value.is_finite()
+                    && b.min.is_none_or(|m| value >= m)
+                    && b.max.is_none_or(|m| value <= m);
+                (!ok).then(|| {
+                    format!(
+                        "{} {} at {:?}: {value} outside [{:?}, {:?}]",
+                        b.model, b.score, b.height, b.min, b.max
+                    )
+                })
+            })
+            .collect()
+    }
+}
+
+/// What one job measured.
+struct JobOutcome {
+    model: usize,
+    replica: usize,
+    run: ModelRun,
+    /// Per requested height: flux-normalised bin values.
+    profiles: Vec<(f64, Vec<(f64, f64)>)>,
+    /// Per streamline seed: the paths followed from it (shifted to start at the seed).
+    paths: Vec<Vec<Vec<Point3<f64>>>>,
+    /// Final particles: (origin, position) of those never put back on top.
+    particles: Vec<([f64; 3], [f64; 3])>,
+    /// CKM interface tracers at the end: (interface, x, z).
+    interface_points: Vec<(usize, f64, f64)>,
+    predicts_particles: bool,
+    /// Whether the packing fills the slab in y (3D lattice), so interfaces are judged per y column.
+    slab_columns: bool,
+}
+
+fn heights(scene: &Scene) -> (Vec<f64>, f64) {
+    for p in &scene.probes {
+        if let ProbeSpec::VelocityProfile { heights, bin } = p {
+            return (heights.clone(), *bin);
+        }
+    }
+    (Vec::new(), 1.0)
+}
+
+fn interface_seeds(scene: &Scene) -> Vec<(usize, Point3<f64>)> {
+    let Some(layer) = scene.compare.layer_thickness else {
+        return Vec::new();
+    };
+    let (w, y) = (
+        scene.silo.width(),
+        scene.silo.thickness().map_or(0.0, |t| t / 2.0),
+    );
+    let n = (scene.silo.height() / layer).floor() as usize;
+    (1..n)
+        .flat_map(|k| {
+            (0..=40).map(move |i| {
+                (
+                    k,
+                    Point3::new(0.5 + (w - 1.0) * i as f64 / 40.0, y, k as f64 * layer),
+                )
+            })
+        })
+        .collect()
+}
+
+fn parse_profiles(table: &Table) -> Vec<(f64, Vec<(f64, f64)>)> {
+    let mut out: Vec<(f64, Vec<(f64, f64)>)> = Vec::new();
+    for row in &table.rows {
+        let v: Vec<f64> = row.iter().map(|c| c.parse().unwrap_or(f64::NAN)).collect();
+        match out.iter_mut().find(|(h, _)| *h == v[0]) {
+            Some((_, bins)) => bins.push((v[1], v[2])),
+            None => out.push((v[0], vec![(v[1], v[2])])),
+        }
+    }
+    out
+}
+
+fn parse_paths(table: &Table, seeds: usize) -> Vec<Vec<Point3<f64>>> {
+    let mut paths = vec![Vec::new(); seeds];
+    for row in &table.rows {
+        let v: Vec<f64> = row.iter().map(|c| c.parse().unwrap_or(f64::NAN)).collect();
+        paths[v[0] as usize].push(Point3::new(v[1], v[2], v[3]));
+    }
+    paths
+}
+
+fn run_one(
+    scene: &Scene,
+    model: usize,
+    replica: usize,
+    seed: u64,
+    progress: bool,
+) -> Result<JobOutcome> {
+    let (hs, bin) = heights(scene);
+    let mut probes: Vec<Box<dyn Probe>> = Vec::new();
+    if !hs.is_empty() {
+        probes.push(Box::new(VelocityProfile::new(
+            hs,
+            scene.silo.width(),
+            scene.silo.thickness(),
+            bin,
+        )));
+    }
+    let seeds: Vec<Point3<f64>> = scene
+        .compare
+        .streamline_seeds
+        .as_ref()
+        .map_or(Vec::new(), |s| {
+            s.iter()
+                .map(|c| {
+                    if c.len() == 2 {
+                        Point3::new(c[0], 0.0, c[1])
+                    } else {
+                        Point3::new(c[0], c[1], c[2])
+                    }
+                })
+                .collect()
+        });
+    let is_ckm = scene.models[model].kind() == "ckm";
+    // A particle model follows the nine particles nearest a 3 x 3 grid (0.7 d apart, in x and
+    // z) about each seed, so one replica already averages several paths; the CKM follows the
+    // seed's own streamline.
+    let offsets: &[(f64, f64)] = if is_ckm {
+        &[(0.0, 0.0)]
+    } else {
+        &[
+            (-0.7, -0.7),
+            (0.0, -0.7),
+            (0.7, -0.7),
+            (-0.7, 0.0),
+            (0.0, 0.0),
+            (0.7, 0.0),
+            (-0.7, 0.7),
+            (0.0, 0.7),
+            (0.7, 0.7),
+        ]
+    };
+    let tracked: Vec<Point3<f64>> = seeds
+        .iter()
+        .flat_map(|s| {
+            offsets
+                .iter()
+                .map(move |&(dx, dz)| Point3::new(s.x + dx, s.y, s.z + dz))
+        })
+        .collect();
+    if !seeds.is_empty() {
+        probes.push(Box::new(Streamlines::new(tracked.clone(), 1.0, 0.5)));
+    }
+    let interfaces = if is_ckm {
+        interface_seeds(scene)
+    } else {
+        Vec::new()
+    };
+    let interface_offset = tracked.len();
+    if !interfaces.is_empty() {
+        probes.push(Box::new(Tracers::new(
+            interfaces.iter().map(|s| s.1).collect(),
+            u64::MAX,
+        )));
+    }
+    let label = if !is_ckm {
+        format!("{}#{replica}", scene.models[model].name())
+    } else {
+        scene.models[model].name().to_string()
+    };
+    let bar = driver::progress_bar(scene, &label, progress);
+    let (run, final_model): (ModelRun, Box<dyn Model>) =
+        driver::run_job(scene, model, replica, seed, probes, &bar)?;
+    let profiles = run
+        .tables
+        .iter()
+        .find(|t| t.name == "profiles")
+        .map_or(Vec::new(), parse_profiles);
+    let per_seed = offsets.len();
+    let all_paths = run
+        .tables
+        .iter()
+        .find(|t| t.name == "streamlines")
+        .map_or(Vec::new(), |t| parse_paths(t, tracked.len()));
+    // Paths grouped by seed: the seed's followed particles, each shifted to start at the seed.
+    let paths: Vec<Vec<Vec<Point3<f64>>>> = (0..seeds.len())
+        .map(|s| {
+            (0..per_seed)
+                .filter_map(|k| all_paths.get(s * per_seed + k))
+                .map(|p| {
+                    let shift = p
+                        .first()
+                        .map_or(nalgebra::Vector3::zeros(), |start| seeds[s] - start);
+                    p.iter().map(|q| q + shift).collect()
+                })
+                .collect()
+        })
+        .collect();
+    let view = final_model.view();
+    let particles = view.particles.map_or(Vec::new(), |p: &dyn ParticleSet| {
+        (0..p.count())
+            .filter(|&id| p.returns(id) == 0)
+            .filter_map(|id| {
+                p.position(id)
+                    .map(|now| (p.origin(id).coords.into(), now.coords.into()))
+            })
+            .collect()
+    });
+    let interface_points = view
+        .tracers
+        .iter()
+        .filter(|t| t.seed >= interface_offset)
+        .map(|t| {
+            (
+                interfaces[t.seed - interface_offset].0,
+                t.position.x,
+                t.position.z,
+            )
+        })
+        .collect();
+    let slab_columns = match &scene.models[model] {
+        crate::scene::ModelConfig::Spot(c) => c.packing.is_3d(),
+        crate::scene::ModelConfig::Void(c) => c.lattice.is_3d(),
+        crate::scene::ModelConfig::Ckm(_) => false,
+    };
+    Ok(JobOutcome {
+        model,
+        replica,
+        predicts_particles: view.particles.is_some(),
+        run,
+        profiles,
+        paths,
+        particles,
+        interface_points,
+        slab_columns,
+    })
+}
+
+/// Mean and 95 % half-width (Student t) of replica values; no interval for one replica.
+pub fn mean_ci(values: &[f64]) -> (f64, Option<f64>) {
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    if values.len() < 2 {
+        return (mean, None);
+    }
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    let t = StudentsT::new(0.0, 1.0, n - 1.0)
+        .expect("n > 1")
+        .inverse_cdf(0.975);
+    (mean, Some(t * (var / n).sqrt()))
+}
+
+/// Relative L2 distance between two flux-normalised profiles on the same bins.
+pub fn profile_distance(a: &[(f64, f64)], b: &[(f64, f64)]) -> f64 {
+    let num: f64 = a.iter().zip(b).map(|(p, q)| (p.1 - q.1).powi(2)).sum();
+    let den: f64 = b.iter().map(|q| q.1 * q.1).sum();
+    (num / den).sqrt()
+}
+
+/// Variance (d^2) of a flux-normalised profile about its mean.
+pub fn profile_variance(bins: &[(f64, f64)]) -> f64 {
+    let total: f64 = bins.iter().map(|b| b.1).sum();
+    let mean = bins.iter().map(|b| b.0 * b.1).sum::<f64>() / total;
+    bins.iter().map(|b| (b.0 - mean).powi(2) * b.1).sum::<f64>() / total
+}
+
+/// Least-squares line `y = slope x + intercept`.
+pub fn fit_line(points: &[(f64, f64)]) -> (f64, f64) {
+    let n = points.len() as f64;
+    let (mx, my) = (
+        points.iter().map(|p| p.0).sum::<f64>() / n,
+        points.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let slope = if sxx > 0.0 {
+        points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>() / sxx
+    } else {
+        f64::NAN
+    };
+    (slope, my - slope * mx)
+}
+
+/// b (d) per height and overall from profile variances: `sigma^2 = 2 b z + c` fitted over
+/// all heights, then `b(h) = (sigma^2(h) - c) / (2 h)`.
+pub fn b_from_variances(points: &[(f64, f64)]) -> (f64, Vec<f64>) {
+    if points.len() < 2 {
+        return (f64::NAN, vec![f64::NAN; points.len()]);
+    }
+    let (slope, c) = fit_line(points);
+    (
+        slope / 2.0,
+        points.iter().map(|&(h, v)| (v - c) / (2.0 * h)).collect(),
+    )
+}
+
+/// Lateral diffusion of particles from the window: `(drop bin centre, variance, count)` per
+/// 1 d bin of drop with at least 10 particles, and `b_p` (d) fitted as half the slope from
+/// `fit_from` on. The variance is about each bin's mean displacement. The window should sit
+/// where the mean flow is near uniform: converging streamlines bias the lateral steps (a void
+/// model's particle then steps inward with probability p != 1/2 and spreads by 4p(1-p) of the
+/// uniform rate) and spread the bins' particles by their different drifts.
+pub fn diffusion(
+    particles: &[([f64; 3], [f64; 3])],
+    x: [f64; 2],
+    z: [f64; 2],
+    fit_from: f64,
+) -> (Vec<(f64, f64, usize)>, f64) {
+    let mut bins: Vec<(f64, f64, usize)> = Vec::new();
+    for &(o, p) in particles {
+        if !(x[0]..x[1]).contains(&o[0]) || !(z[0]..z[1]).contains(&o[2]) || o[2] < p[2] {
+            continue;
+        }
+        let k = (o[2] - p[2]).floor() as usize;
+        if bins.len() <= k {
+            bins.resize(k + 1, (0.0, 0.0, 0));
+        }
+        let dx = p[0] - o[0];
+        bins[k].0 += dx;
+        bins[k].1 += dx * dx;
+        bins[k].2 += 1;
+    }
+    let table: Vec<(f64, f64, usize)> = bins
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| b.2 >= 10)
+        .map(|(k, b)| {
+            let n = b.2 as f64;
+            let mean = b.0 / n;
+            (k as f64 + 0.5, (b.1 / n - mean * mean) * n / (n - 1.0), b.2)
+        })
+        .collect();
+    let fit: Vec<(f64, f64)> = table
+        .iter()
+        .filter(|b| b.0 >= fit_from)
+        .map(|b| (b.0, b.1))
+        .collect();
+    let b_p = if fit.len() >= 2 {
+        fit_line(&fit).0 / 2.0
+    } else {
+        f64::NAN
+    };
+    (table, b_p)
+}
+
+/// The best separating height of two sets of heights: where the fewest lower ones lie above
+/// and upper ones below. Returns the height and the squared distances of those misplaced.
+fn separate(lower: &[f64], upper: &[f64]) -> (f64, Vec<f64>) {
+    let mut all: Vec<(f64, bool)> = lower
+        .iter()
+        .map(|&z| (z, false))
+        .chain(upper.iter().map(|&z| (z, true)))
+        .collect();
+    all.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // A split after position s puts [0, s) below; start with everything above (s = 0).
+    let (mut wrong, mut best, mut best_split) = (lower.len(), lower.len(), 0);
+    for (s, &(_, is_upper)) in all.iter().enumerate() {
+        wrong = if is_upper { wrong + 1 } else { wrong - 1 };
+        if wrong < best {
+            (best, best_split) = (wrong, s + 1);
+        }
+    }
+    let h = match best_split {
+        0 => all[0].0,
+        s if s == all.len() => all[s - 1].0,
+        s => 0.5 * (all[s - 1].0 + all[s].0),
+    };
+    let misplaced = all
+        .iter()
+        .enumerate()
+        .filter(|&(s, &(_, is_upper))| (s < best_split) == is_upper)
+        .map(|(_, &(z, _))| (z - h).powi(2))
+        .collect();
+    (h, misplaced)
+}
+
+/// Per interface between layers k and k+1 (each `layer` d thick at the start): per 1 d column
+/// in x (and in y, for 3D packings: the flow varies through a slab, so interfaces are judged
+/// plane by plane), the interface height `h` and its thickness. `h` is where the two layers'
+/// particles are best separated (fewest on the wrong side), found after removing the local
+/// tilt (from the neighbouring columns' first estimates). The thickness is the RMS, over both
+/// layers' particles in the column, of the distance from `h` of those on the wrong side: 0 for
+/// a sharp interface however kinked or stretched, growing with mixing. Rows are
+/// `(interface, x, h, thickness)`, averaged over the y columns.
+pub fn interfaces(
+    particles: &[([f64; 3], [f64; 3])],
+    layer: f64,
+    width: f64,
+    thickness: f64,
+) -> Vec<(usize, f64, f64, f64)> {
+    let nx = width.ceil() as usize;
+    let ny = (thickness.ceil() as usize).max(1);
+    let layers = particles
+        .iter()
+        .map(|(o, _)| (o[2] / layer) as usize)
+        .max()
+        .unwrap_or(0)
+        + 1;
+    let column = |p: [f64; 3]| ((p[1] as usize).min(ny - 1), (p[0] as usize).min(nx - 1));
+    // Particles `(x, z)` per layer, y column and x column.
+    type Columns = Vec<Vec<Vec<(f64, f64)>>>;
+    let mut cells: Vec<Columns> = vec![vec![vec![Vec::new(); nx]; ny]; layers];
+    for &(o, p) in particles {
+        let (j, i) = column(p);
+        cells[(o[2] / layer) as usize][j][i].push((p[0], p[2]));
+    }
+    let zs = |v: &[(f64, f64)]| v.iter().map(|p| p.1).collect::<Vec<_>>();
+    let mut out = Vec::new();
+    for k in 0..layers.saturating_sub(1) {
+        // Per x column: sums of h and thickness over the y columns that have both layers.
+        let mut acc = vec![(0.0, 0.0, 0usize); nx];
+        for (lo, up) in cells[k].iter().zip(&cells[k + 1]) {
+            let usable = |i: usize| lo[i].len() >= 3 && up[i].len() >= 3;
+            let first: Vec<Option<f64>> = (0..nx)
+                .map(|i| usable(i).then(|| separate(&zs(&lo[i]), &zs(&up[i])).0))
+                .collect();
+            for i in 0..nx {
+                let Some(h0) = first[i] else { continue };
+                let left = if i > 0 { first[i - 1] } else { None };
+                let right = first.get(i + 1).copied().flatten();
+                let slope = match (left, right) {
+                    (Some(l), Some(r)) => 0.5 * (r - l),
+                    (Some(l), None) => h0 - l,
+                    (None, Some(r)) => r - h0,
+                    (None, None) => 0.0,
+                };
+                let centre = i as f64 + 0.5;
+                let detrend = |v: &[(f64, f64)]| {
+                    v.iter()
+                        .map(|p| p.1 - slope * (p.0 - centre))
+                        .collect::<Vec<_>>()
+                };
+                let (lower, upper) = (detrend(&lo[i]), detrend(&up[i]));
+                let (h, misplaced) = separate(&lower, &upper);
+                acc[i].0 += h;
+                acc[i].1 +=
+                    (misplaced.iter().sum::<f64>() / (lower.len() + upper.len()) as f64).sqrt();
+                acc[i].2 += 1;
+            }
+        }
+        for (i, a) in acc.iter().enumerate().filter(|(_, a)| a.2 > 0) {
+            out.push((k, i as f64 + 0.5, a.0 / a.2 as f64, a.1 / a.2 as f64));
+        }
+    }
+    out
+}
+
+/// Runs the comparison of `scene` with `seed` on `threads` threads (0: all cores).
+pub fn compare(scene: &Scene, seed: u64, threads: usize, progress: bool) -> Result<Comparison> {
+    let replicas = scene.compare.replicas;
+    let jobs: Vec<(usize, usize)> = (0..scene.models.len())
+        .flat_map(|m| {
+            let n = match scene.models[m].kind() {
+                "ckm" => 1,
+                _ => scene
+                    .compare
+                    .model_replicas
+                    .get(scene.models[m].name())
+                    .copied()
+                    .unwrap_or(replicas),
+            };
+            (0..n).map(move |r| (m, r))
+        })
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::Model {
+            model: "compare".into(),
+            message: e.to_string(),
+        })?;
+    let outcomes: Vec<JobOutcome> = pool.install(|| {
+        jobs.par_iter()
+            .map(|&(m, r)| run_one(scene, m, r, seed, progress))
+            .collect::<Result<Vec<_>>>()
+    })?;
+    Ok(score(scene, outcomes))
+}
+
+fn score(scene: &Scene, outcomes: Vec<JobOutcome>) -> Comparison {
+    let c = &scene.compare;
+    let names: Vec<String> = scene.models.iter().map(|m| m.name().to_string()).collect();
+    let reference = c.reference.clone().or_else(|| {
+        scene
+            .models
+            .iter()
+            .find(|m| m.kind() == "ckm")
+            .map(|m| m.name().to_string())
+    });
+    let ref_index = reference
+        .as_ref()
+        .and_then(|r| names.iter().position(|n| n == r));
+    let of = |m: usize| {
+        outcomes
+            .iter()
+            .filter(move |o| o.model == m)
+            .collect::<Vec<_>>()
+    };
+    let mean_profile = |m: usize, k: usize| -> Vec<(f64, f64)> {
+        let jobs = of(m);
+        let n = jobs.len() as f64;
+        let mut acc = jobs[0].profiles[k].1.clone();
+        for (i, bin) in acc.iter_mut().enumerate() {
+            bin.1 = jobs.iter().map(|o| o.profiles[k].1[i].1).sum::<f64>() / n;
+        }
+        acc
+    };
+    let mut scores = Vec::new();
+    let mut tables = Vec::new();
+    let mut charts = Vec::new();
+    let push = |scores: &mut Vec<Score>,
+                model: &str,
+                score: &str,
+                height: Option<f64>,
+                values: &[f64],
+                note: &str| {
+        let (value, ci95) = mean_ci(values);
+        scores.push(Score {
+            model: model.into(),
+            score: score.into(),
+            height,
+            value,
+            ci95,
+            note: note.into(),
+        });
+    };
+    let (hs, _) = heights(scene);
+    // Mean flow.
+    let mut profile_table = Table::new(
+        "profiles",
+        &[
+            "model",
+            "height [d]",
+            "x [d]",
+            "v_z / Q [1/d]",
+            "ci95 [1/d]",
+        ],
+    );
+    let mut b_fits = vec![f64::NAN; names.len()];
+    for (k, &h) in hs.iter().enumerate() {
+        let mut series = Vec::new();
+        for (m, name) in names.iter().enumerate() {
+            let mean = mean_profile(m, k);
+            let jobs = of(m);
+            for (i, bin) in mean.iter().enumerate() {
+                let (_, ci) = mean_ci(
+                    &jobs
+                        .iter()
+                        .map(|o| o.profiles[k].1[i].1)
+                        .collect::<Vec<_>>(),
+                );
+                profile_table.rows.push(vec![
+                    name.clone(),
+                    h.to_string(),
+                    bin.0.to_string(),
+                    bin.1.to_string(),
+                    ci.map_or(String::new(), |c| c.to_string()),
+                ]);
+            }
+            if let Some(r) = ref_index.filter(|&r| r != m) {
+                let reference = mean_profile(r, k);
+                let values: Vec<f64> = jobs
+                    .iter()
+                    .map(|o| profile_distance(&o.profiles[k].1, &reference))
+                    .collect();
+                push(
+                    &mut scores,
+                    name,
+                    "mean_flow_l2",
+                    Some(h),
+                    &values,
+                    &format!("relative L2 from {}", names[r]),
+                );
+            }
+            series.push(Series {
+                label: name.clone(),
+                points: mean,
+                style: STYLES[m % STYLES.len()],
+                markers_only: false,
+            });
+        }
+        charts.push((
+            format!("profile_{h}.svg"),
+            Chart {
+                title: format!("Flux-normalised v_z at z = {h} d"),
+                x_label: "x [d]".into(),
+                y_label: "v_z / Q [1/d]".into(),
+                series,
+                log: false,
+            }
+            .to_svg(),
+        ));
+    }
+    if !hs.is_empty() {
+        for (m, name) in names.iter().enumerate() {
+            let jobs = of(m);
+            let per_replica: Vec<(f64, Vec<f64>)> = jobs
+                .iter()
+                .map(|o| {
+                    b_from_variances(
+                        &o.profiles
+                            .iter()
+                            .map(|(h, bins)| (*h, profile_variance(bins)))
+                            .collect::<Vec<_>>(),
+                    )
+                })
+                .collect();
+            let overall: Vec<f64> = per_replica.iter().map(|p| p.0).collect();
+            push(
+                &mut scores,
+                name,
+                "b_fit",
+                None,
+                &overall,
+                "d, sigma^2 = 2 b z + c over all heights",
+            );
+            b_fits[m] = mean_ci(&overall).0;
+            for (k, &h) in hs.iter().enumerate() {
+                let values: Vec<f64> = per_replica.iter().map(|p| p.1[k]).collect();
+                push(
+                    &mut scores,
+                    name,
+                    "b_fit",
+                    Some(h),
+                    &values,
+                    "d, (sigma^2(h) - c) / 2h",
+                );
+            }
+        }
+    }
+    tables.push(profile_table);
+    // Diffusivity.
+    if let Some(d) = &c.diffusion {
+        let mut table = Table::new(
+            "diffusion",
+            &["model", "replica", "drop [d]", "var x [d^2]", "particles"],
+        );
+        let mut series = Vec::new();
+        for (m, name) in names.iter().enumerate() {
+            let jobs = of(m);
+            if !jobs[0].predicts_particles {
+                scores.push(Score {
+                    model: name.clone(),
+                    score: "b_p".into(),
+                    height: None,
+                    value: f64::NAN,
+                    ci95: None,
+                    note: "not predicted (no particle diffusion in a continuum model)".into(),
+                });
+                scores.push(Score {
+                    model: name.clone(),
+                    score: "b_p_ratio".into(),
+                    height: None,
+                    value: f64::NAN,
+                    ci95: None,
+                    note: "not predicted".into(),
+                });
+                continue;
+            }
+            // Pool the replicas (statistically identical, same starting packing) for the fit;
+            // the interval is the jackknife's over replicas.
+            let pooled = |skip: Option<usize>| -> Vec<([f64; 3], [f64; 3])> {
+                jobs.iter()
+                    .filter(|o| Some(o.replica) != skip)
+                    .flat_map(|o| o.particles.iter().copied())
+                    .collect()
+            };
+            let (bins, b_p) = diffusion(&pooled(None), d.x, d.z, d.fit_from);
+            for b in &bins {
+                table.rows.push(vec![
+                    name.clone(),
+                    "all".into(),
+                    b.0.to_string(),
+                    b.1.to_string(),
+                    b.2.to_string(),
+                ]);
+            }
+            series.push(Series {
+                label: name.clone(),
+                points: bins.iter().map(|b| (b.0, b.1)).collect(),
+                style: STYLES[m % STYLES.len()],
+                markers_only: true,
+            });
+            series.push(Series {
+                label: format!("{name} fit, b_p = {b_p:.4} d"),
+                points: bins
+                    .iter()
+                    .filter(|b| b.0 >= d.fit_from)
+                    .map(|b| (b.0, 2.0 * b_p * b.0))
+                    .collect(),
+                style: STYLES[m % STYLES.len()],
+                markers_only: false,
+            });
+            let ci = (jobs.len() > 1).then(|| {
+                let leave_one_out: Vec<f64> = jobs
+                    .iter()
+                    .map(|o| diffusion(&pooled(Some(o.replica)), d.x, d.z, d.fit_from).1)
+                    .collect();
+                let n = leave_one_out.len() as f64;
+                let mean = leave_one_out.iter().sum::<f64>() / n;
+                1.96 * ((n - 1.0) / n
+                    * leave_one_out
+                        .iter()
+                        .map(|v| (v - mean).powi(2))
+                        .sum::<f64>())
+                .sqrt()
+            });
+            let window = format!(
+                "d; particles from x in {:?}, z in {:?} d, all replicas pooled; fit of var x = 2 b_p drop + c from a drop of {} d; 95 % jackknife interval",
+                d.x, d.z, d.fit_from
+            );
+            scores.push(Score {
+                model: name.clone(),
+                score: "b_p".into(),
+                height: None,
+                value: b_p,
+                ci95: ci,
+                note: window,
+            });
+            scores.push(Score {
+                model: name.clone(),
+                score: "b_p_ratio".into(),
+                height: None,
+                value: b_p / b_fits[m],
+                ci95: ci.map(|c| c / b_fits[m]),
+                note: "b_p over the model's own fitted b".into(),
+            });
+        }
+        tables.push(table);
+        charts.push((
+            "diffusion.svg".into(),
+            Chart {
+                title: "Lateral variance against distance dropped".into(),
+                x_label: "drop [d]".into(),
+                y_label: "var x [d^2]".into(),
+                series,
+                log: false,
+            }
+            .to_svg(),
+        ));
+    }
+    // Mixing.
+    if let Some(layer) = c.layer_thickness {
+        let mut table = Table::new(
+            "interfaces",
+            &[
+                "model",
+                "replica",
+                "interface",
+                "x [d]",
+                "height [d]",
+                "thickness [d]",
+            ],
+        );
+        let mut panels = Vec::new();
+        for (m, name) in names.iter().enumerate() {
+            let jobs = of(m);
+            if !jobs[0].predicts_particles {
+                // The CKM advects sharp interfaces: shape predicted, thickness zero by construction.
+                let o = &jobs[0];
+                for &(k, x, z) in &o.interface_points {
+                    table.rows.push(vec![
+                        name.clone(),
+                        "0".into(),
+                        k.to_string(),
+                        x.to_string(),
+                        z.to_string(),
+                        String::new(),
+                    ]);
+                }
+                panels.push((
+                    name.clone(),
+                    o.interface_points
+                        .iter()
+                        .map(|&(k, x, z)| (x, z, k))
+                        .collect::<Vec<_>>(),
+                ));
+                scores.push(Score {
+                    model: name.clone(),
+                    score: "interface_thickness".into(),
+                    height: None,
+                    value: f64::NAN,
+                    ci95: None,
+                    note: "not predicted (advected interfaces stay sharp)".into(),
+                });
+                continue;
+            }
+            let (mut thick, mut clear) = (Vec::new(), Vec::new());
+            for o in &jobs {
+                let rows = interfaces(
+                    &o.particles,
+                    layer,
+                    scene.silo.width(),
+                    if o.slab_columns {
+                        scene.silo.thickness().unwrap_or(1.0)
+                    } else {
+                        1.0
+                    },
+                );
+                for r in &rows {
+                    table.rows.push(vec![
+                        name.clone(),
+                        o.replica.to_string(),
+                        r.0.to_string(),
+                        r.1.to_string(),
+                        r.2.to_string(),
+                        r.3.to_string(),
+                    ]);
+                }
+                let mut per_interface: Vec<(usize, f64, usize)> = Vec::new();
+                for r in &rows {
+                    match per_interface.iter_mut().find(|p| p.0 == r.0) {
+                        Some(p) => {
+                            p.1 += r.3;
+                            p.2 += 1;
+                        }
+                        None => per_interface.push((r.0, r.3, 1)),
+                    }
+                }
+                let means: Vec<f64> = per_interface.iter().map(|p| p.1 / p.2 as f64).collect();
+                thick.push(means.iter().sum::<f64>() / means.len().max(1) as f64);
+                // An interface is distinguishable while even its most mixed column is thinner
+                // than half a layer.
+                let worst = |k: usize| {
+                    rows.iter()
+                        .filter(|r| r.0 == k)
+                        .map(|r| r.3)
+                        .fold(0.0, f64::max)
+                };
+                clear.push(
+                    per_interface
+                        .iter()
+                        .filter(|p| worst(p.0) < 0.5 * layer)
+                        .count() as f64
+                        / per_interface.len().max(1) as f64,
+                );
+                if o.replica == 0 {
+                    panels.push((
+                        name.clone(),
+                        o.particles
+                            .iter()
+                            .map(|(o, p)| (p[0], p[2], (o[2] / layer) as usize))
+                            .collect(),
+                    ));
+                }
+            }
+            push(
+                &mut scores,
+                name,
+                "interface_thickness",
+                None,
+                &thick,
+                "d, mean over interfaces and 1 d bins of the RMS wrong-side distance from the interface",
+            );
+            push(
+                &mut scores,
+                name,
+                "layers_distinguishable",
+                None,
+                &clear,
+                &format!(
+                    "fraction of interfaces thinner than {} d in every column",
+                    0.5 * layer
+                ),
+            );
+        }
+        tables.push(table);
+        charts.push((
+            "layers.svg".into(),
+            svg::layer_panels(
+                &format!(
+                    "Coloured {layer} d layers after {} particle volumes drained",
+                    scene.drained
+                ),
+                scene.silo.width(),
+                scene.silo.height(),
+                &panels,
+            ),
+        ));
+    }
+    // Streamlines.
+    if let Some(seeds) = &c.streamline_seeds {
+        let mut table = Table::new("streamlines", &["model", "seed", "z [d]", "mean x [d]"]);
+        let mut series = Vec::new();
+        let (xh, _) = scene.silo.orifice().center();
+        let levels = |z0: f64| -> Vec<f64> {
+            (1..)
+                .map(|k| z0 - k as f64)
+                .take_while(|&z| z >= 1.0)
+                .collect()
+        };
+        let crossing = |path: &[Point3<f64>], z: f64| -> Option<f64> {
+            path.windows(2)
+                .find(|w| w[0].z >= z && w[1].z < z)
+                .map(|w| w[0].x + (w[1].x - w[0].x) * (w[0].z - z) / (w[0].z - w[1].z))
+        };
+        let mean_paths = |m: usize| -> Vec<Vec<(f64, f64)>> {
+            let jobs = of(m);
+            (0..seeds.len())
+                .map(|s| {
+                    let z0 = *seeds[s].last().expect("seed has z");
+                    levels(z0)
+                        .into_iter()
+                        .filter_map(|z| {
+                            let xs: Vec<f64> = jobs
+                                .iter()
+                                .flat_map(|o| o.paths[s].iter().filter_map(|p| crossing(p, z)))
+                                .collect();
+                            (!xs.is_empty()).then(|| (z, xs.iter().sum::<f64>() / xs.len() as f64))
+                        })
+                        .collect()
+                })
+                .collect()
+        };
+        let reference_paths = ref_index.map(mean_paths);
+        for (m, name) in names.iter().enumerate() {
+            let paths = mean_paths(m);
+            let (mut distance, mut parabola) = (Vec::new(), Vec::new());
+            for (s, path) in paths.iter().enumerate() {
+                for &(z, x) in path {
+                    table.rows.push(vec![
+                        name.clone(),
+                        s.to_string(),
+                        z.to_string(),
+                        x.to_string(),
+                    ]);
+                }
+                let consts: Vec<f64> = path.iter().map(|&(z, x)| (x - xh).powi(2) / z).collect();
+                if consts.len() > 2 {
+                    let (mean, _) = mean_ci(&consts);
+                    let sd = (consts.iter().map(|c| (c - mean).powi(2)).sum::<f64>()
+                        / consts.len() as f64)
+                        .sqrt();
+                    parabola.push(sd / mean);
+                }
+                if let (Some(refs), Some(r)) = (&reference_paths, ref_index)
+                    && r != m
+                {
+                    let d: Vec<f64> = path
+                        .iter()
+                        .filter_map(|&(z, x)| {
+                            refs[s]
+                                .iter()
+                                .find(|p| (p.0 - z).abs() < 1e-9)
+                                .map(|p| (x - p.1).abs())
+                        })
+                        .collect();
+                    if !d.is_empty() {
+                        distance.push(d.iter().sum::<f64>() / d.len() as f64);
+                    }
+                }
+                series.push(Series {
+                    label: if s == 0 { name.clone() } else { String::new() },
+                    points: path.iter().map(|&(z, x)| (x, z)).collect(),
+                    style: STYLES[m % STYLES.len()],
+                    markers_only: false,
+                });
+            }
+            if !parabola.is_empty() {
+                let (v, _) = mean_ci(&parabola);
+                scores.push(Score {
+                    model: name.clone(),
+                    score: "parabola_spread".into(),
+                    height: None,
+                    value: v,
+                    ci95: None,
+                    note:
+                        "relative spread of (x - x_h)^2 / z along the mean paths (0 for a parabola)"
+                            .into(),
+                });
+            }
+            if !distance.is_empty() {
+                let (v, _) = mean_ci(&distance);
+                scores.push(Score {
+                    model: name.clone(),
+                    score: "streamline_distance".into(),
+                    height: None,
+                    value: v,
+                    ci95: None,
+                    note: format!(
+                        "d, mean |x - x_ref| along the paths, reference {}",
+                        reference.clone().unwrap_or_default()
+                    ),
+                });
+            }
+        }
+        series.retain(|s| !s.points.is_empty());
+        tables.push(table);
+        charts.push((
+            "streamlines.svg".into(),
+            Chart {
+                title: "Mean tracer paths from common seeds".into(),
+                x_label: "x [d]".into(),
+                y_label: "z [d]".into(),
+                series,
+                log: false,
+            }
+            .to_svg(),
+        ));
+    }
+    // Cost.
+    for (m, name) in names.iter().enumerate() {
+        let jobs = of(m);
+        let cpu: f64 = jobs.iter().map(|o| o.run.cpu_seconds).sum();
+        let work = jobs.iter().fold(String::new(), |acc, o| {
+            let w: Vec<String> = o
+                .run
+                .work
+                .entries()
+                .iter()
+                .filter(|e| e.1 > 0)
+                .map(|e| format!("{} {}", e.0, e.1))
+                .collect();
+            if acc.is_empty() { w.join(", ") } else { acc }
+        });
+        scores.push(Score {
+            model: name.clone(),
+            score: "cpu_seconds".into(),
+            height: None,
+            value: cpu,
+            ci95: None,
+            note: format!("all {} replica(s); replica 0: {work}", jobs.len()),
+        });
+    }
+    for (score, variant, value, source) in LITERATURE {
+        scores.push(Score {
+            model: if variant.is_empty() {
+                "literature".into()
+            } else {
+                format!("literature ({variant})")
+            },
+            score: score.into(),
+            height: None,
+            value,
+            ci95: None,
+            note: source.into(),
+        });
+    }
+    let mut score_table = Table::new(
+        "scores",
+        &["model", "score", "height [d]", "value", "ci95", "note"],
+    );
+    for s in &scores {
+        score_table.rows.push(vec![
+            s.model.clone(),
+            s.score.clone(),
+            s.height.map_or(String::new(), |h| h.to_string()),
+            s.value.to_string(),
+            s.ci95.map_or(String::new(), |c| c.to_string()),
+            s.note.clone(),
+        ]);
+    }
+    tables.insert(0, score_table);
+    let runs = outcomes
+        .into_iter()
+        .map(|o| (o.model, o.replica, o.run))
+        .collect();
+    let mut comparison = Comparison {
+        scores,
+        tables,
+        charts,
+        report: String::new(),
+        runs,
+    };
+    comparison.report = report(scene, &comparison);
+    comparison
+}
+
+fn report(scene: &Scene, c: &Comparison) -> String {
+    let mut md = String::new();
+    let _ = writeln!(md, "# siloflow comparison: {}\n", scene.name);
+    let _ = writeln!(
+        md,
+        "Silo {} d wide{}, {} d high; every model run to {} particle volumes drained; {} replica(s) per stochastic model, 95 % intervals from their spread (Student t).\n",
+        scene.silo.width(),
+        scene
+            .silo
+            .thickness()
+            .map_or(String::new(), |t| format!(", {t} d thick")),
+        scene.silo.height(),
+        scene.drained,
+        scene.compare.replicas
+    );
+    let _ = writeln!(
+        md,
+        "## Scores\n\n| model | score | height [d] | value | 95 % CI | note |\n|---|---|---|---|---|---|"
+    );
+    for s in &c.scores {
+        let value = if s.value.is_nan() {
+            "not predicted".to_string()
+        } else {
+            format!("{:.5}", s.value)
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {value} | {} | {} |",
+            s.model,
+            s.score,
+            s.height.map_or(String::new(), |h| h.to_string()),
+            s.ci95.map_or(String::new(), |v| format!("+- {v:.5}")),
+            s.note
+        );
+    }
+    let violations = c.band_violations(scene);
+    if !scene.compare.bands.is_empty() {
+        let _ = writeln!(
+            md,
+            "\n## Bands\n\n{} of {} bands hold.{}",
+            scene.compare.bands.len() - violations.len(),
+            scene.compare.bands.len(),
+            violations
+                .iter()
+                .map(|v| format!("\n- outside: {v}"))
+                .collect::<String>()
+        );
+    }
+    let _ = writeln!(md, "\n## Figures\n");
+    for (file, _) in &c.charts {
+        let _ = writeln!(md, "![{file}]({file})\n");
+    }
+    let _ = writeln!(
+        md,
+        "Every plotted series is in a CSV beside this report: {}.\n",
+        c.tables
+            .iter()
+            .map(|t| format!("`{}.csv`", t.name))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let _ = writeln!(md, "## Models\n");
+    for (m, r, run) in &c.runs {
+        let _ = writeln!(
+            md,
+            "- {} (replica {r}): {}; drained {} V_p, {:.2} CPU s",
+            scene.models[*m].name(),
+            run.description,
+            run.drained,
+            run.cpu_seconds
+        );
+    }
+    md
+}
+
+/// Writes scores, series, charts and report to `base/<scene name>/`, atomically.
+pub fn write(scene: &Scene, seed: u64, c: &Comparison, base: &Path) -> Result<PathBuf> {
+    let runs: Vec<ModelRun> = c.runs.iter().map(|(_, _, r)| r.clone()).collect();
+    let mut files: Vec<(String, String)> = c.charts.clone();
+    files.push(("report.md".into(), c.report.clone()));
+    driver::write_directory(scene, base, |dir| {
+        let mut names = Vec::new();
+        for t in &c.tables {
+            let file = format!("{}.csv", t.name);
+            driver::write_csv(&dir.join(&file), t)?;
+            names.push(file);
+        }
+        for (file, text) in &files {
+            let path = dir.join(file);
+            std::fs::write(&path, text).map_err(|e| Error::io(&path, e))?;
+            names.push(file.clone());
+        }
+        let path = dir.join("manifest.toml");
+        std::fs::write(&path, driver::manifest(scene, seed, &runs, &names))
+            .map_err(|e| Error::io(&path, e))
+    })
+}

@@ -1,0 +1,3 @@
+//! Writing results a person reads: SVG charts ([`svg`]).
+
+pub mod svg;

@@ -1,0 +1,381 @@
+//! Minimal SVG charts: line/marker plots with labelled axes and a legend, and scatter panels.
+//!
+//! Styles differ by dash pattern and marker shape as well as colour, so models stay apart on
+//! a grey-scale print.
+
+use std::fmt::Write;
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Style {
+    /// Stroke colour.
+    pub colour: &'static str,
+    /// SVG dash array ("" for solid).
+    pub dash: &'static str,
+    /// Marker: 0 none, 1 circle, 2 square, 3 triangle, 4 cross.
+    pub marker: u8,
+}
+
+/// Distinct styles, in order of use.
+pub const STYLES: [Style; 6] = [
+    Style {
+        colour: "#000000",
+        dash: "",
+        marker: 0,
+    },
+    Style {
+        colour: "#d62728",
+        dash: "8,4",
+        marker: 1,
+    },
+    Style {
+        colour: "#1f77b4",
+        dash: "2,3",
+        marker: 2,
+    },
+    Style {
+        colour: "#2ca02c",
+        dash: "10,3,2,3",
+        marker: 3,
+    },
+    Style {
+        colour: "#9467bd",
+        dash: "4,4",
+        marker: 4,
+    },
+    Style {
+        colour: "#8c564b",
+        dash: "1,2",
+        marker: 1,
+    },
+];
+
+/// One plotted series.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    /// Legend label.
+    pub label: String,
+    /// Points `(x, y)` in data units.
+    pub points: Vec<(f64, f64)>,
+    /// Drawing style.
+    pub style: Style,
+    /// Draw markers only (no line).
+    pub markers_only: bool,
+}
+
+/// A chart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Chart {
+    /// Title above the plot.
+    pub title: String,
+    /// x-axis label with unit.
+    pub x_label: String,
+    /// y-axis label with unit.
+    pub y_label: String,
+    /// The series.
+    pub series: Vec<Series>,
+    /// Log-log axes.
+    pub log: bool,
+}
+
+const W: f64 = 820.0;
+const H: f64 = 420.0;
+const LEFT: f64 = 70.0;
+const RIGHT: f64 = 200.0;
+const TOP: f64 = 40.0;
+const BOTTOM: f64 = 55.0;
+
+fn nice_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let span = (hi - lo).max(1e-300);
+    let raw = span / 5.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| span / s <= 6.0)
+        .unwrap_or(10.0 * mag);
+    let mut t = (lo / step).ceil() * step;
+    let mut ticks = Vec::new();
+    while t <= hi + 1e-9 * span {
+        ticks.push(if t.abs() < 1e-12 * span { 0.0 } else { t });
+        t += step;
+    }
+    ticks
+}
+
+fn marker(out: &mut String, x: f64, y: f64, style: Style) {
+    let c = style.colour;
+    let _ = match style.marker {
+        1 => write!(
+            out,
+            r#"<circle cx="{x:.1}" cy="{y:.1}" r="3.5" fill="white" stroke="{c}" stroke-width="1.5"/>"#
+        ),
+        2 => write!(
+            out,
+            r#"<rect x="{:.1}" y="{:.1}" width="7" height="7" fill="{c}"/>"#,
+            x - 3.5,
+            y - 3.5
+        ),
+        3 => write!(
+            out,
+            r#"<path d="M{x:.1},{:.1} L{:.1},{:.1} L{:.1},{:.1} Z" fill="none" stroke="{c}" stroke-width="1.5"/>"#,
+            y - 4.5,
+            x + 4.0,
+            y + 3.0,
+            x - 4.0,
+            y + 3.0
+        ),
+        4 => write!(
+            out,
+            r#"<path d="M{:.1},{:.1} L{:.1},{:.1} M{:.1},{:.1} L{:.1},{:.1}" stroke="{c}" stroke-width="1.5"/>"#,
+            x - 4.0,
+            y - 4.0,
+            x + 4.0,
+            y + 4.0,
+            x - 4.0,
+            y + 4.0,
+            x + 4.0,
+            y - 4.0
+        ),
+        _ => Ok(()),
+    };
+}
+
+impl Chart {
+    /// The chart as an SVG document.
+    pub fn to_svg(&self) -> String {
+        let tf = |v: f64| if self.log { v.max(1e-300).log10() } else { v };
+        let pts: Vec<(f64, f64)> = self
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().copied())
+            .filter(|p| {
+                p.0.is_finite() && p.1.is_finite() && (!self.log || (p.0 > 0.0 && p.1 > 0.0))
+            })
+            .map(|(x, y)| (tf(x), tf(y)))
+            .collect();
+        let (mut x0, mut x1, mut y0, mut y1) = pts.iter().fold(
+            (
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+            ),
+            |a, p| (a.0.min(p.0), a.1.max(p.0), a.2.min(p.1), a.3.max(p.1)),
+        );
+        if !x0.is_finite() {
+            (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+        }
+        if x1 - x0 < 1e-12 {
+            x1 = x0 + 1.0;
+        }
+        if !self.log {
+            y0 = y0.min(0.0);
+        }
+        let pad = 0.05 * (y1 - y0).max(1e-12);
+        y1 += pad;
+        if self.log {
+            y0 -= pad;
+        }
+        let sx = |x: f64| LEFT + (tf(x) - x0) / (x1 - x0) * (W - LEFT - RIGHT);
+        let sy = |y: f64| H - BOTTOM - (tf(y) - y0) / (y1 - y0) * (H - TOP - BOTTOM);
+        let mut out = String::new();
+        let _ = write!(
+            out,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="DejaVu Sans, sans-serif" font-size="12">"#
+        );
+        let _ = write!(out, r#"<rect width="{W}" height="{H}" fill="white"/>"#);
+        let _ = write!(
+            out,
+            r#"<text x="{:.1}" y="22" text-anchor="middle" font-size="14">{}</text>"#,
+            W / 2.0,
+            escape(&self.title)
+        );
+        let (px0, px1, py0, py1) = (LEFT, W - RIGHT, TOP, H - BOTTOM);
+        let _ = write!(
+            out,
+            r#"<rect x="{px0}" y="{py0}" width="{}" height="{}" fill="none" stroke="black"/>"#,
+            px1 - px0,
+            py1 - py0
+        );
+        for t in nice_ticks(x0, x1) {
+            let x = LEFT + (t - x0) / (x1 - x0) * (W - LEFT - RIGHT);
+            let label = if self.log {
+                format!("1e{t:.0}")
+            } else {
+                format!("{t}")
+            };
+            let _ = write!(
+                out,
+                r#"<line x1="{x:.1}" y1="{py1}" x2="{x:.1}" y2="{:.1}" stroke="black"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{label}</text>"#,
+                py1 + 5.0,
+                py1 + 18.0
+            );
+        }
+        for t in nice_ticks(y0, y1) {
+            let y = H - BOTTOM - (t - y0) / (y1 - y0) * (H - TOP - BOTTOM);
+            let label = if self.log {
+                format!("1e{t:.0}")
+            } else {
+                format!("{}", (t * 1e6).round() / 1e6)
+            };
+            let _ = write!(
+                out,
+                r#"<line x1="{:.1}" y1="{y:.1}" x2="{px0}" y2="{y:.1}" stroke="black"/><text x="{:.1}" y="{:.1}" text-anchor="end">{label}</text>"#,
+                px0 - 5.0,
+                px0 - 8.0,
+                y + 4.0
+            );
+        }
+        let _ = write!(
+            out,
+            r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
+            (px0 + px1) / 2.0,
+            H - 12.0,
+            escape(&self.x_label)
+        );
+        let _ = write!(
+            out,
+            r#"<text x="16" y="{:.1}" text-anchor="middle" transform="rotate(-90 16 {:.1})">{}</text>"#,
+            (py0 + py1) / 2.0,
+            (py0 + py1) / 2.0,
+            escape(&self.y_label)
+        );
+        for s in &self.series {
+            let visible: Vec<(f64, f64)> = s
+                .points
+                .iter()
+                .copied()
+                .filter(|p| {
+                    p.0.is_finite() && p.1.is_finite() && (!self.log || (p.0 > 0.0 && p.1 > 0.0))
+                })
+                .collect();
+            if !s.markers_only && visible.len() > 1 {
+                let d: Vec<String> = visible
+                    .iter()
+                    .enumerate()
+                    .map(|(k, p)| {
+                        format!(
+                            "{}{:.1},{:.1}",
+                            if k == 0 { "M" } else { "L" },
+                            sx(p.0),
+                            sy(p.1)
+                        )
+                    })
+                    .collect();
+                let _ = write!(
+                    out,
+                    r#"<path d="{}" fill="none" stroke="{}" stroke-width="1.8" stroke-dasharray="{}"/>"#,
+                    d.join(" "),
+                    s.style.colour,
+                    s.style.dash
+                );
+            }
+            let every = (visible.len() / 25).max(1);
+            // A marker-only series always gets a marker, even in a line style without one.
+            let style = if s.markers_only && s.style.marker == 0 {
+                Style {
+                    marker: 2,
+                    ..s.style
+                }
+            } else {
+                s.style
+            };
+            for p in visible.iter().step_by(every) {
+                marker(&mut out, sx(p.0), sy(p.1), style);
+            }
+        }
+        // Legend, to the right of the plot.
+        for (k, s) in self
+            .series
+            .iter()
+            .filter(|s| !s.label.is_empty())
+            .enumerate()
+        {
+            let y = py0 + 16.0 + 18.0 * k as f64;
+            let x = px1 + 12.0;
+            if !s.markers_only {
+                let _ = write!(
+                    out,
+                    r#"<line x1="{x}" y1="{y}" x2="{}" y2="{y}" stroke="{}" stroke-width="1.8" stroke-dasharray="{}"/>"#,
+                    x + 34.0,
+                    s.style.colour,
+                    s.style.dash
+                );
+            }
+            let style = if s.markers_only && s.style.marker == 0 {
+                Style {
+                    marker: 2,
+                    ..s.style
+                }
+            } else {
+                s.style
+            };
+            marker(&mut out, x + 17.0, y, style);
+            let _ = write!(
+                out,
+                r#"<text x="{}" y="{}">{}</text>"#,
+                x + 40.0,
+                y + 4.0,
+                escape(&s.label)
+            );
+        }
+        out.push_str("</svg>\n");
+        out
+    }
+}
+
+/// One scatter panel: its title and points `(x, z, colour index)`.
+pub type Panel = (String, Vec<(f64, f64, usize)>);
+
+/// Scatter panels side by side, one per model: points `(x, z, colour index)`; even colours
+/// filled black, odd ones white with a black rim (readable in grey scale).
+pub fn layer_panels(title: &str, width: f64, height: f64, panels: &[Panel]) -> String {
+    let scale = (300.0 / width).min(560.0 / height);
+    let (pw, ph) = (width * scale, height * scale);
+    let total_w = 20.0 + panels.len() as f64 * (pw + 30.0);
+    let total_h = ph + 80.0;
+    let mut out = String::new();
+    let _ = write!(
+        out,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{total_w:.0}" height="{total_h:.0}" font-family="DejaVu Sans, sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/>"#
+    );
+    let _ = write!(
+        out,
+        r#"<text x="{:.1}" y="20" text-anchor="middle" font-size="14">{}</text>"#,
+        total_w / 2.0,
+        escape(title)
+    );
+    for (k, (name, points)) in panels.iter().enumerate() {
+        let ox = 20.0 + k as f64 * (pw + 30.0);
+        let oy = 40.0;
+        let _ = write!(
+            out,
+            r#"<rect x="{ox:.1}" y="{oy}" width="{pw:.1}" height="{ph:.1}" fill="none" stroke="black"/>"#
+        );
+        let _ = write!(
+            out,
+            r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{} (x across, z up; {width} d x {height} d)</text>"#,
+            ox + pw / 2.0,
+            oy + ph + 20.0,
+            escape(name)
+        );
+        let r = (0.5 * scale).max(0.6);
+        for &(x, z, colour) in points {
+            let (cx, cy) = (ox + x * scale, oy + ph - z * scale);
+            let fill = if colour % 2 == 0 { "black" } else { "white" };
+            let _ = write!(
+                out,
+                r#"<circle cx="{cx:.1}" cy="{cy:.1}" r="{r:.2}" fill="{fill}" stroke="black" stroke-width="0.3"/>"#
+            );
+        }
+    }
+    out.push_str("</svg>\n");
+    out
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}

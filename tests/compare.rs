@@ -1,0 +1,162 @@
+//! The comparison driver on the shipped scenes: bands hold, the models' known differences
+//! show, threads do not change the result, and a mean-flow-only scene skips the rest.
+
+use siloflow::Scene;
+use siloflow::compare::{self, Comparison};
+use std::path::Path;
+use std::time::Instant;
+
+fn scene_text(name: &str) -> String {
+    std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("comparisons")
+            .join(name),
+    )
+    .unwrap()
+}
+
+fn value(c: &Comparison, model: &str, score: &str) -> (f64, f64) {
+    let s = c
+        .get(model, score, None)
+        .unwrap_or_else(|| panic!("{model} {score}"));
+    (s.value, s.ci95.unwrap_or(0.0))
+}
+
+#[test]
+fn thesis_2d_holds_its_bands_and_shows_the_known_differences() {
+    let scene = Scene::parse(&scene_text("thesis-2d.toml"), "thesis-2d.toml", "thesis-2d").unwrap();
+    let c = compare::compare(&scene, scene.seed, 2, false).unwrap();
+    let violations = c.band_violations(&scene);
+    assert!(violations.is_empty(), "{violations:#?}");
+    let (void_ratio, void_ci) = value(&c, "void", "b_p_ratio");
+    let (spot_ratio, spot_ci) = value(&c, "spot", "b_p_ratio");
+    let (void_thick, _) = value(&c, "void", "interface_thickness");
+    let (spot_thick, _) = value(&c, "spot", "interface_thickness");
+    eprintln!(
+        "b_p / b: void {void_ratio:.3} +- {void_ci:.3}, spot {spot_ratio:.4} +- {spot_ci:.4}; interface thickness void {void_thick:.3} d, spot {spot_thick:.3} d (ratio {:.1})",
+        void_thick / spot_thick
+    );
+    assert!((0.5..2.0).contains(&void_ratio));
+    assert!(spot_ratio < 0.05);
+    assert!(
+        void_thick >= 5.0 * spot_thick,
+        "void {void_thick} vs spot {spot_thick}"
+    );
+    // The continuum model predicts no particle diffusion: it says so instead of a number.
+    let ckm = c.get("ckm", "b_p", None).unwrap();
+    assert!(ckm.value.is_nan() && ckm.note.starts_with("not predicted"));
+    assert!(
+        c.report.contains("| ckm | b_p |  | not predicted |"),
+        "{}",
+        c.report
+    );
+    for file in [
+        "profile_20.svg",
+        "layers.svg",
+        "streamlines.svg",
+        "diffusion.svg",
+    ] {
+        assert!(
+            c.charts
+                .iter()
+                .any(|(f, svg)| f == file && svg.starts_with("<svg")),
+            "{file}"
+        );
+    }
+}
+
+/// The thesis scene made small: narrower, lower, fewer replicas, less drained.
+fn small_thesis(extra: &str) -> Scene {
+    let text = scene_text("thesis-2d.toml")
+        .replace("width = 45.0", "width = 25.0")
+        .replace("height = 90.0", "height = 40.0")
+        .replace("drained = 2000.0", "drained = 300.0")
+        .replace("heights = [10.0, 20.0, 40.0]", "heights = [10.0, 20.0]")
+        .replace("model_replicas = { void = 32 }", "model_replicas = { void = 3 }")
+        .replace("replicas = 4", "replicas = 2")
+        .replace("diffusion = { x = [17.5, 27.5], z = [40.0, 88.0], fit_from = 1.0 }", "diffusion = { x = [8.0, 17.0], z = [20.0, 38.0], fit_from = 1.0 }")
+        .replace("streamline_seeds = [[12.0, 3.5, 50.0], [17.0, 3.5, 50.0], [28.0, 3.5, 50.0], [33.0, 3.5, 50.0]]", "streamline_seeds = [[8.0, 3.5, 30.0], [17.0, 3.5, 30.0]]");
+    let text = match text.find("[[compare.band]]") {
+        Some(i) => text[..i].to_string(),
+        None => text,
+    };
+    Scene::parse(&format!("{text}\n{extra}"), "small.toml", "small").unwrap()
+}
+
+#[test]
+fn threads_do_not_change_the_result() {
+    let scene = small_thesis("");
+    let one = compare::compare(&scene, 11, 1, false).unwrap();
+    let two = compare::compare(&scene, 11, 2, false).unwrap();
+    assert_eq!(one.scores.len(), two.scores.len());
+    for (a, b) in one.scores.iter().zip(&two.scores) {
+        assert_eq!(
+            (a.model.as_str(), a.score.as_str()),
+            (b.model.as_str(), b.score.as_str())
+        );
+        if !a.score.contains("cpu") {
+            assert_eq!(
+                a.value.to_bits(),
+                b.value.to_bits(),
+                "{} {}",
+                a.model,
+                a.score
+            );
+        }
+    }
+    for (a, b) in one
+        .tables
+        .iter()
+        .zip(&two.tables)
+        .filter(|(a, _)| a.name != "scores")
+    {
+        assert_eq!(a, b, "{}", a.name);
+    }
+}
+
+#[test]
+fn mean_flow_only_skips_tracers_paths_and_layers() {
+    let full = small_thesis("");
+    let text = full.text.clone();
+    let keep_until = text.find("[compare]").unwrap();
+    let mean_only = Scene::parse(
+        &format!("{}\n[compare]\nreplicas = 2\n", &text[..keep_until]),
+        "mean.toml",
+        "mean",
+    )
+    .unwrap();
+    let timed = |scene: &Scene| {
+        let t = Instant::now();
+        let c = compare::compare(scene, 5, 1, false).unwrap();
+        (c, t.elapsed().as_secs_f64())
+    };
+    let (everything, t_full) = timed(&full);
+    let (mean, t_mean) = timed(&mean_only);
+    let work = |c: &Comparison, name: &str| {
+        c.runs
+            .iter()
+            .filter(|r| r.2.name == name)
+            .map(|r| r.2.work)
+            .fold((0, 0), |a, w| (a.0 + w.tracer_steps, a.1 + w.spot_moves))
+    };
+    // The CKM integrates no tracers when nothing follows them.
+    assert!(work(&everything, "ckm").0 > 0);
+    assert_eq!(work(&mean, "ckm").0, 0);
+    // Velocity-only spots retire above the highest requested height plus their radius.
+    assert!(
+        work(&mean, "spot").1 < work(&everything, "spot").1,
+        "{:?} vs {:?}",
+        work(&mean, "spot"),
+        work(&everything, "spot")
+    );
+    assert!(
+        mean.get("void", "interface_thickness", None).is_none()
+            && mean.get("spot", "b_p", None).is_none()
+    );
+    eprintln!(
+        "mean flow only: {t_mean:.2} s, everything: {t_full:.2} s, ratio {:.2}; spot moves {} vs {}",
+        t_full / t_mean,
+        work(&mean, "spot").1,
+        work(&everything, "spot").1
+    );
+}
