@@ -22,6 +22,9 @@ use statrs::distribution::{ContinuousCDF, StudentsT};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+/// Snapshots of the diffusion window per run.
+pub const DIFFUSION_SNAPSHOTS: usize = 8;
+
 /// Literature reference values, with their sources.
 pub const LITERATURE: [(&str, &str, f64, &str); 3] = [
     (
@@ -119,6 +122,8 @@ struct JobOutcome {
     paths: Vec<Vec<Vec<Point3<f64>>>>,
     /// Final particles: (origin, position) of those never put back on top.
     particles: Vec<([f64; 3], [f64; 3])>,
+    /// Diffusion snapshots of `(drop, dx)` (d).
+    diffusion: Vec<Vec<(f64, f64)>>,
     /// CKM interface tracers at the end: (interface, x, z).
     interface_points: Vec<(usize, f64, f64)>,
     predicts_particles: bool,
@@ -251,6 +256,14 @@ fn run_one(
             u64::MAX,
         )));
     }
+    if let (Some(d), false) = (&scene.compare.diffusion, is_ckm) {
+        probes.push(Box::new(crate::probe::diffusion::Diffusion::new(
+            d.x,
+            d.z,
+            scene.drained,
+            DIFFUSION_SNAPSHOTS,
+        )));
+    }
     let label = if !is_ckm {
         format!("{}#{replica}", scene.models[model].name())
     } else {
@@ -284,6 +297,15 @@ fn run_one(
                 .collect()
         })
         .collect();
+    let mut diffusion = vec![Vec::new(); DIFFUSION_SNAPSHOTS];
+    if let Some(t) = run.tables.iter().find(|t| t.name == "diffusion_samples") {
+        for row in &t.rows {
+            let v: Vec<f64> = row.iter().map(|c| c.parse().unwrap_or(f64::NAN)).collect();
+            if let Some(snapshot) = diffusion.get_mut(v[0] as usize) {
+                snapshot.push((v[1], v[2]));
+            }
+        }
+    }
     let view = final_model.view();
     let particles = view.particles.map_or(Vec::new(), |p: &dyn ParticleSet| {
         (0..p.count())
@@ -319,9 +341,136 @@ fn run_one(
         profiles,
         paths,
         particles,
+        diffusion,
         interface_points,
         slab_columns,
     })
+}
+
+/// Measured or DEM data to score the models against, read from a directory:
+/// `profiles.csv` with columns `height,x,v` (d, d, any velocity unit: each height's profile is
+/// normalised by its flux) and `diffusion.csv` with columns `drop,variance` (d, d^2: lateral
+/// variance of tracer displacement against distance dropped). Either file may be absent.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReferenceData {
+    /// Per height (d): `(x, v)` points, sorted by x.
+    pub profiles: Vec<(f64, Vec<(f64, f64)>)>,
+    /// `(drop, variance)` points.
+    pub diffusion: Vec<(f64, f64)>,
+}
+
+fn read_columns(path: &Path, header: &[&str]) -> Result<Option<Vec<Vec<f64>>>> {
+    if !path.exists() {
+        return Ok(None);
+    }
+    let field = || format!("compare.reference_data ({})", path.display());
+    let mut reader = csv::Reader::from_path(path).map_err(|e| Error::io(path, e.into()))?;
+    let found: Vec<String> = reader
+        .headers()
+        .map_err(|e| Error::io(path, e.into()))?
+        .iter()
+        .map(|h| h.trim().to_string())
+        .collect();
+    if found != header {
+        return Err(Error::Invalid(crate::error::InvalidField::new(
+            field(),
+            format!(
+                "header must be {} (got {})",
+                header.join(","),
+                found.join(",")
+            ),
+        )));
+    }
+    let mut rows = Vec::new();
+    for (line, record) in reader.records().enumerate() {
+        let record = record.map_err(|e| Error::io(path, e.into()))?;
+        let values: std::result::Result<Vec<f64>, _> =
+            record.iter().map(|v| v.trim().parse::<f64>()).collect();
+        match values {
+            Ok(v) if v.len() == header.len() && v.iter().all(|x| x.is_finite()) => rows.push(v),
+            _ => {
+                return Err(Error::Invalid(crate::error::InvalidField::new(
+                    field(),
+                    format!(
+                        "line {}: expected {} finite numbers",
+                        line + 2,
+                        header.len()
+                    ),
+                )));
+            }
+        }
+    }
+    Ok(Some(rows))
+}
+
+impl ReferenceData {
+    /// Reads the data directory `dir`.
+    pub fn load(dir: &Path) -> Result<Self> {
+        if !dir.is_dir() {
+            return Err(Error::Invalid(crate::error::InvalidField::new(
+                "compare.reference_data",
+                format!("{} is not a directory", dir.display()),
+            )));
+        }
+        let mut data = ReferenceData::default();
+        for row in
+            read_columns(&dir.join("profiles.csv"), &["height", "x", "v"])?.unwrap_or_default()
+        {
+            match data
+                .profiles
+                .iter_mut()
+                .find(|(h, _)| (*h - row[0]).abs() < 1e-9)
+            {
+                Some((_, points)) => points.push((row[1], row[2])),
+                None => data.profiles.push((row[0], vec![(row[1], row[2])])),
+            }
+        }
+        for (_, points) in &mut data.profiles {
+            points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        }
+        data.diffusion = read_columns(&dir.join("diffusion.csv"), &["drop", "variance"])?
+            .unwrap_or_default()
+            .into_iter()
+            .map(|r| (r[0], r[1]))
+            .collect();
+        Ok(data)
+    }
+
+    /// The profile at `height` on the bins of `like` (linear interpolation, zero outside the
+    /// data), normalised to unit flux; `None` without data at that height.
+    pub fn profile_on(&self, height: f64, like: &[(f64, f64)]) -> Option<Vec<(f64, f64)>> {
+        let (_, points) = self
+            .profiles
+            .iter()
+            .find(|(h, _)| (h - height).abs() < 1e-6)?;
+        let at = |x: f64| -> f64 {
+            let k = points.partition_point(|p| p.0 < x);
+            if k == 0 || k == points.len() {
+                return if k < points.len() && points[k].0 == x {
+                    points[k].1
+                } else {
+                    0.0
+                };
+            }
+            let (a, b) = (points[k - 1], points[k]);
+            a.1 + (b.1 - a.1) * (x - a.0) / (b.0 - a.0)
+        };
+        let bins: Vec<(f64, f64)> = like.iter().map(|&(x, _)| (x, at(x))).collect();
+        let width = if like.len() > 1 {
+            like[1].0 - like[0].0
+        } else {
+            1.0
+        };
+        let flux: f64 = bins.iter().map(|b| b.1).sum::<f64>() * width;
+        (flux > 0.0).then(|| bins.iter().map(|&(x, v)| (x, v / flux)).collect())
+    }
+}
+
+/// Whether the orifice spans the whole floor, so the mean flow is uniform and has no b to fit.
+fn plug_flow(scene: &Scene) -> bool {
+    let (cx, _) = scene.silo.orifice().center();
+    let half = scene.silo.orifice().half_x();
+    cx - half <= 1e-9 && cx + half >= scene.silo.width() - 1e-9
 }
 
 /// Mean and 95 % half-width (Student t) of replica values; no interval for one replica.
@@ -381,53 +530,46 @@ pub fn b_from_variances(points: &[(f64, f64)]) -> (f64, Vec<f64>) {
     )
 }
 
-/// Lateral diffusion of particles from the window: `(drop bin centre, variance, count)` per
-/// 1 d bin of drop with at least 10 particles, and `b_p` (d) fitted as half the slope from
-/// `fit_from` on. The variance is about each bin's mean displacement. The window should sit
-/// where the mean flow is near uniform: converging streamlines bias the lateral steps (a void
-/// model's particle then steps inward with probability p != 1/2 and spreads by 4p(1-p) of the
-/// uniform rate) and spread the bins' particles by their different drifts.
-pub fn diffusion(
-    particles: &[([f64; 3], [f64; 3])],
-    x: [f64; 2],
-    z: [f64; 2],
-    fit_from: f64,
-) -> (Vec<(f64, f64, usize)>, f64) {
-    let mut bins: Vec<(f64, f64, usize)> = Vec::new();
-    for &(o, p) in particles {
-        if !(x[0]..x[1]).contains(&o[0]) || !(z[0]..z[1]).contains(&o[2]) || o[2] < p[2] {
-            continue;
+/// Lateral diffusion from snapshots of `(drop, dx)` (d) of the window's particles: within each
+/// snapshot, particles are binned by drop (1 d bins, at least 10 particles) and each bin gives
+/// a point (mean drop, variance of dx about the bin's mean); `b_p` (d) is half the slope of
+/// the least-squares line through the points from a drop of `fit_from` on. Returns the points
+/// `(drop, variance, count)` and `b_p`. The window should sit where the mean flow is near
+/// uniform: converging streamlines bias the lateral steps (a void model's particle then steps
+/// inward with probability p != 1/2 and spreads by 4p(1-p) of the uniform rate).
+pub fn diffusion(snapshots: &[Vec<(f64, f64)>], fit_from: f64) -> (Vec<(f64, f64, usize)>, f64) {
+    let mut points = Vec::new();
+    for sample in snapshots {
+        // (sum drop, sum dx, sum dx^2, count) per 1 d bin of drop.
+        let mut bins: Vec<(f64, f64, f64, usize)> = Vec::new();
+        for &(drop, dx) in sample.iter().filter(|s| s.0 >= 0.0) {
+            let k = drop.floor() as usize;
+            if bins.len() <= k {
+                bins.resize(k + 1, (0.0, 0.0, 0.0, 0));
+            }
+            bins[k].0 += drop;
+            bins[k].1 += dx;
+            bins[k].2 += dx * dx;
+            bins[k].3 += 1;
         }
-        let k = (o[2] - p[2]).floor() as usize;
-        if bins.len() <= k {
-            bins.resize(k + 1, (0.0, 0.0, 0));
+        for b in bins.iter().filter(|b| b.3 >= 10) {
+            let n = b.3 as f64;
+            let mean = b.1 / n;
+            points.push((b.0 / n, (b.2 / n - mean * mean) * n / (n - 1.0), b.3));
         }
-        let dx = p[0] - o[0];
-        bins[k].0 += dx;
-        bins[k].1 += dx * dx;
-        bins[k].2 += 1;
     }
-    let table: Vec<(f64, f64, usize)> = bins
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let fit: Vec<(f64, f64)> = points
         .iter()
-        .enumerate()
-        .filter(|(_, b)| b.2 >= 10)
-        .map(|(k, b)| {
-            let n = b.2 as f64;
-            let mean = b.0 / n;
-            (k as f64 + 0.5, (b.1 / n - mean * mean) * n / (n - 1.0), b.2)
-        })
-        .collect();
-    let fit: Vec<(f64, f64)> = table
-        .iter()
-        .filter(|b| b.0 >= fit_from)
-        .map(|b| (b.0, b.1))
+        .filter(|p| p.0 >= fit_from)
+        .map(|p| (p.0, p.1))
         .collect();
     let b_p = if fit.len() >= 2 {
         fit_line(&fit).0 / 2.0
     } else {
         f64::NAN
     };
-    (table, b_p)
+    (points, b_p)
 }
 
 /// The best separating height of two sets of heights: where the fewest lower ones lie above
@@ -534,6 +676,10 @@ pub fn interfaces(
 
 /// Runs the comparison of `scene` with `seed` on `threads` threads (0: all cores).
 pub fn compare(scene: &Scene, seed: u64, threads: usize, progress: bool) -> Result<Comparison> {
+    let data = match &scene.reference_dir {
+        Some(dir) => Some(ReferenceData::load(dir).map_err(|e| scene.attribute(e))?),
+        None => None,
+    };
     let replicas = scene.compare.replicas;
     let jobs: Vec<(usize, usize)> = (0..scene.models.len())
         .flat_map(|m| {
@@ -561,10 +707,10 @@ pub fn compare(scene: &Scene, seed: u64, threads: usize, progress: bool) -> Resu
             .map(|&(m, r)| run_one(scene, m, r, seed, progress))
             .collect::<Result<Vec<_>>>()
     })?;
-    Ok(score(scene, outcomes))
+    Ok(score(scene, outcomes, data.as_ref()))
 }
 
-fn score(scene: &Scene, outcomes: Vec<JobOutcome>) -> Comparison {
+fn score(scene: &Scene, outcomes: Vec<JobOutcome>, data: Option<&ReferenceData>) -> Comparison {
     let c = &scene.compare;
     let names: Vec<String> = scene.models.iter().map(|m| m.name().to_string()).collect();
     let reference = c.reference.clone().or_else(|| {
@@ -644,7 +790,11 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>) -> Comparison {
                     ci.map_or(String::new(), |c| c.to_string()),
                 ]);
             }
-            if let Some(r) = ref_index.filter(|&r| r != m) {
+            let own_reference = c
+                .model_references
+                .get(name)
+                .and_then(|r| names.iter().position(|n| n == r));
+            if let Some(r) = own_reference.or(ref_index).filter(|&r| r != m) {
                 let reference = mean_profile(r, k);
                 let values: Vec<f64> = jobs
                     .iter()
@@ -659,11 +809,42 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>) -> Comparison {
                     &format!("relative L2 from {}", names[r]),
                 );
             }
+            if let Some(reference) = data.and_then(|d| d.profile_on(h, &mean)) {
+                let values: Vec<f64> = jobs
+                    .iter()
+                    .map(|o| profile_distance(&o.profiles[k].1, &reference))
+                    .collect();
+                push(
+                    &mut scores,
+                    name,
+                    "data_l2",
+                    Some(h),
+                    &values,
+                    "relative L2 from the reference data",
+                );
+            }
             series.push(Series {
                 label: name.clone(),
                 points: mean,
                 style: STYLES[m % STYLES.len()],
                 markers_only: false,
+            });
+        }
+        if let Some(reference) = data.and_then(|d| d.profile_on(h, &series[0].points)) {
+            for bin in &reference {
+                profile_table.rows.push(vec![
+                    "data".into(),
+                    h.to_string(),
+                    bin.0.to_string(),
+                    bin.1.to_string(),
+                    String::new(),
+                ]);
+            }
+            series.push(Series {
+                label: "reference data".into(),
+                points: reference,
+                style: STYLES[5],
+                markers_only: true,
             });
         }
         charts.push((
@@ -746,13 +927,17 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>) -> Comparison {
             }
             // Pool the replicas (statistically identical, same starting packing) for the fit;
             // the interval is the jackknife's over replicas.
-            let pooled = |skip: Option<usize>| -> Vec<([f64; 3], [f64; 3])> {
-                jobs.iter()
-                    .filter(|o| Some(o.replica) != skip)
-                    .flat_map(|o| o.particles.iter().copied())
+            let pooled = |skip: Option<usize>| -> Vec<Vec<(f64, f64)>> {
+                (0..DIFFUSION_SNAPSHOTS)
+                    .map(|k| {
+                        jobs.iter()
+                            .filter(|o| Some(o.replica) != skip)
+                            .flat_map(|o| o.diffusion[k].iter().copied())
+                            .collect()
+                    })
                     .collect()
             };
-            let (bins, b_p) = diffusion(&pooled(None), d.x, d.z, d.fit_from);
+            let (bins, b_p) = diffusion(&pooled(None), d.fit_from);
             for b in &bins {
                 table.rows.push(vec![
                     name.clone(),
@@ -781,7 +966,7 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>) -> Comparison {
             let ci = (jobs.len() > 1).then(|| {
                 let leave_one_out: Vec<f64> = jobs
                     .iter()
-                    .map(|o| diffusion(&pooled(Some(o.replica)), d.x, d.z, d.fit_from).1)
+                    .map(|o| diffusion(&pooled(Some(o.replica)), d.fit_from).1)
                     .collect();
                 let n = leave_one_out.len() as f64;
                 let mean = leave_one_out.iter().sum::<f64>() / n;
@@ -804,13 +989,28 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>) -> Comparison {
                 ci95: ci,
                 note: window,
             });
+            // b from the mean flow where it can be fitted; in plug flow (no profile to fit)
+            // the model's own parameter.
+            let (b, which) = if b_fits[m].is_finite()
+                && b_fits[m] > 0.0
+                && hs.len() >= 2
+                && c.diffusion.is_some()
+                && !plug_flow(scene)
+            {
+                (b_fits[m], "the model's b fitted from its mean flow")
+            } else {
+                (
+                    scene.models[m].nominal_b(),
+                    "the model's nominal b (its parameter: no converging flow to fit)",
+                )
+            };
             scores.push(Score {
                 model: name.clone(),
                 score: "b_p_ratio".into(),
                 height: None,
-                value: b_p / b_fits[m],
-                ci95: ci.map(|c| c / b_fits[m]),
-                note: "b_p over the model's own fitted b".into(),
+                value: b_p / b,
+                ci95: ci.map(|c| c / b),
+                note: format!("b_p over {which}, {b:.4} d"),
             });
         }
         tables.push(table);
@@ -922,10 +1122,13 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>) -> Comparison {
                         / per_interface.len().max(1) as f64,
                 );
                 if o.replica == 0 {
+                    // A slab is drawn as seen through its front wall: the particles against it.
+                    let front = |p: &[f64; 3]| !o.slab_columns || p[1] < 1.0;
                     panels.push((
                         name.clone(),
                         o.particles
                             .iter()
+                            .filter(|(_, p)| front(p))
                             .map(|(o, p)| (p[0], p[2], (o[2] / layer) as usize))
                             .collect(),
                     ));
@@ -1084,6 +1287,48 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>) -> Comparison {
             }
             .to_svg(),
         ));
+    }
+    if let Some(d) = data {
+        let variances: Vec<(f64, f64)> = hs
+            .iter()
+            .filter_map(|&h| {
+                let like: Vec<(f64, f64)> = outcomes
+                    .first()?
+                    .profiles
+                    .iter()
+                    .find(|p| p.0 == h)?
+                    .1
+                    .clone();
+                d.profile_on(h, &like).map(|p| (h, profile_variance(&p)))
+            })
+            .collect();
+        if variances.len() >= 2 {
+            scores.push(Score {
+                model: "data".into(),
+                score: "b_fit".into(),
+                height: None,
+                value: b_from_variances(&variances).0,
+                ci95: None,
+                note: "d, from the reference data's profiles".into(),
+            });
+        }
+        let from = c.diffusion.as_ref().map_or(1.0, |w| w.fit_from);
+        let fit: Vec<(f64, f64)> = d
+            .diffusion
+            .iter()
+            .copied()
+            .filter(|p| p.0 >= from)
+            .collect();
+        if fit.len() >= 2 {
+            scores.push(Score {
+                model: "data".into(),
+                score: "b_p".into(),
+                height: None,
+                value: fit_line(&fit).0 / 2.0,
+                ci95: None,
+                note: format!("d, from the reference data, fit from a drop of {from} d"),
+            });
+        }
     }
     // Cost.
     for (m, name) in names.iter().enumerate() {

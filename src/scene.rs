@@ -60,6 +60,10 @@ pub struct CompareSpec {
     /// Independent replicas of each stochastic model (confidence intervals need 2 or more).
     #[serde(default = "default_replicas")]
     pub replicas: usize,
+    /// Reference model per model name where it should differ from `reference` (a model's
+    /// own-b CKM, say).
+    #[serde(default)]
+    pub model_references: std::collections::BTreeMap<String, String>,
     /// Replicas per model name where they should differ (cheap models can afford more).
     #[serde(default)]
     pub model_replicas: std::collections::BTreeMap<String, usize>,
@@ -414,6 +418,19 @@ impl ModelConfig {
         }
     }
 
+    /// The diffusion length the model is built with (d): the CKM's b at the floor, the void
+    /// lattice's, the spot walk's long-run b (or its lattice's).
+    pub fn nominal_b(&self) -> f64 {
+        match self {
+            ModelConfig::Ckm(c) => c.b.at(0.0),
+            ModelConfig::Void(c) => c.lattice.b_geometric(),
+            ModelConfig::Spot(c) => match c.walk {
+                SpotWalk::Free(w) => w.b_long_run(),
+                SpotWalk::Lattice => c.packing.b_geometric(),
+            },
+        }
+    }
+
     /// The model's name.
     pub fn name(&self) -> &str {
         match self {
@@ -499,6 +516,8 @@ pub struct Scene {
     pub file: String,
     /// The comparison settings (defaults when the scene has no `[compare]`).
     pub compare: CompareSpec,
+    /// `compare.reference_data` resolved against the scene file's directory.
+    pub reference_dir: Option<std::path::PathBuf>,
 }
 
 /// Converts a byte offset into 1-based line and column.
@@ -739,6 +758,10 @@ impl Scene {
             max_steps: raw.run.max_steps,
             text: text.to_string(),
             file: file.to_string(),
+            reference_dir: compare
+                .reference_data
+                .as_ref()
+                .map(|d| Path::new(file).parent().unwrap_or(Path::new("")).join(d)),
             compare,
         })
     }
@@ -819,6 +842,16 @@ fn validate_compare(
                 format!("compare.model_replicas.{name}"),
                 format!("must lie in 1..=1000 (got {n})"),
             ));
+        }
+    }
+    for (name, r) in &c.model_references {
+        for n in [name, r] {
+            if !models.iter().any(|m| m.name() == n) {
+                return Err(bad(
+                    "compare.model_references",
+                    format!("{n:?} names no model of the scene"),
+                ));
+            }
         }
     }
     if let Some(r) = &c.reference

@@ -160,3 +160,63 @@ fn mean_flow_only_skips_tracers_paths_and_layers() {
         work(&everything, "spot").1
     );
 }
+
+fn shipped(name: &str) -> (Scene, Comparison) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("comparisons")
+        .join(name);
+    let scene = Scene::load(&path).unwrap();
+    let c = compare::compare(&scene, scene.seed, 2, false).unwrap();
+    (scene, c)
+}
+
+#[test]
+fn far_field_diffusion_mixing_and_vm_limit_scenes_hold_their_bands() {
+    for name in [
+        "ckm-far-field.toml",
+        "diffusion.toml",
+        "mixing-layers.toml",
+        "vm-limit.toml",
+    ] {
+        let (scene, c) = shipped(name);
+        assert!(!scene.compare.bands.is_empty(), "{name} has no bands");
+        let violations = c.band_violations(&scene);
+        assert!(violations.is_empty(), "{name}: {violations:#?}");
+    }
+}
+
+#[test]
+fn reference_data_is_scored_like_a_model() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes/good/compare-data.toml");
+    let scene = Scene::load(&path).unwrap();
+    let c = compare::compare(&scene, scene.seed, 1, false).unwrap();
+    // The data are this model's exact profile in another unit: distance zero to round-off.
+    let same = c.get("same-b", "data_l2", Some(20.0)).unwrap().value;
+    let other = c.get("other-b", "data_l2", Some(20.0)).unwrap().value;
+    assert!(same < 1e-12, "{same}");
+    assert!(other > 0.1, "{other}");
+    let b_p = c.get("data", "b_p", None).unwrap().value;
+    assert!((b_p - 0.00286).abs() < 1e-12, "{b_p}");
+    let b = c.get("data", "b_fit", None).unwrap().value;
+    assert!((b - c.get("same-b", "b_fit", None).unwrap().value).abs() < 1e-9);
+}
+
+#[test]
+fn a_bad_reference_data_file_is_named() {
+    let dir = std::env::temp_dir().join(format!("siloflow-bad-data-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("profiles.csv"), "height,x,v\n10,0.5,fast\n").unwrap();
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes/good/compare-data.toml"),
+    )
+    .unwrap();
+    let text = text.replace("../../data/glass-beads-profile", &dir.display().to_string());
+    let scene = Scene::parse(&text, "bad.toml", "bad").unwrap();
+    let err = compare::compare(&scene, 1, 1, false)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("profiles.csv") && err.contains("line 2: expected 3 finite numbers"),
+        "{err}"
+    );
+}

@@ -1,6 +1,7 @@
 //! Observables. Each probe declares what it needs ([`Request`]), watches a model through its
 //! read-only [`View`] after every step, and finishes into a [`Table`] written as CSV.
 
+pub mod diffusion;
 pub mod profile;
 pub mod streamline;
 pub mod tracers;
