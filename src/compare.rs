@@ -1448,7 +1448,11 @@ fn report(scene: &Scene, c: &Comparison) -> String {
     }
     let _ = writeln!(md, "\n## Figures\n");
     for (file, _) in &c.charts {
-        let _ = writeln!(md, "![{file}]({file})\n");
+        let _ = writeln!(
+            md,
+            "![{file}]({file}) (also as [PNG]({}))\n",
+            file.replace(".svg", ".png")
+        );
     }
     let _ = writeln!(
         md,
@@ -1489,6 +1493,16 @@ pub fn write(scene: &Scene, seed: u64, c: &Comparison, base: &Path) -> Result<Pa
             let path = dir.join(file);
             std::fs::write(&path, text).map_err(|e| Error::io(&path, e))?;
             names.push(file.clone());
+        }
+        let renderer = crate::report::png::Renderer::new();
+        for (file, svg) in &c.charts {
+            let png = file.replace(".svg", ".png");
+            let path = dir.join(&png);
+            let bytes = renderer
+                .render(svg)
+                .map_err(|e| Error::io(&path, std::io::Error::other(e)))?;
+            std::fs::write(&path, bytes).map_err(|e| Error::io(&path, e))?;
+            names.push(png);
         }
         let path = dir.join("manifest.toml");
         std::fs::write(&path, driver::manifest(scene, seed, &runs, &names))
