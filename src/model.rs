@@ -216,6 +216,20 @@ pub struct View<'a> {
     pub particles: Option<&'a dyn ParticleSet>,
 }
 
+/// The index of the point nearest `seed` among `count` points given by `position` (the
+/// first on ties): how particle models pick the particle a tracer seed follows.
+pub fn nearest(
+    count: usize,
+    position: impl Fn(usize) -> Point3<f64>,
+    seed: &Point3<f64>,
+) -> Option<usize> {
+    (0..count).min_by(|&a, &b| {
+        (position(a) - seed)
+            .norm_squared()
+            .total_cmp(&(position(b) - seed).norm_squared())
+    })
+}
+
 /// A model of drainage. Object safe: the driver holds `Box<dyn Model>` built from a scene.
 pub trait Model: Send {
     /// The model's name in the scene.

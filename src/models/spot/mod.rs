@@ -651,14 +651,12 @@ impl Model for SpotModel {
             .tracer_seeds
             .iter()
             .map(|seed| {
-                (0..state.origins.len() as u32)
-                    .min_by(|&a, &b| {
-                        let d = |id: u32| {
-                            (Point3::from(state.origins[id as usize]) - seed).norm_squared()
-                        };
-                        d(a).total_cmp(&d(b))
-                    })
-                    .expect("a packing has particles")
+                crate::model::nearest(
+                    state.origins.len(),
+                    |id| Point3::from(state.origins[id]),
+                    seed,
+                )
+                .expect("a packing has particles") as u32
             })
             .collect();
         self.tracers = self

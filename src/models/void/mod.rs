@@ -277,13 +277,10 @@ impl Model for VoidModel {
             .iter()
             .enumerate()
             .map(|(seed, p)| {
-                let nearest = (0..state.lattice.len() as u32)
-                    .min_by(|&a, &b| {
-                        let d = |s: u32| (state.position(s) - p).norm_squared();
-                        d(a).total_cmp(&d(b))
-                    })
-                    .expect("a built lattice has sites");
-                (seed, state.occupant[nearest as usize])
+                let nearest =
+                    crate::model::nearest(state.lattice.len(), |s| state.position(s as u32), p)
+                        .expect("a built lattice has sites");
+                (seed, state.occupant[nearest])
             })
             .collect();
         self.tracers = self
