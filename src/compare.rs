@@ -1155,6 +1155,18 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>, data: Option<&ReferenceData>)
             );
         }
         tables.push(table);
+        let mut picture = Table::new("layers", &["model", "x [d]", "z [d]", "layer"]);
+        for (name, points) in &panels {
+            for &(x, z, layer) in points {
+                picture.rows.push(vec![
+                    name.clone(),
+                    x.to_string(),
+                    z.to_string(),
+                    layer.to_string(),
+                ]);
+            }
+        }
+        tables.push(picture);
         charts.push((
             "layers.svg".into(),
             svg::layer_panels(
