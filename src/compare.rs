@@ -1475,6 +1475,26 @@ fn report(scene: &Scene, c: &Comparison) -> String {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    let short: Vec<String> = c
+        .runs
+        .iter()
+        .filter(|(_, _, run)| run.drained < scene.drained)
+        .map(|(m, r, run)| {
+            format!(
+                "{} (replica {r}) stopped {:?} at {} V_p",
+                scene.models[*m].name(),
+                run.stop,
+                run.drained
+            )
+        })
+        .collect();
+    if !short.is_empty() {
+        let _ = writeln!(
+            md,
+            "**Not every model reached the drained volume, so these scores compare unequal drainage:** {}.\n",
+            short.join("; ")
+        );
+    }
     let _ = writeln!(md, "## Models\n");
     for (m, r, run) in &c.runs {
         let _ = writeln!(

@@ -346,3 +346,33 @@ mod random_scenes {
         }
     }
 }
+
+#[test]
+fn a_jammed_packing_stops_the_run_instead_of_hanging() {
+    // Without relaxation a small silo run long compacts until nothing is left over the
+    // orifice; the model then says Jammed (no drainage for ten spot transits).
+    let text = r#"
+version = 1
+seed = 11
+[silo]
+width = 12.0
+thickness = 6.0
+height = 14.0
+orifice = { type = "slot", width = 4.0 }
+[[model]]
+type = "spot"
+radius = 1.5
+alpha = 0.3
+dz = 0.2
+walk = "cbn"
+gamma = 0.99
+b = 0.6
+wall_buffer = 0.5
+[run]
+drained = 1e9
+"#;
+    let scene = siloflow::Scene::parse(text, "jam.toml", "jam").unwrap();
+    let run = siloflow::driver::run_model(&scene, 0, scene.seed, false).unwrap();
+    assert_eq!(run.stop, siloflow::StopReason::Jammed);
+    assert!(run.drained > 100.0 && run.drained < 1e4, "{}", run.drained);
+}

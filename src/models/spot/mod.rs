@@ -607,6 +607,11 @@ pub struct SpotModel {
     tracer_ids: Vec<u32>,
     tracers: Vec<Tracer>,
     moves: Vec<Move>,
+    /// Step at which a particle last drained, and the count then (jam detection).
+    last_drain_step: u64,
+    drained_at_last_check: u64,
+    /// Steps a spot takes to rise through the packing.
+    transit_steps: u64,
 }
 
 impl SpotModel {
@@ -619,6 +624,9 @@ impl SpotModel {
             tracer_ids: Vec::new(),
             tracers: Vec::new(),
             moves: Vec::new(),
+            last_drain_step: 0,
+            drained_at_last_check: 0,
+            transit_steps: 1,
         }
     }
 
@@ -670,6 +678,11 @@ impl Model for SpotModel {
             })
             .collect();
         self.needs = request.needs;
+        self.transit_steps = match self.config.walk {
+            SpotWalk::Free(w) => (silo.height() / w.dz).ceil() as u64,
+            SpotWalk::Lattice => state.lattice.layer_start.len() as u64,
+        }
+        .max(1);
         self.state = Some(state);
         Ok(())
     }
@@ -710,10 +723,22 @@ impl Model for SpotModel {
                 .orifice_sites
                 .iter()
                 .all(|&s| state.occupant_of_site(s).is_none());
-        Ok(StepInfo {
-            drained,
-            stop: stalled.then_some(StopReason::Drained),
-        })
+        // Nothing drained for ten transits of a spot through the silo: the packing has jammed
+        // (without relaxation it can compact until no particle is left over the orifice).
+        if state.drained > self.drained_at_last_check {
+            self.drained_at_last_check = state.drained;
+            self.last_drain_step = state.steps;
+        }
+        let jammed = !self.config.frozen
+            && state.steps - self.last_drain_step > 10 * self.transit_steps * self.config.kappa;
+        let stop = if stalled {
+            Some(StopReason::Drained)
+        } else if jammed {
+            Some(StopReason::Jammed)
+        } else {
+            None
+        };
+        Ok(StepInfo { drained, stop })
     }
 
     fn view(&self) -> View<'_> {
