@@ -5,6 +5,7 @@
 //! Lengths are in particle diameters `d`; `x` is across the width, `y` through the thickness
 //! (3D), `z` up from the floor. The common clock is drained volume in particle volumes.
 
+pub mod bench;
 pub mod check;
 pub mod compare;
 pub mod driver;

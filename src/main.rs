@@ -50,6 +50,17 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Benchmarks: `ladder` runs effort against error for each model.
+    Bench {
+        /// Which benchmark: ladder.
+        name: String,
+        /// ckm, void, spot or all.
+        #[arg(long, default_value = "all")]
+        model: String,
+        /// Directory for ladder.csv, ladder.svg and ladder.png.
+        #[arg(long, default_value = "out/bench")]
+        out: PathBuf,
+    },
     /// Self-checks against exact results; ends with PASS or FAIL.
     Check {
         /// Which check: ckm, lattices, walks or vm-limit.
@@ -111,6 +122,16 @@ fn execute(command: Command) -> Result<ExitCode, Error> {
                 }
             }
             println!("{}", dir.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench { name, model, out } => {
+            if name != "ladder" {
+                return Err(Error::Invalid(siloflow::InvalidField::new(
+                    "bench",
+                    format!("unknown benchmark {name:?}: available: ladder"),
+                )));
+            }
+            print!("{}", siloflow::bench::ladder(&model, &out)?);
             Ok(ExitCode::SUCCESS)
         }
         Command::Check { name } => {

@@ -78,10 +78,10 @@ pub struct Chart {
     pub log: bool,
 }
 
-const W: f64 = 820.0;
+const W: f64 = 900.0;
 const H: f64 = 420.0;
 const LEFT: f64 = 70.0;
-const RIGHT: f64 = 200.0;
+const RIGHT: f64 = 280.0;
 const TOP: f64 = 40.0;
 const BOTTOM: f64 = 55.0;
 

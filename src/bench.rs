@@ -1,0 +1,465 @@
+//! `siloflow bench ladder`: effort against error for each model on fixed, documented cases,
+//! as CSV, a log-log chart with the Pareto front marked, and a table on stdout.
+//!
+//! - CKM: the foundation benchmark (2D, W = 40 d, b = 1.3 d, 6 d slot, z = 1 -> 40 d) for each
+//!   method and grid, Crank-Nicolson also at dz = 2, 4, 8 dx; and a height-varying
+//!   b = 1 + 0.02 z d against its exact solution (tau = int b dz). Error: relative L2 at 40 d.
+//! - void: the steady 2D profile at 30 rows of a triangular lattice (60 d wide, 6 d slot,
+//!   dilute voids, kappa = 20) against the exact CKM with b = d / (4 sqrt 3), for 1e3 to 1e5
+//!   voids: the statistical error falls as 1/sqrt(work) onto the lattice's discreteness floor.
+//! - spot: frozen BN spots (r_s = 1.5 d, b = 0.8 d, 2D mode in a 3 d slab, 60 d wide) for
+//!   dz = 0.8 to 0.05 d and 1e3 to 3e4 spots, against the finest, longest run (the converged
+//!   reference): the dz rows show the discretisation bias, the spot-count rows the statistics.
+
+use crate::check::ckm::{
+    B, Z_END, Z_START, case_grid, case_profile, exact_on, median_seconds, relative_l2, run_case,
+};
+use crate::error::{Error, Result};
+use crate::models::ckm::blaw::BLaw;
+use crate::models::ckm::exact::Source1d;
+use crate::models::ckm::fd::{FdMethod, Grid, Marcher};
+use crate::models::spot::walk::{Calibration, Walk, WalkKind};
+use crate::models::spot::{Influence, SpotConfig, SpotState, SpotWalk, Timing, WallRule};
+use crate::models::void::lattice::{Lattice, LatticeKind};
+use crate::models::void::{Regime, VoidState};
+use crate::probe::Table;
+use crate::report::svg::{Chart, STYLES, Series};
+use crate::rng;
+use crate::silo::{Orifice, Silo};
+use std::fmt::Write;
+use std::path::Path;
+
+/// One rung: a setting, its cost and its error.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rung {
+    /// Model.
+    pub model: &'static str,
+    /// Variant (method, walk setting) the rung belongs to.
+    pub variant: String,
+    /// The effort parameter, in words.
+    pub setting: String,
+    /// CPU seconds (median of repeats for the CKM; one run for the particle models).
+    pub seconds: f64,
+    /// Relative L2 error against the reference.
+    pub error: f64,
+}
+
+fn cpu<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let t = cpu_time::ThreadTime::now();
+    let out = f();
+    (out, t.elapsed().as_secs_f64())
+}
+
+/// The CKM ladder.
+pub fn ckm_ladder() -> Vec<Rung> {
+    let mut rungs = Vec::new();
+    let profile = case_profile(false);
+    let mut push = |variant: String, setting: String, method: FdMethod, grid: Grid, dz: f64| {
+        let (v, _) = run_case(method, grid, dz);
+        let error = relative_l2(&v, &exact_on(grid, &profile, Z_END));
+        let seconds = median_seconds(|| {
+            std::hint::black_box(run_case(method, grid, dz));
+        });
+        rungs.push(Rung {
+            model: "ckm",
+            variant,
+            setting,
+            seconds,
+            error,
+        });
+    };
+    for n in [50, 100, 200, 400, 800, 1600, 3200] {
+        let grid = case_grid(n, false);
+        if n <= 800 {
+            push(
+                "explicit".into(),
+                format!("{n} cells"),
+                FdMethod::Explicit,
+                grid,
+                0.9 * Marcher::explicit_limit(grid, B),
+            );
+        }
+        push(
+            "backward-euler, dz = dx".into(),
+            format!("{n} cells"),
+            FdMethod::BackwardEuler,
+            grid,
+            grid.dx,
+        );
+        for k in [1.0, 2.0, 4.0, 8.0] {
+            push(
+                format!("crank-nicolson, dz = {k} dx"),
+                format!("{n} cells"),
+                FdMethod::CrankNicolson,
+                grid,
+                k * grid.dx,
+            );
+        }
+    }
+    // Height-varying b against its exact solution.
+    let law = BLaw::Linear {
+        at_floor: 1.0,
+        slope: 0.02,
+    };
+    for n in [100, 200, 400, 800, 1600] {
+        let grid = case_grid(n, false);
+        let run = || {
+            let mut v: Vec<f64> = (0..n)
+                .map(|i| profile.eval(grid.x(i), 0.0, law.tau(Z_START)).0)
+                .collect();
+            Marcher::new(grid, FdMethod::CrankNicolson, 0)
+                .expect("2D")
+                .march(&mut v, &law, Z_START, Z_END, grid.dx, false, |_, _| {})
+                .expect("implicit");
+            v
+        };
+        let v = run();
+        let reference: Vec<f64> = (0..n)
+            .map(|i| profile.eval(grid.x(i), 0.0, law.tau(Z_END)).0)
+            .collect();
+        let seconds = median_seconds(|| {
+            std::hint::black_box(run());
+        });
+        rungs.push(Rung {
+            model: "ckm",
+            variant: "crank-nicolson, b = 1 + 0.02 z".into(),
+            setting: format!("{n} cells"),
+            seconds,
+            error: relative_l2(&v, &reference),
+        });
+    }
+    rungs
+}
+
+/// Flux-normalised histogram (1 d bins over 60 d) of drops landing in row `row`.
+fn void_profile(voids: u64, seed: u64) -> (Vec<f64>, f64) {
+    let silo = Silo::new(
+        60.0,
+        None,
+        40.0,
+        Orifice::Slot {
+            center_x: 30.0,
+            half_width: 3.0,
+        },
+    )
+    .expect("valid");
+    let lattice = Lattice::build(LatticeKind::Triangular, &silo, "bench").expect("valid");
+    let (row_start, row_end) = (lattice.layer_start[30], lattice.layer_start[31]);
+    let positions = lattice.positions.clone();
+    let mut state = VoidState::full(lattice, Regime::Steady);
+    let mut rng = rng::stream(seed, 0, 0);
+    let kappa = 20;
+    let (hist, seconds) = cpu(|| {
+        let mut hist = vec![0.0; 60];
+        for _ in 0..1000 * kappa {
+            state.step(&mut rng, kappa, |_, _, _| {});
+        }
+        for _ in 0..voids * kappa {
+            state.step(&mut rng, kappa, |_, _, to| {
+                if (row_start..row_end).contains(&to) {
+                    hist[positions[to as usize][0] as usize] += 1.0;
+                }
+            });
+        }
+        hist
+    });
+    let total: f64 = hist.iter().sum();
+    (hist.iter().map(|h| h / total).collect(), seconds)
+}
+
+/// The void-model ladder.
+pub fn void_ladder() -> Vec<Rung> {
+    let kind = LatticeKind::Triangular;
+    let tau = kind.b_geometric() * 30.0 * kind.layer_spacing();
+    // Orifice sites at x = 27.5 .. 32.5 (row 0), each a point source; row 30 sites at i + 1/2.
+    let reference: Vec<f64> = (0..60)
+        .map(|i| {
+            (0..6)
+                .map(|k| {
+                    Source1d::Point {
+                        at: 27.5 + k as f64,
+                    }
+                    .eval(i as f64 + 0.5, tau, 60.0)
+                    .0
+                })
+                .sum::<f64>()
+                / 6.0
+        })
+        .collect();
+    [1_000u64, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000]
+        .into_iter()
+        .map(|voids| {
+            let (profile, seconds) = void_profile(voids, 7);
+            Rung {
+                model: "void",
+                variant: "steady, kappa = 20".into(),
+                setting: format!("{voids} voids"),
+                seconds,
+                error: relative_l2(&profile, &reference),
+            }
+        })
+        .collect()
+}
+
+fn spot_profile(dz: f64, spots: u64, seed: u64) -> (Vec<f64>, f64) {
+    let silo = Silo::new(
+        60.0,
+        Some(3.0),
+        30.0,
+        Orifice::Slot {
+            center_x: 30.0,
+            half_width: 3.0,
+        },
+    )
+    .expect("valid");
+    let walk = Walk::calibrated(WalkKind::Bn, 0.8, dz, Calibration::LongRun, 1);
+    let config = SpotConfig {
+        name: "ladder".into(),
+        field_path: "bench".into(),
+        packing: LatticeKind::Fcc001,
+        radius: 1.5,
+        alpha: 0.5,
+        kappa: 1,
+        walk: SpotWalk::Free(walk),
+        influence: Influence::Step,
+        constant_occupancy: None,
+        timing: Timing::Midpoint,
+        walls: WallRule::Truncate { buffer: 0.0 },
+        regime: Regime::Steady,
+        frozen: true,
+        planar: true,
+    };
+    let height = 15.0;
+    let mut state = SpotState::new(config, &silo, Some(height)).expect("valid");
+    let mut rng = rng::stream(seed, 0, 0);
+    let (hist, seconds) = cpu(|| {
+        let mut hist = vec![0.0; 60];
+        while state.spots_inserted < spots {
+            state.step(&mut rng, |_, from, to| {
+                if (0.5 * (from[2] + to[2]) - height).abs() < 0.5 {
+                    hist[(0.5 * (from[0] + to[0])) as usize] += from[2] - to[2];
+                }
+            });
+        }
+        hist
+    });
+    let total: f64 = hist.iter().sum();
+    (hist.iter().map(|h| h / total).collect(), seconds)
+}
+
+/// The spot-model ladder.
+pub fn spot_ladder() -> Vec<Rung> {
+    let (reference, _) = spot_profile(0.05, 60_000, 99);
+    let mut rungs = Vec::new();
+    for dz in [0.8, 0.4, 0.2, 0.1] {
+        let (p, seconds) = spot_profile(dz, 30_000, 1);
+        rungs.push(Rung {
+            model: "spot",
+            variant: "dz at 3e4 spots".into(),
+            setting: format!("dz = {dz} d"),
+            seconds,
+            error: relative_l2(&p, &reference),
+        });
+    }
+    for spots in [1_000u64, 3_000, 10_000, 30_000] {
+        let (p, seconds) = spot_profile(0.2, spots, 2);
+        rungs.push(Rung {
+            model: "spot",
+            variant: "spots at dz = 0.2 d".into(),
+            setting: format!("{spots} spots"),
+            seconds,
+            error: relative_l2(&p, &reference),
+        });
+    }
+    rungs
+}
+
+/// Marks the rungs on the Pareto front: no other rung is both cheaper and more accurate.
+pub fn pareto(rungs: &[Rung]) -> Vec<bool> {
+    rungs
+        .iter()
+        .map(|r| {
+            !rungs
+                .iter()
+                .any(|o| o.seconds < r.seconds && o.error < r.error)
+        })
+        .collect()
+}
+
+/// Runs the ladders for `model` (`ckm`, `void`, `spot` or `all`), writes `ladder.csv` and
+/// `ladder.svg` into `out`, and returns the table for stdout.
+pub fn ladder(model: &str, out: &Path) -> Result<String> {
+    let mut rungs = Vec::new();
+    let all = model == "all";
+    if !all && !["ckm", "void", "spot"].contains(&model) {
+        return Err(Error::Invalid(crate::error::InvalidField::new(
+            "--model",
+            format!("unknown model {model:?}: use ckm, void, spot or all"),
+        )));
+    }
+    if all || model == "ckm" {
+        rungs.extend(ckm_ladder());
+    }
+    if all || model == "void" {
+        rungs.extend(void_ladder());
+    }
+    if all || model == "spot" {
+        rungs.extend(spot_ladder());
+    }
+    let mut text = String::new();
+    let _ = writeln!(
+        text,
+        "{:>6} {:>34} {:>16} {:>12} {:>12} {:>7}",
+        "model", "variant", "setting", "CPU s", "rel L2", "pareto"
+    );
+    let mut table = Table::new(
+        "ladder",
+        &[
+            "model",
+            "variant",
+            "setting",
+            "cpu_seconds",
+            "error",
+            "pareto",
+        ],
+    );
+    let mut series: Vec<Series> = Vec::new();
+    for m in ["ckm", "void", "spot"] {
+        let of: Vec<Rung> = rungs.iter().filter(|r| r.model == m).cloned().collect();
+        if of.is_empty() {
+            continue;
+        }
+        let front = pareto(&of);
+        let mut variants: Vec<String> = Vec::new();
+        for r in &of {
+            if !variants.contains(&r.variant) {
+                variants.push(r.variant.clone());
+            }
+        }
+        for v in &variants {
+            let points = of
+                .iter()
+                .filter(|r| &r.variant == v)
+                .map(|r| (r.seconds, r.error))
+                .collect();
+            let short = v
+                .replace("crank-nicolson", "CN")
+                .replace("backward-euler", "BE")
+                .replace(", ", " ");
+            let style = STYLES[series.len() % STYLES.len()];
+            series.push(Series {
+                label: format!("{m} {short}"),
+                points,
+                style,
+                markers_only: false,
+            });
+        }
+        let front_points: Vec<(f64, f64)> = {
+            let mut p: Vec<(f64, f64)> = of
+                .iter()
+                .zip(&front)
+                .filter(|(_, f)| **f)
+                .map(|(r, _)| (r.seconds, r.error))
+                .collect();
+            p.sort_by(|a, b| a.0.total_cmp(&b.0));
+            p
+        };
+        series.push(Series {
+            label: format!("{m} Pareto front"),
+            points: front_points,
+            style: crate::report::svg::Style {
+                colour: "#000000",
+                dash: "1,1",
+                marker: 4,
+            },
+            markers_only: true,
+        });
+        for (r, f) in of.iter().zip(&front) {
+            let _ = writeln!(
+                text,
+                "{:>6} {:>34} {:>16} {:>12.3e} {:>12.3e} {:>7}",
+                r.model,
+                r.variant,
+                r.setting,
+                r.seconds,
+                r.error,
+                if *f { "*" } else { "" }
+            );
+            table.rows.push(vec![
+                r.model.into(),
+                r.variant.clone(),
+                r.setting.clone(),
+                r.seconds.to_string(),
+                r.error.to_string(),
+                f.to_string(),
+            ]);
+        }
+        // The cheapest route to each decade of error.
+        for target in [1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6] {
+            if let Some(best) = of
+                .iter()
+                .filter(|r| r.error <= target)
+                .min_by(|a, b| a.seconds.total_cmp(&b.seconds))
+            {
+                let _ = writeln!(
+                    text,
+                    "{m}: cheapest to {target:.0e}: {} at {} ({:.3e} s)",
+                    best.variant, best.setting, best.seconds
+                );
+            }
+        }
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    crate::driver::write_csv(&out.join("ladder.csv"), &table)?;
+    let chart = Chart {
+        title: "Run time against error".into(),
+        x_label: "CPU seconds".into(),
+        y_label: "relative L2 error".into(),
+        series,
+        log: true,
+    }
+    .to_svg();
+    let path = out.join("ladder.svg");
+    std::fs::write(&path, &chart).map_err(|e| Error::io(&path, e))?;
+    let png = crate::report::png::Renderer::new()
+        .render(&chart)
+        .map_err(|e| Error::io(out.join("ladder.png"), std::io::Error::other(e)))?;
+    std::fs::write(out.join("ladder.png"), png)
+        .map_err(|e| Error::io(out.join("ladder.png"), e))?;
+    Ok(text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rung(seconds: f64, error: f64) -> Rung {
+        Rung {
+            model: "ckm",
+            variant: "v".into(),
+            setting: String::new(),
+            seconds,
+            error,
+        }
+    }
+
+    #[test]
+    fn pareto_front_keeps_only_undominated_rungs() {
+        let rungs = [
+            rung(1.0, 1e-2),
+            rung(2.0, 1e-3),
+            rung(3.0, 2e-3),
+            rung(0.5, 5e-2),
+        ];
+        assert_eq!(pareto(&rungs), vec![true, true, false, true]);
+    }
+
+    #[test]
+    fn unknown_model_is_refused_by_name() {
+        let err = ladder("dem", Path::new("unused")).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "--model: unknown model \"dem\": use ckm, void, spot or all"
+        );
+    }
+}
