@@ -794,12 +794,13 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>, data: Option<&ReferenceData>)
                 .model_references
                 .get(name)
                 .and_then(|r| names.iter().position(|n| n == r));
+            let distances = |reference: &[(f64, f64)]| -> Vec<f64> {
+                jobs.iter()
+                    .map(|o| profile_distance(&o.profiles[k].1, reference))
+                    .collect()
+            };
             if let Some(r) = own_reference.or(ref_index).filter(|&r| r != m) {
-                let reference = mean_profile(r, k);
-                let values: Vec<f64> = jobs
-                    .iter()
-                    .map(|o| profile_distance(&o.profiles[k].1, &reference))
-                    .collect();
+                let values = distances(&mean_profile(r, k));
                 push(
                     &mut scores,
                     name,
@@ -810,10 +811,7 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>, data: Option<&ReferenceData>)
                 );
             }
             if let Some(reference) = data.and_then(|d| d.profile_on(h, &mean)) {
-                let values: Vec<f64> = jobs
-                    .iter()
-                    .map(|o| profile_distance(&o.profiles[k].1, &reference))
-                    .collect();
+                let values = distances(&reference);
                 push(
                     &mut scores,
                     name,

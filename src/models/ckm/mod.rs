@@ -368,19 +368,11 @@ impl CkmModel {
             given.unwrap_or((8.0 * extent).ceil() as usize).max(2)
         };
         let nx = cells(self.config.cells_x, silo.width());
-        let (ny, dy) = match silo.thickness() {
-            Some(t) => {
-                let ny = cells(self.config.cells_y, t);
-                (ny, t / ny as f64)
-            }
-            None => (1, 1.0),
-        };
-        Grid {
+        grid_over(
+            silo,
             nx,
-            ny,
-            dx: silo.width() / nx as f64,
-            dy,
-        }
+            silo.thickness().map(|t| cells(self.config.cells_y, t)),
+        )
     }
 
     /// Marches finite differences on `grid` and keeps levels at `heights` (all steps when
@@ -532,20 +524,22 @@ impl CkmModel {
             .thickness()
             .map_or(silo.width(), |t| t.min(silo.width()));
         let h = shorter / cells_across_shorter as f64;
-        let nx = (silo.width() / h).round().max(2.0) as usize;
-        let (ny, dy) = match silo.thickness() {
-            Some(t) => {
-                let ny = (t / h).round().max(2.0) as usize;
-                (ny, t / ny as f64)
-            }
-            None => (1, 1.0),
-        };
-        Grid {
-            nx,
-            ny,
-            dx: silo.width() / nx as f64,
-            dy,
-        }
+        let count = |extent: f64| (extent / h).round().max(2.0) as usize;
+        grid_over(silo, count(silo.width()), silo.thickness().map(count))
+    }
+}
+
+/// A grid of `nx` cells across the silo and `ny` through its thickness (3D only).
+fn grid_over(silo: &Silo, nx: usize, ny: Option<usize>) -> Grid {
+    let (ny, dy) = match (ny, silo.thickness()) {
+        (Some(ny), Some(t)) => (ny, t / ny as f64),
+        _ => (1, 1.0),
+    };
+    Grid {
+        nx,
+        ny,
+        dx: silo.width() / nx as f64,
+        dy,
     }
 }
 

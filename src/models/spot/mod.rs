@@ -215,13 +215,15 @@ impl SpotState {
         let lattice = Lattice::build(config.packing, silo, &config.field_path)?;
         let (w, t) = (silo.width(), silo.thickness().unwrap_or(0.0));
         let margin = wall_margin(&config);
+        // The margin is the spot radius for incompressible spots, else the wall buffer.
+        let margin_field = field(if matches!(config.walls, WallRule::Incompressible) {
+            "radius"
+        } else {
+            "wall_buffer"
+        });
         if 2.0 * margin >= w || (silo.is_3d() && !config.planar && 2.0 * margin >= t) {
             return Err(InvalidField::new(
-                field(if matches!(config.walls, WallRule::Incompressible) {
-                    "radius"
-                } else {
-                    "wall_buffer"
-                }),
+                margin_field,
                 format!(
                     "spots must stay {margin} d from the walls, which leaves no room in a silo {w} d wide{}",
                     if silo.is_3d() {
@@ -235,11 +237,7 @@ impl SpotState {
         if !matches!(config.walk, SpotWalk::Lattice) && !entry_has_room(silo, margin, config.planar)
         {
             return Err(InvalidField::new(
-                field(if matches!(config.walls, WallRule::Incompressible) {
-                    "radius"
-                } else {
-                    "wall_buffer"
-                }),
+                margin_field,
                 format!(
                     "spots cannot enter: no part of the orifice lies {margin} d or more from the walls"
                 ),
