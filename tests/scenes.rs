@@ -163,3 +163,97 @@ fn same_seed_same_files() {
     };
     assert_eq!(run("det-a"), run("det-b"));
 }
+
+mod random_invalid {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A valid scene with one field broken in one of several ways, and the field the error
+    /// line must name.
+    fn broken(case: usize, value: f64) -> (String, &'static str) {
+        let good = |silo: &str, model: &str| {
+            format!(
+                "version = 1\nseed = 1\n[silo]\n{silo}\n[[model]]\n{model}\n[[probe]]\ntype = \"velocity_profile\"\nheights = [5.0]\n[run]\ndrained = 5.0\n"
+            )
+        };
+        let silo = "width = 20.0\nheight = 30.0\norifice = { type = \"slot\", width = 4.0 }";
+        let ckm = "type = \"ckm\"\nb = 1.0";
+        match case {
+            0 => (
+                good(
+                    &format!(
+                        "width = {}\nheight = 30.0\norifice = {{ type = \"slot\", width = 4.0 }}",
+                        -value
+                    ),
+                    ckm,
+                ),
+                "silo.width",
+            ),
+            1 => (
+                good(
+                    &format!(
+                        "width = 20.0\nheight = {}\norifice = {{ type = \"slot\", width = 4.0 }}",
+                        -value
+                    ),
+                    ckm,
+                ),
+                "silo.height",
+            ),
+            2 => (
+                good(
+                    &format!(
+                        "width = 20.0\nheight = 30.0\norifice = {{ type = \"slot\", width = {} }}",
+                        20.0 + value
+                    ),
+                    ckm,
+                ),
+                "silo.orifice.width",
+            ),
+            3 => (
+                good(silo, &format!("type = \"ckm\"\nb = {}", -value)),
+                "model[0].b",
+            ),
+            4 => (
+                good(
+                    silo,
+                    &format!(
+                        "type = \"spot\"\nradius = 1.0\nalpha = {}\ndz = 0.1\nb = 1.0",
+                        1.0 + value
+                    ),
+                ),
+                "model[0].alpha",
+            ),
+            5 => (
+                good(
+                    silo,
+                    &format!(
+                        "type = \"void\"\nlattice = \"triangular\"\nkappa = 0\nregime = \"steady\"\n# {value}"
+                    ),
+                ),
+                "model[0].kappa",
+            ),
+            _ => (
+                good(silo, &format!("type = \"ckm\"\nb = 1.0\ndz = {}", -value)),
+                "model[0].dz",
+            ),
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(21))]
+        #[test]
+        fn invalid_scenes_exit_2_with_one_line_naming_the_field(case in 0usize..7, value in 0.5f64..100.0) {
+            let (text, field) = broken(case, value);
+            let dir = scratch(&format!("inv-{case}"));
+            let scene = dir.join("scene.toml");
+            std::fs::write(&scene, text).unwrap();
+            let out = dir.join("out");
+            let result = siloflow().arg("run").arg(&scene).arg("--out").arg(&out).arg("--quiet").output().unwrap();
+            let stderr = String::from_utf8(result.stderr).unwrap();
+            prop_assert_eq!(result.status.code(), Some(2), "{}", stderr);
+            prop_assert_eq!(stderr.trim_end().lines().count(), 1);
+            prop_assert!(stderr.contains(&format!(": {field}: ")), "{} does not name {}", stderr, field);
+            prop_assert!(!out.exists() || std::fs::read_dir(&out).unwrap().count() == 0);
+        }
+    }
+}
