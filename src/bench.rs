@@ -9,7 +9,8 @@
 //!   voids: the statistical error falls as 1/sqrt(work) onto the lattice's discreteness floor.
 //! - spot: frozen BN spots (r_s = 1.5 d, b = 0.8 d, 2D mode in a 3 d slab, 60 d wide) for
 //!   dz = 0.8 to 0.05 d and 1e3 to 3e4 spots, against the finest, longest run (the converged
-//!   reference): the dz rows show the discretisation bias, the spot-count rows the statistics.
+//!   reference): the dz rows show the discretisation bias, the spot-count rows the statistics;
+//!   moving particles and the thesis's constant occupancy at 3e4 spots show what they change.
 
 use crate::check::ckm::{
     B, Z_END, Z_START, case_grid, case_profile, exact_on, median_seconds, relative_l2, run_case,
@@ -201,7 +202,13 @@ pub fn void_ladder() -> Vec<Rung> {
         .collect()
 }
 
-fn spot_profile(dz: f64, spots: u64, seed: u64) -> (Vec<f64>, f64) {
+fn spot_profile(
+    dz: f64,
+    spots: u64,
+    seed: u64,
+    frozen: bool,
+    constant_occupancy: bool,
+) -> (Vec<f64>, f64) {
     let silo = Silo::new(
         60.0,
         Some(3.0),
@@ -222,11 +229,12 @@ fn spot_profile(dz: f64, spots: u64, seed: u64) -> (Vec<f64>, f64) {
         kappa: 1,
         walk: SpotWalk::Free(walk),
         influence: Influence::Step,
-        constant_occupancy: None,
+        // The thesis's phi (r_s / r_p)^3 with phi = 0.74.
+        constant_occupancy: constant_occupancy.then_some(0.74 * 27.0),
         timing: Timing::Midpoint,
         walls: WallRule::Truncate { buffer: 0.0 },
         regime: Regime::Steady,
-        frozen: true,
+        frozen,
         planar: true,
     };
     let height = 15.0;
@@ -249,10 +257,10 @@ fn spot_profile(dz: f64, spots: u64, seed: u64) -> (Vec<f64>, f64) {
 
 /// The spot-model ladder.
 pub fn spot_ladder() -> Vec<Rung> {
-    let (reference, _) = spot_profile(0.05, 60_000, 99);
+    let (reference, _) = spot_profile(0.05, 60_000, 99, true, false);
     let mut rungs = Vec::new();
     for dz in [0.8, 0.4, 0.2, 0.1] {
-        let (p, seconds) = spot_profile(dz, 30_000, 1);
+        let (p, seconds) = spot_profile(dz, 30_000, 1, true, false);
         rungs.push(Rung {
             model: "spot",
             variant: "dz at 3e4 spots".into(),
@@ -262,11 +270,24 @@ pub fn spot_ladder() -> Vec<Rung> {
         });
     }
     for spots in [1_000u64, 3_000, 10_000, 30_000] {
-        let (p, seconds) = spot_profile(0.2, spots, 2);
+        let (p, seconds) = spot_profile(0.2, spots, 2, true, false);
         rungs.push(Rung {
             model: "spot",
             variant: "spots at dz = 0.2 d".into(),
             setting: format!("{spots} spots"),
+            seconds,
+            error: relative_l2(&p, &reference),
+        });
+    }
+    for (variant, frozen, constant) in [
+        ("moving particles", false, false),
+        ("constant occupancy", true, true),
+    ] {
+        let (p, seconds) = spot_profile(0.2, 30_000, 2, frozen, constant);
+        rungs.push(Rung {
+            model: "spot",
+            variant: format!("{variant}, dz = 0.2 d"),
+            setting: "30000 spots".into(),
             seconds,
             error: relative_l2(&p, &reference),
         });
