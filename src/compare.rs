@@ -149,12 +149,13 @@ fn interface_seeds(scene: &Scene) -> Vec<(usize, Point3<f64>)> {
         scene.silo.thickness().map_or(0.0, |t| t / 2.0),
     );
     let n = (scene.silo.height() / layer).floor() as usize;
-    (1..n)
+    // Interface k lies between layers k and k + 1, at z = (k + 1) layer, as in `interfaces`.
+    (0..n.saturating_sub(1))
         .flat_map(|k| {
             (0..=40).map(move |i| {
                 (
                     k,
-                    Point3::new(0.5 + (w - 1.0) * i as f64 / 40.0, y, k as f64 * layer),
+                    Point3::new(0.5 + (w - 1.0) * i as f64 / 40.0, y, (k + 1) as f64 * layer),
                 )
             })
         })
@@ -319,7 +320,7 @@ fn run_one(
     let interface_points = view
         .tracers
         .iter()
-        .filter(|t| t.seed >= interface_offset)
+        .filter(|t| t.seed >= interface_offset && !t.drained)
         .map(|t| {
             (
                 interfaces[t.seed - interface_offset].0,
@@ -1103,7 +1104,13 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>, data: Option<&ReferenceData>)
                     }
                 }
                 let means: Vec<f64> = per_interface.iter().map(|p| p.1 / p.2 as f64).collect();
-                thick.push(means.iter().sum::<f64>() / means.len().max(1) as f64);
+                // No column held enough of two layers: nothing was measured, so no number.
+                if means.is_empty() {
+                    thick.push(f64::NAN);
+                    clear.push(f64::NAN);
+                    continue;
+                }
+                thick.push(means.iter().sum::<f64>() / means.len() as f64);
                 // An interface is distinguishable while even its most mixed column is thinner
                 // than half a layer.
                 let worst = |k: usize| {
@@ -1117,7 +1124,7 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>, data: Option<&ReferenceData>)
                         .iter()
                         .filter(|p| worst(p.0) < 0.5 * layer)
                         .count() as f64
-                        / per_interface.len().max(1) as f64,
+                        / per_interface.len() as f64,
                 );
                 if o.replica == 0 {
                     // A slab is drawn as seen through its front wall: the particles against it.
@@ -1212,9 +1219,15 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>, data: Option<&ReferenceData>)
                 })
                 .collect()
         };
-        let reference_paths = ref_index.map(mean_paths);
         for (m, name) in names.iter().enumerate() {
             let paths = mean_paths(m);
+            let reference_index = c
+                .model_references
+                .get(name)
+                .and_then(|r| names.iter().position(|n| n == r))
+                .or(ref_index)
+                .filter(|&r| r != m);
+            let reference_paths = reference_index.map(mean_paths);
             let (mut distance, mut parabola) = (Vec::new(), Vec::new());
             for (s, path) in paths.iter().enumerate() {
                 for &(z, x) in path {
@@ -1226,16 +1239,16 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>, data: Option<&ReferenceData>)
                     ]);
                 }
                 let consts: Vec<f64> = path.iter().map(|&(z, x)| (x - xh).powi(2) / z).collect();
-                if consts.len() > 2 {
+                // A seed on the centreline has no parabola to fit (x = x_h all the way down).
+                let off_centre = path.first().is_some_and(|&(_, x)| (x - xh).abs() >= 1.0);
+                if consts.len() > 2 && off_centre {
                     let (mean, _) = mean_ci(&consts);
                     let sd = (consts.iter().map(|c| (c - mean).powi(2)).sum::<f64>()
                         / consts.len() as f64)
                         .sqrt();
                     parabola.push(sd / mean);
                 }
-                if let (Some(refs), Some(r)) = (&reference_paths, ref_index)
-                    && r != m
-                {
+                if let Some(refs) = &reference_paths {
                     let d: Vec<f64> = path
                         .iter()
                         .filter_map(|&(z, x)| {
@@ -1279,7 +1292,7 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>, data: Option<&ReferenceData>)
                     ci95: None,
                     note: format!(
                         "d, mean |x - x_ref| along the paths, reference {}",
-                        reference.clone().unwrap_or_default()
+                        reference_index.map_or(String::new(), |r| names[r].clone())
                     ),
                 });
             }
@@ -1428,10 +1441,10 @@ fn report(scene: &Scene, c: &Comparison) -> String {
         "## Scores\n\n| model | score | height [d] | value | 95 % CI | note |\n|---|---|---|---|---|---|"
     );
     for s in &c.scores {
-        let value = if s.value.is_nan() {
-            "not predicted".to_string()
-        } else {
-            format!("{:.5}", s.value)
+        let value = match (s.value.is_nan(), s.note.starts_with("not predicted")) {
+            (true, true) => "not predicted".to_string(),
+            (true, false) => "not measured".to_string(),
+            _ => format!("{:.5}", s.value),
         };
         let _ = writeln!(
             md,

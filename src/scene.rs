@@ -696,6 +696,17 @@ impl Scene {
                     }
                     if let Some(h) = heights
                         .iter()
+                        .enumerate()
+                        .find(|(i, h)| heights[..*i].contains(h))
+                        .map(|(_, h)| h)
+                    {
+                        return Err(bad(
+                            format!("{path}.heights"),
+                            format!("{h} d is given twice"),
+                        ));
+                    }
+                    if let Some(h) = heights
+                        .iter()
                         .find(|h| !(**h > 0.0 && **h <= silo.height()))
                     {
                         return Err(bad(
@@ -845,6 +856,12 @@ fn validate_compare(
         }
     }
     for (name, r) in &c.model_references {
+        if name == r {
+            return Err(bad(
+                "compare.model_references",
+                format!("{name:?} cannot be its own reference"),
+            ));
+        }
         for n in [name, r] {
             if !models.iter().any(|m| m.name() == n) {
                 return Err(bad(
@@ -948,7 +965,13 @@ fn spot_config(
     }
     let planar = match v.mode.as_str() {
         "3d" => false,
-        "2d" if silo.is_3d() => true,
+        "2d" if silo.is_3d() && matches!(silo.orifice(), Orifice::Slot { .. }) => true,
+        "2d" if silo.is_3d() => {
+            return Err(bad(
+                field("mode"),
+                "2d mode is the quasi-2D slot silo: the orifice must be a slot",
+            ));
+        }
         "2d" => {
             return Err(bad(
                 field("mode"),
@@ -1070,6 +1093,12 @@ fn spot_config(
             ));
         }
     };
+    if timing == Timing::Late && walk == SpotWalk::Lattice {
+        return Err(bad(
+            field("timing"),
+            "the lattice walk moves its particle with its own move (midpoint); one step late, a spot leaving the surface would find its last site still full",
+        ));
+    }
     let walls = match v.walls.as_str() {
         "truncate" => WallRule::Truncate {
             buffer: positive("wall_buffer", v.wall_buffer).or_else(|e| {

@@ -214,6 +214,12 @@ impl SpotState {
         let field = |f: &str| format!("{}.{f}", config.field_path);
         let lattice = Lattice::build(config.packing, silo, &config.field_path)?;
         let (w, t) = (silo.width(), silo.thickness().unwrap_or(0.0));
+        if config.timing == Timing::Late && config.walk == SpotWalk::Lattice {
+            return Err(InvalidField::new(
+                field("timing"),
+                "the lattice walk needs midpoint timing",
+            ));
+        }
         let margin = wall_margin(&config);
         // The margin is the spot radius for incompressible spots, else the wall buffer.
         let margin_field = field(if matches!(config.walls, WallRule::Incompressible) {
@@ -546,6 +552,12 @@ impl SpotState {
                 }
             };
             let Some(target) = target else {
+                // A late shift still owed for the spot's last move is paid as it retires.
+                if self.config.timing == Timing::Late
+                    && !matches!(self.config.walk, SpotWalk::Lattice)
+                {
+                    self.shift(spot.position, spot.last_move, &mut on_shift);
+                }
                 if let (SpotWalk::Lattice, Some(id)) = (self.config.walk, self.waiting.pop_front())
                 {
                     self.put_back(id, self.lattice.positions[spot.site as usize]);
