@@ -185,33 +185,35 @@ mod particle_models {
         }
     }
 
-    #[test]
-    fn void_site_count_holds_over_a_long_steady_run() {
-        let silo = Silo::new(
-            200.0,
-            None,
-            150.0,
-            Orifice::Slot {
-                center_x: 100.0,
-                half_width: 5.0,
-            },
-        )
-        .unwrap();
+    /// A steady void run on a triangular lattice `width` x `height` d with a 10 d slot:
+    /// `blocks` blocks of `steps` steps, the site count checked after each.
+    fn steady_void_run(width: f64, height: f64, blocks: usize, steps: usize, seed: u64) -> u64 {
+        let orifice = Orifice::Slot {
+            center_x: width / 2.0,
+            half_width: 5.0,
+        };
+        let silo = Silo::new(width, None, height, orifice).unwrap();
         let lattice = Lattice::build(LatticeKind::Triangular, &silo, "m").unwrap();
         let sites = lattice.len();
         let mut state = VoidState::full(lattice, Regime::Steady);
-        let mut rng = rng::stream(3, 0, 0);
-        for block in 0..100 {
-            for _ in 0..1_000 {
+        let mut rng = rng::stream(seed, 0, 0);
+        for block in 0..blocks {
+            for _ in 0..steps {
                 state.step(&mut rng, 1, |_, _, _| {});
             }
             assert_eq!(
                 state.particles_in_packing() + state.waiting.len(),
                 sites,
                 "after {} steps",
-                (block + 1) * 1_000
+                (block + 1) * steps
             );
         }
+        state.void_moves
+    }
+
+    #[test]
+    fn void_site_count_holds_over_a_long_steady_run() {
+        steady_void_run(200.0, 150.0, 100, 1_000, 3);
     }
 
     /// Soak: 1e6 spot steps with gamma = 0.99 in steady flow (see BENCHMARKS.md for the
@@ -242,34 +244,7 @@ mod particle_models {
     #[test]
     #[ignore]
     fn soak_void_ten_million_steps() {
-        let silo = Silo::new(
-            1000.0,
-            None,
-            866.5,
-            Orifice::Slot {
-                center_x: 500.0,
-                half_width: 5.0,
-            },
-        )
-        .unwrap();
-        let lattice = Lattice::build(LatticeKind::Triangular, &silo, "m").unwrap();
-        let sites = lattice.len();
-        let mut state = VoidState::full(lattice, Regime::Steady);
-        let mut rng = rng::stream(5, 0, 0);
-        for block in 0..100 {
-            for _ in 0..100_000 {
-                state.step(&mut rng, 1, |_, _, _| {});
-            }
-            assert_eq!(
-                state.particles_in_packing() + state.waiting.len(),
-                sites,
-                "after {} steps",
-                (block + 1) * 100_000
-            );
-        }
-        eprintln!(
-            "void soak: {} void moves on {sites} sites",
-            state.void_moves
-        );
+        let moves = steady_void_run(1000.0, 866.5, 100, 100_000, 5);
+        eprintln!("void soak: {moves} void moves on about 1e6 sites");
     }
 }

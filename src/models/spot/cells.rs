@@ -138,20 +138,18 @@ impl CellList {
         }
     }
 
+    /// The lowest and highest cell coordinates that points within `reach` (d) of `p` can be in.
+    #[inline]
+    fn cell_range(&self, p: [f64; 3], reach: f64) -> ([usize; 3], [usize; 3]) {
+        let corner = |sign: f64| [0, 1, 2].map(|a| self.coord(p[a] + sign * reach, a));
+        (corner(-1.0), corner(1.0))
+    }
+
     /// Some particle within `range` (d) of `p`, if any (the lattice walk's occupancy test).
     pub fn first_within(&self, p: [f64; 3], range: f64) -> Option<u32> {
         let range2 = range * range;
         let reach = range + SKIN;
-        let lo = [
-            self.coord(p[0] - reach, 0),
-            self.coord(p[1] - reach, 1),
-            self.coord(p[2] - reach, 2),
-        ];
-        let hi = [
-            self.coord(p[0] + reach, 0),
-            self.coord(p[1] + reach, 1),
-            self.coord(p[2] + reach, 2),
-        ];
+        let (lo, hi) = self.cell_range(p, reach);
         for cz in lo[2]..=hi[2] {
             for cy in lo[1]..=hi[1] {
                 for cx in lo[0]..=hi[0] {
@@ -178,16 +176,7 @@ impl CellList {
         let range2 = range * range;
         let reach = range + SKIN;
         let prune2 = (range + 3f64.sqrt() * SKIN).powi(2);
-        let lo = [
-            self.coord(p[0] - reach, 0),
-            self.coord(p[1] - reach, 1),
-            self.coord(p[2] - reach, 2),
-        ];
-        let hi = [
-            self.coord(p[0] + reach, 0),
-            self.coord(p[1] + reach, 1),
-            self.coord(p[2] + reach, 2),
-        ];
+        let (lo, hi) = self.cell_range(p, reach);
         // Squared distance from p to the slab of cell c along one axis.
         let gap = |c: usize, v: f64, axis: usize| {
             let a = c as f64 * self.size;
