@@ -5,24 +5,17 @@
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::RngExt;
 use siloflow::models::spot::walk::{Calibration, Walk, WalkKind};
-use siloflow::models::spot::{Influence, SpotConfig, SpotState, SpotWalk, Timing, WallRule};
+use siloflow::models::spot::{
+    Influence, Packing, RelaxConfig, Relaxation, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
+};
 use siloflow::models::void::Regime;
 use siloflow::models::void::lattice::LatticeKind;
 use siloflow::scene::{ModelConfig, Scene};
 use siloflow::{Orifice, Silo, rng};
 use std::hint::black_box;
 
-fn rycroft_spot_move(c: &mut Criterion) {
-    let silo = Silo::new(
-        50.0,
-        Some(8.0),
-        60.0,
-        Orifice::Slot {
-            center_x: 25.0,
-            half_width: 4.0,
-        },
-    )
-    .unwrap();
+/// The Rycroft et al. 2010 spot on `packing`, relaxed as `relax` says.
+fn rycroft_config(packing: Packing, relax: RelaxConfig) -> SpotConfig {
     let walk = Walk::calibrated(
         WalkKind::Discrete {
             dx: 0.676,
@@ -33,10 +26,10 @@ fn rycroft_spot_move(c: &mut Criterion) {
         Calibration::LongRun,
         2,
     );
-    let config = SpotConfig {
+    SpotConfig {
         name: "rycroft".into(),
         field_path: "bench".into(),
-        packing: LatticeKind::Fcc001,
+        packing,
         radius: 2.6,
         alpha: 72.0 / 399.0,
         kappa: 1,
@@ -48,21 +41,44 @@ fn rycroft_spot_move(c: &mut Criterion) {
         regime: Regime::Steady,
         frozen: false,
         planar: false,
-    };
-    let mut state = SpotState::new(config, &silo, None).unwrap();
-    let mut rng = rng::stream(1, 0, 0);
-    // Spot centres in the bulk, moves of the discrete walk.
-    let moves: Vec<([f64; 3], [f64; 3])> = (0..4096)
+        relax,
+    }
+}
+
+/// 4096 spot centres in the bulk of a silo `width` x 8 x `height` d, with discrete-walk moves.
+fn bulk_moves(width: f64, height: f64, rng: &mut rng::SimRng) -> Vec<([f64; 3], [f64; 3])> {
+    (0..4096)
         .map(|_| {
             let c = [
-                5.0 + 40.0 * rng.random::<f64>(),
+                5.0 + (width - 10.0) * rng.random::<f64>(),
                 4.0,
-                10.0 + 40.0 * rng.random::<f64>(),
+                10.0 + (height - 20.0) * rng.random::<f64>(),
             ];
             let s = |r: &mut rng::SimRng| if r.random::<bool>() { 0.676 } else { -0.676 };
-            (c, [s(&mut rng), s(&mut rng), 0.1])
+            (c, [s(rng), s(rng), 0.1])
         })
-        .collect();
+        .collect()
+}
+
+fn slot_silo(width: f64, height: f64) -> Silo {
+    Silo::new(
+        width,
+        Some(8.0),
+        height,
+        Orifice::Slot {
+            center_x: width / 2.0,
+            half_width: 4.0,
+        },
+    )
+    .unwrap()
+}
+
+fn rycroft_spot_move(c: &mut Criterion) {
+    let silo = slot_silo(50.0, 60.0);
+    let config = rycroft_config(Packing::Lattice(LatticeKind::Fcc001), RelaxConfig::OFF);
+    let mut state = SpotState::new(config, &silo, None, &mut rng::stream(0, 0, 0)).unwrap();
+    let mut rng = rng::stream(1, 0, 0);
+    let moves = bulk_moves(50.0, 60.0, &mut rng);
     let inside: usize = moves
         .iter()
         .take(256)
@@ -87,6 +103,44 @@ fn rycroft_spot_move(c: &mut Criterion) {
     group.finish();
 }
 
+/// One relaxation after a spot move (Rycroft et al. 2006; their C++ took 115 us) in a random
+/// packing, and the move with its relaxation, to set beside the move alone.
+fn rycroft_relaxation(c: &mut Criterion) {
+    let (width, height) = (30.0, 40.0);
+    let silo = slot_silo(width, height);
+    let relax = RelaxConfig {
+        when: Relaxation::Every,
+        push: 0.8,
+    };
+    let config = rycroft_config(Packing::Random, relax);
+    let mut state = SpotState::new(config, &silo, None, &mut rng::stream(0, 0, 0)).unwrap();
+    let mut rng = rng::stream(1, 0, 0);
+    let moves = bulk_moves(width, height, &mut rng);
+    eprintln!("random packing: {} particles", state.origins.len());
+    let mut group = c.benchmark_group("relaxation");
+    group.throughput(Throughput::Elements(1));
+    let mut k = 0;
+    group.bench_function("rycroft-2010-move-and-relax", |b| {
+        b.iter(|| {
+            let (c, d) = moves[k % moves.len()];
+            k += 1;
+            let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+            state.shift(c, [sign * d[0], sign * d[1], sign * d[2]], |_, _, _| {});
+            state.relax(c, |_, _, _| {});
+        })
+    });
+    group.bench_function("rycroft-2010-relax", |b| {
+        b.iter(|| {
+            let (c, _) = moves[k % moves.len()];
+            k += 1;
+            state.relax(c, |_, _, _| {});
+        })
+    });
+    let per = state.relaxed_particles as f64 / state.relaxations.max(1) as f64;
+    eprintln!("relaxation: {per:.1} mobile particles per pass on average");
+    group.finish();
+}
+
 fn thesis_headline_step(c: &mut Criterion) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("comparisons/spot-thesis-headline.toml");
@@ -94,7 +148,7 @@ fn thesis_headline_step(c: &mut Criterion) {
     let ModelConfig::Spot(config) = scene.models[0].clone() else {
         panic!("the headline scene runs the spot model")
     };
-    let mut state = SpotState::new(config, &scene.silo, None).unwrap();
+    let mut state = SpotState::new(config, &scene.silo, None, &mut rng::stream(0, 0, 0)).unwrap();
     let mut rng = rng::stream(scene.seed, 0, 0);
     for _ in 0..1000 {
         state.step(&mut rng, |_, _, _| {});
@@ -113,5 +167,10 @@ fn thesis_headline_step(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, rycroft_spot_move, thesis_headline_step);
+criterion_group!(
+    benches,
+    rycroft_spot_move,
+    rycroft_relaxation,
+    thesis_headline_step
+);
 criterion_main!(benches);

@@ -20,7 +20,9 @@ use crate::models::ckm::blaw::BLaw;
 use crate::models::ckm::exact::Source1d;
 use crate::models::ckm::fd::{FdMethod, Grid, Marcher};
 use crate::models::spot::walk::{Calibration, Walk, WalkKind};
-use crate::models::spot::{Influence, SpotConfig, SpotState, SpotWalk, Timing, WallRule};
+use crate::models::spot::{
+    Influence, Packing, RelaxConfig, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
+};
 use crate::models::void::lattice::{Lattice, LatticeKind};
 use crate::models::void::{Regime, VoidState};
 use crate::probe::Table;
@@ -223,7 +225,7 @@ fn spot_profile(
     let config = SpotConfig {
         name: "ladder".into(),
         field_path: "bench".into(),
-        packing: LatticeKind::Fcc001,
+        packing: Packing::Lattice(LatticeKind::Fcc001),
         radius: 1.5,
         alpha: 0.5,
         kappa: 1,
@@ -236,10 +238,11 @@ fn spot_profile(
         regime: Regime::Steady,
         frozen,
         planar: true,
+        relax: RelaxConfig::OFF,
     };
     let height = 15.0;
-    let mut state = SpotState::new(config, &silo, Some(height)).expect("valid");
     let mut rng = rng::stream(seed, 0, 0);
+    let mut state = SpotState::new(config, &silo, Some(height), &mut rng).expect("valid");
     let (hist, seconds) = cpu(|| {
         let mut hist = vec![0.0; 60];
         while state.spots_inserted < spots {

@@ -330,7 +330,10 @@ fn run_one(
         })
         .collect();
     let slab_columns = match &scene.models[model] {
-        crate::scene::ModelConfig::Spot(c) => c.packing.is_3d(),
+        crate::scene::ModelConfig::Spot(c) => match c.packing {
+            crate::models::spot::Packing::Lattice(kind) => kind.is_3d(),
+            crate::models::spot::Packing::Random => scene.silo.is_3d(),
+        },
         crate::scene::ModelConfig::Void(c) => c.lattice.is_3d(),
         crate::scene::ModelConfig::Ckm(_) => false,
     };

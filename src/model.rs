@@ -115,11 +115,13 @@ pub struct WorkCounters {
     pub spot_moves: u64,
     /// Particle position updates.
     pub particle_updates: u64,
+    /// Packing relaxation passes (spot model).
+    pub relaxations: u64,
 }
 
 impl WorkCounters {
     /// `(name, value)` pairs of the counters, for manifests and tables.
-    pub fn entries(&self) -> [(&'static str, u64); 6] {
+    pub fn entries(&self) -> [(&'static str, u64); 7] {
         [
             ("steps", self.steps),
             ("grid_point_updates", self.grid_point_updates),
@@ -127,6 +129,7 @@ impl WorkCounters {
             ("void_moves", self.void_moves),
             ("spot_moves", self.spot_moves),
             ("particle_updates", self.particle_updates),
+            ("relaxations", self.relaxations),
         ]
     }
 }

@@ -8,7 +8,9 @@ use crate::error::{Error, InvalidField, Result};
 use crate::models::ckm::blaw::BLaw;
 use crate::models::ckm::{CkmConfig, CkmMethod, CkmSource};
 use crate::models::spot::walk::{Calibration, Walk, WalkKind};
-use crate::models::spot::{Influence, SpotConfig, SpotWalk, Timing, WallRule};
+use crate::models::spot::{
+    Influence, Packing, RelaxConfig, Relaxation, SpotConfig, SpotWalk, Timing, WallRule,
+};
 use crate::models::void::lattice::LatticeKind;
 use crate::models::void::{Regime, VoidConfig};
 use crate::probe::Probe;
@@ -196,7 +198,8 @@ fn default_mode() -> String {
 pub struct SpotSpec {
     /// Name in outputs; defaults to the type, numbered if repeated.
     pub name: Option<String>,
-    /// Lattice of the initial packing: `fcc001` (default), `fcc111`, `bcc001`, `triangular` (2D).
+    /// Initial packing: a lattice, `fcc001` (default), `fcc111`, `bcc001`, `triangular` (2D),
+    /// or `random` (a loose fill compacted by gravity-like relaxation).
     #[serde(default = "default_packing")]
     pub packing: String,
     /// Spot radius r_s (d).
@@ -250,6 +253,22 @@ pub struct SpotSpec {
     /// `3d`, or `2d`: spots keep to the slab's mid-plane and never move in y (thesis 4.4.4).
     #[serde(default = "default_mode")]
     pub mode: String,
+    /// Packing relaxation after spot moves (Rycroft et al. 2006): `off` (default), `every`
+    /// move, or `random`: each move with probability 1 / `relax_one_in`.
+    #[serde(default = "default_relaxation")]
+    pub relaxation: String,
+    /// k of Rycroft's "1 in k" for `relaxation = "random"`.
+    pub relax_one_in: Option<u32>,
+    /// Fraction of each overlap a relaxation pass removes (dimensionless; Rycroft: 0.8).
+    #[serde(default = "default_relax_push")]
+    pub relax_push: f64,
+}
+
+fn default_relaxation() -> String {
+    "off".into()
+}
+fn default_relax_push() -> f64 {
+    0.8
 }
 
 fn default_regime() -> String {
@@ -426,7 +445,11 @@ impl ModelConfig {
             ModelConfig::Void(c) => c.lattice.b_geometric(),
             ModelConfig::Spot(c) => match c.walk {
                 SpotWalk::Free(w) => w.b_long_run(),
-                SpotWalk::Lattice => c.packing.b_geometric(),
+                SpotWalk::Lattice => match c.packing {
+                    Packing::Lattice(kind) => kind.b_geometric(),
+                    // Refused at validation: the lattice walk needs a lattice.
+                    Packing::Random => f64::NAN,
+                },
             },
         }
     }
@@ -934,15 +957,19 @@ fn spot_config(
     default_name: String,
 ) -> Result<SpotConfig, InvalidField> {
     let field = |f: &str| format!("{path}.{f}");
-    let packing = LatticeKind::parse(&v.packing).ok_or_else(|| {
-        bad(
-            field("packing"),
-            format!(
-                "unknown packing {:?}: use fcc001, fcc111, bcc001 or triangular",
-                v.packing
-            ),
-        )
-    })?;
+    let packing = if v.packing == "random" {
+        Packing::Random
+    } else {
+        Packing::Lattice(LatticeKind::parse(&v.packing).ok_or_else(|| {
+            bad(
+                field("packing"),
+                format!(
+                    "unknown packing {:?}: use fcc001, fcc111, bcc001, triangular or random",
+                    v.packing
+                ),
+            )
+        })?)
+    };
     let positive = |name: &str, value: f64| {
         if value.is_finite() && value > 0.0 {
             Ok(value)
@@ -1127,6 +1154,56 @@ fn spot_config(
             ));
         }
     };
+    let when = match (v.relaxation.as_str(), v.relax_one_in) {
+        ("off", None) => Relaxation::Off,
+        ("every", None) => Relaxation::Every,
+        ("random", Some(k)) if k >= 1 => Relaxation::OneIn(k),
+        ("random", Some(_)) => {
+            return Err(bad(
+                field("relax_one_in"),
+                "must be at least 1 (1 relaxes every move)",
+            ));
+        }
+        ("random", None) => {
+            return Err(bad(
+                field("relax_one_in"),
+                "missing: relaxation = \"random\" relaxes 1 in relax_one_in moves",
+            ));
+        }
+        ("off" | "every", Some(_)) => {
+            return Err(bad(
+                field("relax_one_in"),
+                "only meaningful with relaxation = \"random\"",
+            ));
+        }
+        (other, _) => {
+            return Err(bad(
+                field("relaxation"),
+                format!("unknown relaxation {other:?}: use off, every or random"),
+            ));
+        }
+    };
+    if !(v.relax_push > 0.0 && v.relax_push <= 1.0) {
+        return Err(bad(
+            field("relax_push"),
+            format!(
+                "must lie in (0, 1]: the fraction of an overlap removed (got {})",
+                v.relax_push
+            ),
+        ));
+    }
+    if when != Relaxation::Off && v.frozen {
+        return Err(bad(
+            field("relaxation"),
+            "a frozen packing does not move, so there is nothing to relax",
+        ));
+    }
+    if packing == Packing::Random && walk == SpotWalk::Lattice {
+        return Err(bad(
+            field("packing"),
+            "the lattice walk hops between lattice sites: it needs a lattice packing",
+        ));
+    }
     Ok(SpotConfig {
         name: v.name.clone().unwrap_or(default_name),
         field_path: path.to_string(),
@@ -1142,6 +1219,10 @@ fn spot_config(
         regime,
         frozen: v.frozen,
         planar,
+        relax: RelaxConfig {
+            when,
+            push: v.relax_push,
+        },
     })
 }
 

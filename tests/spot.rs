@@ -5,7 +5,9 @@
 use siloflow::check::vm_limit;
 use siloflow::models::ckm::exact::Source1d;
 use siloflow::models::spot::walk::{Calibration, Walk, WalkKind};
-use siloflow::models::spot::{Influence, SpotConfig, SpotState, SpotWalk, Timing, WallRule};
+use siloflow::models::spot::{
+    Influence, Packing, RelaxConfig, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
+};
 use siloflow::models::void::Regime;
 use siloflow::models::void::lattice::LatticeKind;
 use siloflow::rng;
@@ -15,7 +17,7 @@ fn config(radius: f64, alpha: f64, walk: Walk, influence: Influence) -> SpotConf
     SpotConfig {
         name: "spot".into(),
         field_path: "model[0]".into(),
-        packing: LatticeKind::Fcc001,
+        packing: Packing::Lattice(LatticeKind::Fcc001),
         radius,
         alpha,
         kappa: 1,
@@ -27,6 +29,7 @@ fn config(radius: f64, alpha: f64, walk: Walk, influence: Influence) -> SpotConf
         regime: Regime::Draining,
         frozen: false,
         planar: false,
+        relax: RelaxConfig::OFF,
     }
 }
 
@@ -45,7 +48,13 @@ fn every_shift_sums_to_minus_alpha_d_s() {
     .unwrap();
     let walk = Walk::calibrated(WalkKind::Bn, 1.0, 0.1, Calibration::LongRun, 2);
     for influence in [Influence::Step, Influence::Bump { cutoff: 3.9 }] {
-        let mut state = SpotState::new(config(2.6, 0.18, walk, influence), &silo, None).unwrap();
+        let mut state = SpotState::new(
+            config(2.6, 0.18, walk, influence),
+            &silo,
+            None,
+            &mut rng::stream(0, 0, 0),
+        )
+        .unwrap();
         let mut rng = rng::stream(4, 0, 0);
         use rand::RngExt;
         for _ in 0..2_000 {
@@ -99,6 +108,7 @@ fn particles_stay_in_the_box_and_runs_repeat_bit_for_bit() {
             },
             &silo,
             None,
+            &mut rng::stream(0, 0, 0),
         )
         .unwrap();
         let mut rng = rng::stream(8, 0, 0);
@@ -146,7 +156,13 @@ fn particle_diffusion_is_alpha_over_occupancy_times_b() {
     // ratio 1.05-1.08 over seeds). With b = 1 d, r_s = 1.5 d it drops to 0.81-0.85.
     let (b, r_s, seed) = (0.3, 2.0, 6);
     let walk = Walk::calibrated(WalkKind::Bn, b, 0.1, Calibration::LongRun, 2);
-    let mut state = SpotState::new(config(r_s, 0.5, walk, Influence::Step), &silo, None).unwrap();
+    let mut state = SpotState::new(
+        config(r_s, 0.5, walk, Influence::Step),
+        &silo,
+        None,
+        &mut rng::stream(0, 0, 0),
+    )
+    .unwrap();
     let mut rng = rng::stream(seed, 0, 0);
     let mut occupancy = (0.0, 0.0);
     for step in 0..5_000 {
@@ -238,7 +254,7 @@ fn frozen_mean_flow_is_the_ckm_convolved_with_the_spot() {
         walls: WallRule::Truncate { buffer: 0.0 },
         ..config(r_s, 0.5, walk, Influence::Step)
     };
-    let mut state = SpotState::new(cfg, &silo, Some(20.0)).unwrap();
+    let mut state = SpotState::new(cfg, &silo, Some(20.0), &mut rng::stream(0, 0, 0)).unwrap();
     let mut rng = rng::stream(12, 0, 0);
     let heights = [10.0, 20.0];
     let batches = 20;
@@ -330,7 +346,7 @@ mod random_scenes {
                 regime: Regime::Steady,
                 ..config(radius, alpha, w, Influence::Bump { cutoff: 1.5 * radius })
             };
-            match SpotState::new(cfg, &silo, None) {
+            match SpotState::new(cfg, &silo, None, &mut rng::stream(0, 0, 0)) {
                 Ok(mut state) => {
                     let mut rng = rng::stream(2, 0, 0);
                     for _ in 0..60 {

@@ -88,7 +88,9 @@ fn ckm_extreme_b_grids_and_heights() {
 
 mod particle_models {
     use siloflow::models::spot::walk::{Calibration, Walk, WalkKind};
-    use siloflow::models::spot::{Influence, SpotConfig, SpotState, SpotWalk, Timing, WallRule};
+    use siloflow::models::spot::{
+        Influence, Packing, RelaxConfig, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
+    };
     use siloflow::models::void::lattice::{Lattice, LatticeKind};
     use siloflow::models::void::{Regime, VoidState};
     use siloflow::{Orifice, Silo, rng};
@@ -98,7 +100,7 @@ mod particle_models {
         let config = SpotConfig {
             name: "stress".into(),
             field_path: "model[0]".into(),
-            packing: LatticeKind::Fcc001,
+            packing: Packing::Lattice(LatticeKind::Fcc001),
             radius,
             alpha,
             kappa: 1,
@@ -110,8 +112,9 @@ mod particle_models {
             regime: Regime::Draining,
             frozen: false,
             planar: false,
+            relax: RelaxConfig::OFF,
         };
-        SpotState::new(config, silo, None).unwrap()
+        SpotState::new(config, silo, None, &mut rng::stream(0, 0, 0)).unwrap()
     }
 
     /// Runs `steps` steps and checks, every step, that positions are finite and inside and

@@ -3,7 +3,9 @@
 //! model's random stream, must reproduce the void model particle for particle.
 
 use super::CheckReport;
-use crate::models::spot::{Influence, SpotConfig, SpotState, SpotWalk, Timing, WallRule};
+use crate::models::spot::{
+    Influence, Packing, RelaxConfig, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
+};
 use crate::models::void::lattice::{Lattice, LatticeKind};
 use crate::models::void::{EMPTY, Regime, VoidState};
 use crate::rng;
@@ -15,7 +17,7 @@ pub fn limit_config(lattice: LatticeKind, regime: Regime) -> SpotConfig {
     SpotConfig {
         name: "spot-limit".into(),
         field_path: "model[1]".into(),
-        packing: lattice,
+        packing: Packing::Lattice(lattice),
         radius: 0.5,
         alpha: 1.0,
         kappa: 1,
@@ -27,6 +29,7 @@ pub fn limit_config(lattice: LatticeKind, regime: Regime) -> SpotConfig {
         regime,
         frozen: false,
         planar: false,
+        relax: RelaxConfig::OFF,
     }
 }
 
@@ -60,8 +63,10 @@ pub fn run_pair(
     let regime = Regime::Steady;
     let lattice = Lattice::build(kind, silo, "check").expect("check lattice");
     let mut void = VoidState::full(lattice, regime);
-    let mut spot = SpotState::new(limit_config(kind, regime), silo, None).expect("limit config");
     let (mut rv, mut rs) = (rng::stream(seed, 0, 0), rng::stream(spot_seed, 0, 0));
+    // A lattice packing draws nothing from the stream.
+    let mut spot =
+        SpotState::new(limit_config(kind, regime), silo, None, &mut rs).expect("limit config");
     let mut run = LimitRun {
         steps,
         voids: 0,

@@ -14,6 +14,7 @@
 //! the void model (the `vm-limit` check).
 
 pub mod cells;
+pub mod relax;
 pub mod walk;
 
 use crate::error::{Error, InvalidField, Result};
@@ -27,6 +28,7 @@ use crate::silo::{Orifice, Silo};
 use cells::{CellList, Found};
 use nalgebra::Point3;
 use rand::RngExt;
+use relax::Relaxer;
 use walk::Walk;
 
 /// How a spot's weight falls off with distance `r` from its centre.
@@ -73,6 +75,53 @@ pub enum SpotWalk {
     Lattice,
 }
 
+/// The packing the particles start in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Packing {
+    /// Particles on the sites of a lattice (the lattice walk needs one).
+    Lattice(LatticeKind),
+    /// A random packing: a loose fill compacted by gravity-like relaxation ([`relax::random_fill`]).
+    Random,
+}
+
+impl Packing {
+    /// The name used in scenes.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Packing::Lattice(kind) => kind.name(),
+            Packing::Random => "random",
+        }
+    }
+}
+
+/// Which spot moves are followed by a relaxation of the packing around them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Relaxation {
+    /// None (the thesis).
+    Off,
+    /// Every move (Rycroft et al. 2006).
+    Every,
+    /// Each move with probability `1 / one_in`, drawn independently (Rycroft's "1 in k").
+    OneIn(u32),
+}
+
+/// How the packing is relaxed after spot moves (Rycroft et al. 2006).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RelaxConfig {
+    /// Which moves.
+    pub when: Relaxation,
+    /// Fraction of an overlap removed per pass (dimensionless; Rycroft: 0.8).
+    pub push: f64,
+}
+
+impl RelaxConfig {
+    /// No relaxation.
+    pub const OFF: RelaxConfig = RelaxConfig {
+        when: Relaxation::Off,
+        push: 0.8,
+    };
+}
+
 /// A spot model's configuration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SpotConfig {
@@ -80,8 +129,8 @@ pub struct SpotConfig {
     pub name: String,
     /// Field path for errors, e.g. `model[2]`.
     pub field_path: String,
-    /// Lattice of the initial packing.
-    pub packing: LatticeKind,
+    /// The initial packing.
+    pub packing: Packing,
     /// Spot radius `r_s` (d).
     pub radius: f64,
     /// Excess volume per spot in particle volumes; `1/alpha` spots enter per drained particle.
@@ -104,6 +153,8 @@ pub struct SpotConfig {
     pub frozen: bool,
     /// 2D mode in a 3D slab: spots keep to the mid-plane and never move in y.
     pub planar: bool,
+    /// Relaxation of the packing after spot moves.
+    pub relax: RelaxConfig,
 }
 
 /// Particle radius (d).
@@ -144,8 +195,8 @@ pub struct SpotState {
     pub spots: Vec<Spot>,
     /// Drained particles waiting to return on top (steady regime), first out first back.
     pub waiting: std::collections::VecDeque<u32>,
-    /// The packing lattice (sites, up-edges, orifice sites).
-    pub lattice: Lattice,
+    /// The packing lattice (sites, up-edges, orifice sites), for lattice packings.
+    pub lattice: Option<Lattice>,
     cells: CellList,
     silo: Silo,
     /// Height (d) above which spots retire.
@@ -164,6 +215,14 @@ pub struct SpotState {
     pub spot_moves: u64,
     /// Particle shifts applied (or, frozen, computed).
     pub particle_updates: u64,
+    /// Relaxation passes run.
+    pub relaxations: u64,
+    /// Mobile particles the relaxation passes moved (or examined).
+    pub relaxed_particles: u64,
+    relaxer: Relaxer,
+    relax_found: Vec<Found>,
+    relax_points: Vec<[f64; 3]>,
+    relax_moves: Vec<[f64; 3]>,
     found: Vec<Found>,
     rebin: Vec<u32>,
     leaving: Vec<u32>,
@@ -204,16 +263,46 @@ fn entry_has_room(silo: &Silo, margin: f64, planar: bool) -> bool {
 }
 
 impl SpotState {
-    /// Fills `silo` with the packing and prepares the cell list. Spots retire above
-    /// `top_of_interest + range` when that is below the packing (nothing lower depends on them).
+    /// Fills `silo` with the packing (a random one draws from `rng`) and prepares the cell
+    /// list. Spots retire above `top_of_interest + range` when that is below the packing
+    /// (nothing lower depends on them).
     pub fn new(
         config: SpotConfig,
         silo: &Silo,
         top_of_interest: Option<f64>,
+        rng: &mut SimRng,
     ) -> Result<Self, InvalidField> {
         let field = |f: &str| format!("{}.{f}", config.field_path);
-        let lattice = Lattice::build(config.packing, silo, &config.field_path)?;
         let (w, t) = (silo.width(), silo.thickness().unwrap_or(0.0));
+        if config.packing == Packing::Random && config.walk == SpotWalk::Lattice {
+            return Err(InvalidField::new(
+                field("packing"),
+                "the lattice walk hops between lattice sites: it needs a lattice packing",
+            ));
+        }
+        if config.relax.when != Relaxation::Off && config.frozen {
+            return Err(InvalidField::new(
+                field("relaxation"),
+                "a frozen packing does not move, so there is nothing to relax",
+            ));
+        }
+        let (lattice, positions) = match config.packing {
+            Packing::Lattice(kind) => {
+                let lattice = Lattice::build(kind, silo, &config.field_path)?;
+                let positions = lattice.positions.clone();
+                (Some(lattice), positions)
+            }
+            Packing::Random => {
+                let fill = relax::random_fill(silo, rng);
+                if fill.positions.is_empty() {
+                    return Err(InvalidField::new(
+                        field("packing"),
+                        "the silo is too small to hold a random packing",
+                    ));
+                }
+                (None, fill.positions)
+            }
+        };
         if config.timing == Timing::Late && config.walk == SpotWalk::Lattice {
             return Err(InvalidField::new(
                 field("timing"),
@@ -249,7 +338,6 @@ impl SpotState {
                 ),
             ));
         }
-        let positions = lattice.positions.clone();
         let range = match config.influence {
             Influence::Step => config.radius * (1.0 + 1e-9),
             Influence::Bump { cutoff } => cutoff,
@@ -279,6 +367,12 @@ impl SpotState {
             drained: 0,
             spot_moves: 0,
             particle_updates: 0,
+            relaxations: 0,
+            relaxed_particles: 0,
+            relaxer: Relaxer::default(),
+            relax_found: Vec::new(),
+            relax_points: Vec::new(),
+            relax_moves: Vec::new(),
             found: Vec::with_capacity(512),
             rebin: Vec::new(),
             leaving: Vec::new(),
@@ -304,10 +398,18 @@ impl SpotState {
         }
     }
 
+    /// The packing's lattice. Panics for a random packing: only the lattice walk calls it,
+    /// and [`SpotState::new`] refuses the lattice walk without a lattice packing.
+    pub fn sites(&self) -> &Lattice {
+        self.lattice
+            .as_ref()
+            .expect("the lattice walk has a lattice packing (checked in SpotState::new)")
+    }
+
     /// Particle at lattice `site`, if one sits within `r_p / 2` of it.
     pub fn occupant_of_site(&self, site: u32) -> Option<u32> {
         self.cells
-            .first_within(self.lattice.positions[site as usize], 0.25)
+            .first_within(self.sites().positions[site as usize], 0.25)
     }
 
     /// Where particle `id` is (d), if it is in the packing.
@@ -359,19 +461,32 @@ impl SpotState {
             let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
             on_shift(entry.id, from, to);
             if !frozen {
-                let (to, leaves) = self.confine(to);
-                if leaves {
-                    self.leaving.push(entry.id);
-                }
-                let step = d[0].abs().max(d[1].abs()).max(d[2].abs());
-                if self.cells.set_position(f, to, step) {
-                    self.rebin.push(entry.id);
-                }
+                self.place(f, entry.id, to, d);
             }
         }
         self.particle_updates += count as u64;
         self.found = scratch;
-        // Entries move only now that the query's slots are no longer needed.
+        self.settle_moved();
+        stats
+    }
+
+    /// Moves the found entry of particle `id` by `d` to `to` (d), confined; a particle that
+    /// leaves through the orifice or outgrows its cell is queued for [`Self::settle_moved`].
+    #[inline(always)]
+    fn place(&mut self, f: &Found, id: u32, to: [f64; 3], d: [f64; 3]) {
+        let (to, leaves) = self.confine(to);
+        if leaves {
+            self.leaving.push(id);
+        }
+        let step = d[0].abs().max(d[1].abs()).max(d[2].abs());
+        if self.cells.set_position(f, to, step) {
+            self.rebin.push(id);
+        }
+    }
+
+    /// Re-bins and drains the particles [`Self::place`] queued: entries move only once a
+    /// query's slots are no longer needed.
+    fn settle_moved(&mut self) {
         for id in std::mem::take(&mut self.rebin) {
             self.cells.rebin(id);
         }
@@ -385,7 +500,75 @@ impl SpotState {
         }
         self.leaving = leaving;
         self.leaving.clear();
-        stats
+    }
+
+    /// Relaxes the packing around `centre` (d), Rycroft et al. 2006: the particles within
+    /// `r_s + d` are mobile, those in the next 1 d shell fixed; one Jacobi pass pushes every
+    /// overlapping pair apart by `push` times its overlap (half each between mobile particles)
+    /// and particles off the walls. `on_shift(id, from, to)` sees every move.
+    pub fn relax(&mut self, centre: [f64; 3], mut on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
+        let mobile_range = self.config.radius + 1.0;
+        let mut found = std::mem::take(&mut self.relax_found);
+        let count = self.cells.query(centre, mobile_range + 1.0, &mut found);
+        found.truncate(count);
+        // Mobile particles first: the pass moves the first `mobile` points.
+        let mut mobile = 0;
+        for k in 0..found.len() {
+            if found[k].r2 <= mobile_range * mobile_range {
+                found.swap(k, mobile);
+                mobile += 1;
+            }
+        }
+        let mut points = std::mem::take(&mut self.relax_points);
+        points.clear();
+        points.extend(found.iter().map(|f| self.cells.entry(f).position));
+        let [w, t] = self.walls;
+        let push = self.config.relax.push;
+        let silo = &self.silo;
+        let mut moves = std::mem::take(&mut self.relax_moves);
+        self.relaxer.pass(
+            &points,
+            mobile,
+            push,
+            |p| relax::wall_push(p, w, t, push, |x, y| silo.orifice_contains(x, y)),
+            &mut moves,
+        );
+        for (k, &d) in moves.iter().enumerate() {
+            if d == [0.0; 3] {
+                continue;
+            }
+            let from = points[k];
+            let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
+            let id = self.cells.entry(&found[k]).id;
+            on_shift(id, from, to);
+            self.place(&found[k], id, to, d);
+        }
+        self.relaxations += 1;
+        self.relaxed_particles += mobile as u64;
+        self.relax_found = found;
+        self.relax_points = points;
+        self.relax_moves = moves;
+        self.settle_moved();
+    }
+
+    /// Shifts the particles for a spot move `d_s` (d) about `centre` (d), then relaxes the
+    /// packing there if this move is one the configuration relaxes after.
+    fn move_particles(
+        &mut self,
+        centre: [f64; 3],
+        d_s: [f64; 3],
+        rng: &mut SimRng,
+        on_shift: &mut impl FnMut(u32, [f64; 3], [f64; 3]),
+    ) {
+        self.shift(centre, d_s, &mut *on_shift);
+        let relax = match self.config.relax.when {
+            Relaxation::Off => false,
+            Relaxation::Every => true,
+            Relaxation::OneIn(k) => rng.random_range(0..k) == 0,
+        };
+        if relax {
+            self.relax(centre, &mut *on_shift);
+        }
     }
 
     /// Confines a shifted centre to the box; returns it and whether it left through the
@@ -445,7 +628,7 @@ impl SpotState {
         for _ in 0..count {
             if let SpotWalk::Lattice = self.config.walk {
                 // Like a void: enter at an occupied orifice site; its particle drains.
-                let sites = self.lattice.orifice_sites.clone();
+                let sites = self.sites().orifice_sites.clone();
                 let occupied: Vec<u32> = sites
                     .into_iter()
                     .filter(|&s| self.occupant_of_site(s).is_some())
@@ -454,8 +637,8 @@ impl SpotState {
                     continue;
                 }
                 let site = occupied[rng.random_range(0..occupied.len())];
-                let p = self.lattice.positions[site as usize];
-                let below = [p[0], p[1], p[2] - self.lattice.kind.layer_spacing()];
+                let p = self.sites().positions[site as usize];
+                let below = [p[0], p[1], p[2] - self.sites().kind.layer_spacing()];
                 let d_s = [0.0, 0.0, p[2] - below[2]];
                 self.shift(p, d_s, &mut *on_shift);
                 self.spots.push(Spot {
@@ -518,7 +701,7 @@ impl SpotState {
                 SpotWalk::Lattice => {
                     let mut choice = [(0u32, 0u32); 8];
                     let mut count = 0;
-                    for &q in self.lattice.up(spot.site) {
+                    for &q in self.sites().up(spot.site) {
                         if let Some(p) = self.occupant_of_site(q) {
                             choice[count] = (q, p);
                             count += 1;
@@ -533,7 +716,7 @@ impl SpotState {
                             choice[rng.random_range(0..count)]
                         };
                         spot.site = q;
-                        Some(self.lattice.positions[q as usize])
+                        Some(self.sites().positions[q as usize])
                     }
                 }
                 SpotWalk::Free(walk) => {
@@ -556,11 +739,11 @@ impl SpotState {
                 if self.config.timing == Timing::Late
                     && !matches!(self.config.walk, SpotWalk::Lattice)
                 {
-                    self.shift(spot.position, spot.last_move, &mut on_shift);
+                    self.move_particles(spot.position, spot.last_move, rng, &mut on_shift);
                 }
                 if let (SpotWalk::Lattice, Some(id)) = (self.config.walk, self.waiting.pop_front())
                 {
-                    self.put_back(id, self.lattice.positions[spot.site as usize]);
+                    self.put_back(id, self.sites().positions[spot.site as usize]);
                 }
                 self.spots.swap_remove(k);
                 continue;
@@ -577,11 +760,11 @@ impl SpotState {
                         spot.position[1] + 0.5 * d_s[1],
                         spot.position[2] + 0.5 * d_s[2],
                     ];
-                    self.shift(mid, d_s, &mut on_shift);
+                    self.move_particles(mid, d_s, rng, &mut on_shift);
                 }
                 Timing::Late => {
                     let late = spot.last_move;
-                    self.shift(spot.position, late, &mut on_shift);
+                    self.move_particles(spot.position, late, rng, &mut on_shift);
                 }
             }
             spot.position = target;
@@ -659,12 +842,12 @@ impl Model for SpotModel {
         Needs::VELOCITY | Needs::TRACERS | Needs::PATHS | Needs::DIFFUSION | Needs::LAYERS
     }
 
-    fn setup(&mut self, silo: &Silo, request: &Request, _rng: &mut SimRng) -> Result<()> {
+    fn setup(&mut self, silo: &Silo, request: &Request, rng: &mut SimRng) -> Result<()> {
         // A velocity-only scene lets spots retire above the highest height it looks at.
         let velocity_only = !request.needs.is_empty() && request.needs == Needs::VELOCITY;
         let top =
             (velocity_only && request.top_of_interest > 0.0).then_some(request.top_of_interest);
-        let state = SpotState::new(self.config.clone(), silo, top).map_err(Error::Invalid)?;
+        let state = SpotState::new(self.config.clone(), silo, top, rng).map_err(Error::Invalid)?;
         self.tracer_ids = request
             .tracer_seeds
             .iter()
@@ -690,7 +873,7 @@ impl Model for SpotModel {
         self.needs = request.needs;
         self.transit_steps = match self.config.walk {
             SpotWalk::Free(w) => (silo.height() / w.dz).ceil() as u64,
-            SpotWalk::Lattice => state.lattice.layer_start.len() as u64,
+            SpotWalk::Lattice => state.sites().layer_start.len() as u64,
         }
         .max(1);
         self.state = Some(state);
@@ -729,7 +912,7 @@ impl Model for SpotModel {
             && state.steps > self.config.kappa
             && matches!(self.config.walk, SpotWalk::Lattice)
             && state
-                .lattice
+                .sites()
                 .orifice_sites
                 .iter()
                 .all(|&s| state.occupant_of_site(s).is_none());
@@ -774,6 +957,7 @@ impl Model for SpotModel {
             steps: s.map_or(0, |s| s.steps),
             spot_moves: s.map_or(0, |s| s.spot_moves),
             particle_updates: s.map_or(0, |s| s.particle_updates),
+            relaxations: s.map_or(0, |s| s.relaxations),
             ..WorkCounters::default()
         }
     }
@@ -792,7 +976,7 @@ impl Model for SpotModel {
             SpotWalk::Lattice => "lattice walk".into(),
         };
         format!(
-            "{} particles on {}, r_s = {} d, alpha = {}, kappa = {}, {walk}, {:?} influence, {}, {:?} timing, {:?}, {:?}{}{}",
+            "{} particles on {}, r_s = {} d, alpha = {}, kappa = {}, {walk}, {:?} influence, {}, {:?} timing, {:?}, {:?}, {}{}{}",
             self.state.as_ref().map_or(0, |s| s.origins.len()),
             c.packing.name(),
             c.radius,
@@ -806,6 +990,14 @@ impl Model for SpotModel {
             c.timing,
             c.walls,
             c.regime,
+            match c.relax.when {
+                Relaxation::Off => "no relaxation".to_string(),
+                Relaxation::Every => format!("relaxed after every move (push {})", c.relax.push),
+                Relaxation::OneIn(k) => format!(
+                    "relaxed after 1 in {k} moves at random (push {})",
+                    c.relax.push
+                ),
+            },
             if c.frozen { ", frozen" } else { "" },
             if c.planar { ", 2D mode" } else { "" },
         )

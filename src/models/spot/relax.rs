@@ -1,0 +1,441 @@
+//! Packing relaxation (Rycroft, Bazant, Grest and Landry 2006): one simultaneous (Jacobi) pass
+//! that pushes every overlapping pair of particles apart along its line of centres, and a random
+//! initial packing built from a loose fill by gravity-like compaction with the same pass.
+//!
+//! Without it the spot model's packings develop overlaps and holes in the sheared zones (the
+//! thesis's sections 5.2 and 6.3); with it after every spot move g(r) stays zero below about
+//! 0.99 d. A pair at distance `r < d` overlaps by `delta = d - r`; each mobile particle of it
+//! moves `push * delta / 2` away from a mobile partner and `push * delta` away from a fixed one
+//! or a wall (Rycroft's `push = 0.8`). Displacements are all computed from the positions before
+//! the pass and applied together, so the result does not depend on the order of particles.
+//!
+//! The pass bins its particles into a small grid of 1 d cells by counting sort, so that the
+//! cells `cx - 1 ..= cx + 1` of one row are one contiguous run: each particle's neighbours are
+//! 9 runs of a sorted array rather than 27 scattered cells.
+
+use crate::rng::SimRng;
+use crate::silo::Silo;
+use rand::RngExt;
+
+/// Particle diameter (d): the overlap cutoff and the grid's cell size.
+const D: f64 = 1.0;
+
+/// Scratch space for relaxation passes, reused between calls so the hot path never allocates
+/// once it has seen its largest neighbourhood.
+#[derive(Debug, Clone, Default)]
+pub struct Relaxer {
+    /// Cell of each input point.
+    cell_of: Vec<u32>,
+    /// First sorted index of each cell (prefix sums of the counts), one more than the cells.
+    start: Vec<u32>,
+    /// Next free sorted slot of each cell while sorting.
+    fill: Vec<u32>,
+    /// Sorted coordinates and the push share of each sorted particle (1/2 mobile, 1 fixed).
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    zs: Vec<f64>,
+    share: Vec<f64>,
+    /// Largest overlap (d) a mobile point had in the last pass, before it.
+    pub largest_overlap: f64,
+}
+
+impl Relaxer {
+    /// One Jacobi pass over `points` (d), of which the first `mobile` may move and the rest are
+    /// fixed. Each mobile point moves `push` (dimensionless, 0.8 for Rycroft) times its overlaps
+    /// along their lines of centres, half of an overlap with another mobile point, plus
+    /// `wall(p)` (d), the wall's push on a point at `p`. Writes the displacements of the mobile
+    /// points (d) to `moves`, in input order.
+    pub fn pass(
+        &mut self,
+        points: &[[f64; 3]],
+        mobile: usize,
+        push: f64,
+        wall: impl Fn([f64; 3]) -> [f64; 3],
+        moves: &mut Vec<[f64; 3]>,
+    ) {
+        moves.clear();
+        self.largest_overlap = 0.0;
+        if points.is_empty() {
+            return;
+        }
+        let mut lo = points[0];
+        let mut hi = points[0];
+        for p in points {
+            for a in 0..3 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+        let dims = [0, 1, 2].map(|a| ((hi[a] - lo[a]) / D) as usize + 1);
+        let coord = |p: &[f64; 3], a: usize| (((p[a] - lo[a]) / D) as usize).min(dims[a] - 1);
+        let cells = dims[0] * dims[1] * dims[2];
+        self.start.clear();
+        self.start.resize(cells + 1, 0);
+        self.cell_of.clear();
+        for p in points {
+            let cell = (coord(p, 2) * dims[1] + coord(p, 1)) * dims[0] + coord(p, 0);
+            self.cell_of.push(cell as u32);
+            self.start[cell + 1] += 1;
+        }
+        for c in 0..cells {
+            self.start[c + 1] += self.start[c];
+        }
+        let n = points.len();
+        for v in [&mut self.xs, &mut self.ys, &mut self.zs, &mut self.share] {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+        // Counting sort: `fill` walks each cell's slots from its start.
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.start[..cells]);
+        for (i, p) in points.iter().enumerate() {
+            let c = self.cell_of[i] as usize;
+            let k = self.fill[c] as usize;
+            self.fill[c] += 1;
+            self.xs[k] = p[0];
+            self.ys[k] = p[1];
+            self.zs[k] = p[2];
+            self.share[k] = if i < mobile { 0.5 } else { 1.0 };
+        }
+        for (i, p) in points[..mobile].iter().enumerate() {
+            let c = self.cell_of[i] as usize;
+            let cx = c % dims[0];
+            let cy = (c / dims[0]) % dims[1];
+            let cz = c / (dims[0] * dims[1]);
+            let (x0, x1) = (cx.saturating_sub(1), (cx + 1).min(dims[0] - 1));
+            let mut m = wall(*p);
+            let mut largest = self.largest_overlap;
+            for z in cz.saturating_sub(1)..=(cz + 1).min(dims[2] - 1) {
+                for y in cy.saturating_sub(1)..=(cy + 1).min(dims[1] - 1) {
+                    let row = (z * dims[1] + y) * dims[0];
+                    let run = self.start[row + x0] as usize..self.start[row + x1 + 1] as usize;
+                    let (xs, ys) = (&self.xs[run.clone()], &self.ys[run.clone()]);
+                    let (zs, share) = (&self.zs[run.clone()], &self.share[run]);
+                    for k in 0..xs.len() {
+                        let dx = p[0] - xs[k];
+                        let dy = p[1] - ys[k];
+                        let dz = p[2] - zs[k];
+                        let r2 = dx * dx + dy * dy + dz * dz;
+                        // Rare in a relaxed packing, so the branch is well predicted and the
+                        // square root and division are paid for overlaps only. r2 == 0 is the
+                        // point itself (or an exact duplicate, which has no line of centres).
+                        if r2 < D * D && r2 > 0.0 {
+                            let r = r2.sqrt();
+                            let f = push * share[k] * (D - r) / r;
+                            largest = largest.max(D - r);
+                            m[0] += f * dx;
+                            m[1] += f * dy;
+                            m[2] += f * dz;
+                        }
+                    }
+                }
+            }
+            self.largest_overlap = largest;
+            moves.push(m);
+        }
+    }
+}
+
+/// The walls' push on a particle centred at `p` (d): `push` times its overlap with each side
+/// wall (and, in 3D, front and back), and with the floor where the floor is closed. `open(x, y)`
+/// says whether the floor is open (the orifice) under `(x, y)`; a 2D silo passes thickness 0.
+pub fn wall_push(
+    p: [f64; 3],
+    width: f64,
+    thickness: f64,
+    push: f64,
+    open: impl Fn(f64, f64) -> bool,
+) -> [f64; 3] {
+    let r = 0.5 * D;
+    let side = |v: f64, extent: f64| {
+        if v < r {
+            push * (r - v)
+        } else if v > extent - r {
+            -push * (v - (extent - r))
+        } else {
+            0.0
+        }
+    };
+    let floor = if p[2] < r && !open(p[0], p[1]) {
+        push * (r - p[2])
+    } else {
+        0.0
+    };
+    [
+        side(p[0], width),
+        if thickness > 0.0 {
+            side(p[1], thickness)
+        } else {
+            0.0
+        },
+        floor,
+    ]
+}
+
+/// Solid fraction of the loose fill (well below random sequential addition's jamming limit,
+/// 0.38 in 3D and 0.55 in 2D, so insertion never stalls) and of the compacted packing, the
+/// whole silo's including its looser wall layers (below random close packing, 0.64 in 3D and
+/// 0.84 for discs, so the overlaps can always be relaxed away).
+const LOOSE_3D: f64 = 0.30;
+const LOOSE_2D: f64 = 0.45;
+const DENSE_3D: f64 = 0.56;
+const DENSE_2D: f64 = 0.80;
+/// Each compaction step lowers the lid by this fraction of the column.
+const COMPACTION_STEP: f64 = 0.005;
+/// Push fraction while compacting: Rycroft's, which converges without overshooting.
+const FILL_PUSH: f64 = 0.8;
+
+/// How a random packing came out.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RandomFill {
+    /// Particle centres (d), sorted by height.
+    pub positions: Vec<[f64; 3]>,
+    /// Relaxation passes spent compacting.
+    pub passes: usize,
+    /// Largest overlap between two particles (d) in the last pass, before that pass.
+    pub max_overlap: f64,
+}
+
+/// A random packing of `silo` up to its height, at solid fraction 0.58 (3D; 0.80 for 2D
+/// discs): random sequential addition of that many particles into a column tall enough for a
+/// loose fill, then gravity-like compaction: a lid comes down in steps of 0.5 % of the column,
+/// squeezing the particles' heights towards the floor, and after each step relaxation passes
+/// (overlaps with each other, the walls, the closed floor and the lid) run until no overlap
+/// exceeds 1e-2 d; finally passes without the lid run until none exceeds 1e-4 d (or 1,000).
+pub fn random_fill(silo: &Silo, rng: &mut SimRng) -> RandomFill {
+    let w = silo.width();
+    let t = silo.thickness().unwrap_or(0.0);
+    let h = silo.height();
+    let (loose, dense, volume, particle) = if silo.is_3d() {
+        (LOOSE_3D, DENSE_3D, w * t * h, std::f64::consts::PI / 6.0)
+    } else {
+        (LOOSE_2D, DENSE_2D, w * h, std::f64::consts::PI / 4.0)
+    };
+    let count = (dense * volume / particle) as usize;
+    let mut lid = h * dense / loose;
+    let mut points = random_sequential_addition(w, t, lid, count, rng);
+    let mut relaxer = Relaxer::default();
+    let mut moves = Vec::new();
+    let closed = |_: f64, _: f64| false;
+    let mut passes = 0;
+    // Runs passes until the largest overlap is below `tolerance` (d) or `most` passes have run;
+    // returns that overlap and the passes run.
+    let mut relax_until = |points: &mut Vec<[f64; 3]>, lid: f64, tolerance: f64, most: usize| {
+        let walls = |p: [f64; 3]| {
+            let mut m = wall_push(p, w, t, FILL_PUSH, closed);
+            if p[2] > lid - 0.5 * D {
+                m[2] -= FILL_PUSH * (p[2] - (lid - 0.5 * D));
+            }
+            m
+        };
+        for k in 1..=most {
+            relaxer.pass(points, points.len(), FILL_PUSH, walls, &mut moves);
+            for (p, m) in points.iter_mut().zip(moves.iter()) {
+                for a in 0..3 {
+                    p[a] += m[a];
+                }
+            }
+            if relaxer.largest_overlap < tolerance || k == most {
+                return (relaxer.largest_overlap, k);
+            }
+        }
+        (0.0, 0)
+    };
+    while lid > h {
+        let next = (lid * (1.0 - COMPACTION_STEP)).max(h);
+        // Centres between the floor's and the lid's contact heights keep their order.
+        let squeeze = (next - D) / (lid - D);
+        for p in points.iter_mut() {
+            p[2] = 0.5 * D + (p[2] - 0.5 * D) * squeeze;
+        }
+        lid = next;
+        passes += relax_until(&mut points, lid, 1e-2, 50).1;
+    }
+    eprintln!("compaction passes {passes}");
+    // The last passes run without the lid, so that the packing's top is free and no pressure
+    // holds overlaps in place (its top springs up about 0.1 d).
+    let (max_overlap, last) = relax_until(&mut points, f64::INFINITY, 1e-4, 1000);
+    passes += last;
+    points.sort_by(|a, b| a[2].total_cmp(&b[2]));
+    RandomFill {
+        positions: points,
+        passes,
+        max_overlap,
+    }
+}
+
+/// `count` particle centres placed uniformly at random in `[0.5, w - 0.5] x [0.5, t - 0.5] x
+/// [0.5, height]` (y = 0 when `t` is 0), each at least 1 d from those before it; gives up on a
+/// particle after 1,000 misses (fewer particles then, never a hang).
+fn random_sequential_addition(
+    w: f64,
+    t: f64,
+    height: f64,
+    count: usize,
+    rng: &mut SimRng,
+) -> Vec<[f64; 3]> {
+    let r = 0.5 * D;
+    let dims = [
+        (w / D) as usize + 1,
+        (t / D) as usize + 1,
+        (height / D) as usize + 2,
+    ];
+    let cell = |p: &[f64; 3]| {
+        let c = |a: usize| ((p[a] / D) as usize).min(dims[a] - 1);
+        (c(2) * dims[1] + c(1)) * dims[0] + c(0)
+    };
+    let mut grid: Vec<Vec<u32>> = vec![Vec::new(); dims.iter().product()];
+    let mut points: Vec<[f64; 3]> = Vec::with_capacity(count);
+    'particles: for _ in 0..count {
+        for _ in 0..1000 {
+            let p = [
+                r + (w - D) * rng.random::<f64>(),
+                if t > 0.0 {
+                    r + (t - D) * rng.random::<f64>()
+                } else {
+                    0.0
+                },
+                r + (height - r) * rng.random::<f64>(),
+            ];
+            let c = [0, 1, 2].map(|a| ((p[a] / D) as usize).min(dims[a] - 1));
+            let near = |a: usize| c[a].saturating_sub(1)..=(c[a] + 1).min(dims[a] - 1);
+            let clear = near(2).all(|z| {
+                near(1).all(|y| {
+                    near(0).all(|x| {
+                        grid[(z * dims[1] + y) * dims[0] + x].iter().all(|&q| {
+                            let q = points[q as usize];
+                            (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)
+                                >= D * D
+                        })
+                    })
+                })
+            });
+            if clear {
+                grid[cell(&p)].push(points.len() as u32);
+                points.push(p);
+                continue 'particles;
+            }
+        }
+    }
+    points
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng;
+    use crate::silo::Orifice;
+
+    fn no_wall(_: [f64; 3]) -> [f64; 3] {
+        [0.0; 3]
+    }
+
+    #[test]
+    fn a_mobile_pair_shares_the_push_and_a_fixed_partner_takes_none() {
+        let mut relaxer = Relaxer::default();
+        let mut moves = Vec::new();
+        let pair = [[5.0, 5.0, 5.0], [5.9, 5.0, 5.0]];
+        relaxer.pass(&pair, 2, 0.8, no_wall, &mut moves);
+        // Overlap 0.1: each moves 0.8 * 0.1 / 2 = 0.04 away from the other.
+        assert!((moves[0][0] + 0.04).abs() < 1e-12 && (moves[1][0] - 0.04).abs() < 1e-12);
+        assert!((relaxer.largest_overlap - 0.1).abs() < 1e-12);
+        relaxer.pass(&pair, 1, 0.8, no_wall, &mut moves);
+        assert_eq!(moves.len(), 1);
+        assert!((moves[0][0] + 0.08).abs() < 1e-12, "{:?}", moves[0]);
+        // Apart by more than d: nothing moves.
+        relaxer.pass(&[[0.0; 3], [1.0, 0.0, 0.0]], 2, 0.8, no_wall, &mut moves);
+        assert_eq!(moves, vec![[0.0; 3]; 2]);
+    }
+
+    #[test]
+    fn walls_push_off_the_whole_overlap_share_and_the_orifice_lets_through() {
+        let closed = |_: f64, _: f64| false;
+        let p = wall_push([0.4, 9.8, 0.3], 10.0, 10.0, 0.8, closed);
+        assert!((p[0] - 0.08).abs() < 1e-12);
+        assert!((p[1] + 0.8 * 0.3).abs() < 1e-12);
+        assert!((p[2] - 0.8 * 0.2).abs() < 1e-12);
+        let open = |_: f64, _: f64| true;
+        assert_eq!(wall_push([5.0, 5.0, 0.3], 10.0, 10.0, 0.8, open)[2], 0.0);
+        // 2D: no front and back walls.
+        assert_eq!(wall_push([5.0, 0.0, 3.0], 10.0, 0.0, 0.8, closed), [0.0; 3]);
+    }
+
+    #[test]
+    fn a_pass_does_not_depend_on_the_order_of_its_points() {
+        let mut rng = rng::stream(3, 0, 0);
+        let points: Vec<[f64; 3]> = (0..400)
+            .map(|_| [0, 1, 2].map(|_| 6.0 * rng.random::<f64>()))
+            .collect();
+        let mut relaxer = Relaxer::default();
+        let (mut forward, mut backward) = (Vec::new(), Vec::new());
+        relaxer.pass(&points, 300, 0.8, no_wall, &mut forward);
+        // Reverse the mobile points among themselves; the fixed ones stay behind them.
+        let mut reordered: Vec<[f64; 3]> = points[..300].iter().rev().copied().collect();
+        reordered.extend_from_slice(&points[300..]);
+        relaxer.pass(&reordered, 300, 0.8, no_wall, &mut backward);
+        for (k, m) in forward.iter().enumerate() {
+            let other = backward[299 - k];
+            // Sums of the same terms in another order: equal to rounding.
+            for a in 0..3 {
+                assert!((m[a] - other[a]).abs() < 1e-12, "{k}: {m:?} vs {other:?}");
+            }
+        }
+        // And the pass agrees with a brute-force sum over all pairs.
+        for (i, m) in forward.iter().enumerate() {
+            let mut want = [0.0; 3];
+            for (j, q) in points.iter().enumerate() {
+                let d = [0, 1, 2].map(|a| points[i][a] - q[a]);
+                let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                if j != i && r < 1.0 {
+                    let share = if j < 300 { 0.5 } else { 1.0 };
+                    for a in 0..3 {
+                        want[a] += 0.8 * share * (1.0 - r) * d[a] / r;
+                    }
+                }
+            }
+            for a in 0..3 {
+                assert!((m[a] - want[a]).abs() < 1e-12, "{i}: {m:?} vs {want:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_random_fill_is_dense_free_of_overlaps_and_reproducible() {
+        let silo = Silo::new(
+            12.0,
+            Some(8.0),
+            14.0,
+            Orifice::Slot {
+                center_x: 6.0,
+                half_width: 2.0,
+            },
+        )
+        .unwrap();
+        let fill = random_fill(&silo, &mut rng::stream(7, 0, 0));
+        let n = fill.positions.len();
+        // Solid fraction by centres in the interior box 2 d from the walls and floor, to 11 d.
+        let interior = fill
+            .positions
+            .iter()
+            .filter(|p| p[0] > 2.0 && p[0] < 10.0 && p[1] > 2.0 && p[1] < 6.0)
+            .filter(|p| p[2] > 2.0 && p[2] < 11.0)
+            .count();
+        let phi = interior as f64 * std::f64::consts::PI / 6.0 / (8.0 * 4.0 * 9.0);
+        eprintln!(
+            "random fill: {n} particles, interior solid fraction {phi:.3}, {} passes, largest overlap {:.2e} d",
+            fill.passes, fill.max_overlap
+        );
+        // Random close packing is 0.64; gravity-compacted frictionless fills land near 0.6.
+        assert!((0.55..0.66).contains(&phi), "solid fraction {phi}");
+        assert!(
+            fill.max_overlap < 1e-3,
+            "largest overlap {}",
+            fill.max_overlap
+        );
+        for p in &fill.positions {
+            assert!(p[0] >= 0.5 - 1e-3 && p[0] <= 11.5 + 1e-3 && p[1] >= 0.5 - 1e-3);
+            assert!(p[1] <= 7.5 + 1e-3 && p[2] >= 0.5 - 1e-3 && p[2] <= 13.5 + 0.2);
+        }
+        assert_eq!(fill, random_fill(&silo, &mut rng::stream(7, 0, 0)));
+    }
+}
