@@ -78,6 +78,8 @@ pub struct CompareSpec {
     /// Directory (relative to the scene file) of measured or DEM data in the documented CSV
     /// format, scored like a model.
     pub reference_data: Option<String>,
+    /// Packing structure (badness, g(r), solid-fraction maps, neighbours kept); none: not scored.
+    pub packing: Option<PackingSpec>,
     /// Score bands a test holds the scene to.
     #[serde(default, rename = "band")]
     pub bands: Vec<BandSpec>,
@@ -94,6 +96,22 @@ pub struct DiffusionSpec {
     /// The fit starts at this drop (d), past the super-diffusive start (Choi et al. 2004).
     #[serde(default = "default_fit_from")]
     pub fit_from: f64,
+}
+
+fn default_packing_snapshots() -> usize {
+    4
+}
+
+/// `[compare.packing]`: when and how finely the packing's structure is measured.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PackingSpec {
+    /// Snapshots after the start, evenly spaced in drained volume (the last at the end).
+    #[serde(default = "default_packing_snapshots")]
+    pub snapshots: usize,
+    /// Cell width of the solid-fraction maps (d); the velocity grid's 1 d by default.
+    #[serde(default = "default_bin")]
+    pub bin: f64,
 }
 
 /// `[[compare.band]]`: a score must lie in `[min, max]`.
@@ -465,7 +483,7 @@ impl ModelConfig {
 }
 
 /// Model presets shipped in `models/`, by name (`preset = "void-triangular"` in a scene).
-pub const PRESETS: [(&str, &str); 5] = [
+pub const PRESETS: [(&str, &str); 6] = [
     (
         "spot-thesis-2003",
         include_str!("../models/spot-thesis-2003.toml"),
@@ -473,6 +491,10 @@ pub const PRESETS: [(&str, &str); 5] = [
     (
         "spot-rycroft-2010",
         include_str!("../models/spot-rycroft-2010.toml"),
+    ),
+    (
+        "spot-rycroft-2010-relaxed",
+        include_str!("../models/spot-rycroft-2010-relaxed.toml"),
     ),
     ("ckm", include_str!("../models/ckm.toml")),
     (
@@ -909,6 +931,23 @@ fn validate_compare(
             "compare.layer_thickness",
             format!("must lie in (0, {}) d (got {l})", silo.height()),
         ));
+    }
+    if let Some(p) = &c.packing {
+        if p.snapshots == 0 || p.snapshots > 1000 {
+            return Err(bad(
+                "compare.packing.snapshots",
+                format!("must lie in 1..=1000 (got {})", p.snapshots),
+            ));
+        }
+        if !(p.bin.is_finite() && p.bin > 0.0 && p.bin <= silo.width().min(silo.height())) {
+            return Err(bad(
+                "compare.packing.bin",
+                format!(
+                    "must be a positive width no larger than the silo (got {} d)",
+                    p.bin
+                ),
+            ));
+        }
     }
     if let Some(d) = &c.diffusion {
         if !(d.x[0] < d.x[1]

@@ -220,3 +220,76 @@ fn a_bad_reference_data_file_is_named() {
         "{err}"
     );
 }
+
+/// The mean profile and its standard error per bin of `model` at `height`, from the
+/// comparison's `profiles` table (95 % Student-t half-widths over `replicas` replicas).
+fn profile_with_errors(
+    c: &Comparison,
+    model: &str,
+    height: f64,
+    replicas: usize,
+) -> Vec<(f64, f64, f64)> {
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    let t95 = StudentsT::new(0.0, 1.0, (replicas - 1) as f64)
+        .unwrap()
+        .inverse_cdf(0.975);
+    let table = c.tables.iter().find(|t| t.name == "profiles").unwrap();
+    table
+        .rows
+        .iter()
+        .filter(|r| r[0] == model && r[1].parse::<f64>().unwrap() == height)
+        .map(|r| {
+            let v = |k: usize| r[k].parse::<f64>().unwrap();
+            (v(2), v(3), v(4) / t95)
+        })
+        .collect()
+}
+
+#[test]
+fn relaxation_leaves_the_mean_flow_and_the_order_of_b_p_over_b() {
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/relaxation-flow.toml");
+    let scene = Scene::load(&path).unwrap();
+    let c = compare::compare(&scene, scene.seed, 2, false).unwrap();
+    let replicas = scene.compare.replicas;
+    // Far from the walls: bins whose centres are 3 d or more from both side walls.
+    let (lo, hi) = (3.0, scene.silo.width() - 3.0);
+    let mut tests = Vec::new();
+    for &h in &[6.0, 10.0] {
+        let a = profile_with_errors(&c, "unrelaxed", h, replicas);
+        let b = profile_with_errors(&c, "relaxed", h, replicas);
+        for (p, q) in a.iter().zip(&b) {
+            if p.0 >= lo && p.0 <= hi {
+                tests.push((h, p.0, (q.1 - p.1) / (p.2 * p.2 + q.2 * q.2).sqrt()));
+            }
+        }
+    }
+    // Each bin's difference over its standard error is Welch's t with at least replicas - 1
+    // degrees of freedom (the smaller of the two samples'), so bounding every |t| by the
+    // two-sided quantile at 1e-6 / (number of bins) makes a false failure rarer than 1e-6 over
+    // all bins together (Bonferroni), whatever the correlation between bins.
+    let alpha = 1e-6 / tests.len() as f64;
+    let critical = StudentsT::new(0.0, 1.0, (replicas - 1) as f64)
+        .unwrap()
+        .inverse_cdf(1.0 - alpha / 2.0);
+    let chi2: f64 = tests.iter().map(|t| t.2 * t.2).sum();
+    eprintln!(
+        "relaxed - unrelaxed profiles, {} bins far from the walls: sum of t^2 = {chi2:.1}, largest |t| = {:.2} (bound {critical:.1})",
+        tests.len(),
+        tests.iter().map(|t| t.2.abs()).fold(0.0, f64::max)
+    );
+    for (h, x, t) in &tests {
+        assert!(t.abs() < critical, "height {h} d, x = {x} d: t = {t}");
+    }
+    // b_p / b: the same order of magnitude with and without relaxation.
+    let (unrelaxed, _) = value(&c, "unrelaxed", "b_p_ratio");
+    let (relaxed, _) = value(&c, "relaxed", "b_p_ratio");
+    eprintln!("b_p / b: unrelaxed {unrelaxed:.4}, relaxed {relaxed:.4}");
+    assert!(
+        (0.1..10.0).contains(&(relaxed / unrelaxed)),
+        "b_p / b: unrelaxed {unrelaxed}, relaxed {relaxed}"
+    );
+    // And relaxation did run, after every move.
+    let work = &c.get("relaxed", "cpu_seconds", None).unwrap().note;
+    assert!(work.contains("relaxations"), "{work}");
+}

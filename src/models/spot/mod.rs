@@ -839,7 +839,12 @@ impl Model for SpotModel {
     }
 
     fn provides(&self) -> Needs {
-        Needs::VELOCITY | Needs::TRACERS | Needs::PATHS | Needs::DIFFUSION | Needs::LAYERS
+        Needs::VELOCITY
+            | Needs::TRACERS
+            | Needs::PATHS
+            | Needs::DIFFUSION
+            | Needs::LAYERS
+            | Needs::PACKING
     }
 
     fn setup(&mut self, silo: &Silo, request: &Request, rng: &mut SimRng) -> Result<()> {

@@ -251,7 +251,6 @@ pub fn random_fill(silo: &Silo, rng: &mut SimRng) -> RandomFill {
         lid = next;
         passes += relax_until(&mut points, lid, 1e-2, 50).1;
     }
-    eprintln!("compaction passes {passes}");
     // The last passes run without the lid, so that the packing's top is free and no pressure
     // holds overlaps in place (its top springs up about 0.1 d).
     let (max_overlap, last) = relax_until(&mut points, f64::INFINITY, 1e-4, 1000);

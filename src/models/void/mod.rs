@@ -264,7 +264,12 @@ impl Model for VoidModel {
     }
 
     fn provides(&self) -> Needs {
-        Needs::VELOCITY | Needs::TRACERS | Needs::PATHS | Needs::DIFFUSION | Needs::LAYERS
+        Needs::VELOCITY
+            | Needs::TRACERS
+            | Needs::PATHS
+            | Needs::DIFFUSION
+            | Needs::LAYERS
+            | Needs::PACKING
     }
 
     fn setup(&mut self, silo: &Silo, request: &Request, _rng: &mut SimRng) -> Result<()> {
