@@ -2,6 +2,7 @@
 //! read-only [`View`] after every step, and finishes into a [`Table`] written as CSV.
 
 pub mod diffusion;
+pub mod packing;
 pub mod profile;
 pub mod streamline;
 pub mod tracers;
