@@ -440,7 +440,8 @@ pub fn ladder(model: &str, out: &Path) -> Result<String> {
         x_label: "CPU seconds".into(),
         y_label: "relative L2 error".into(),
         series,
-        log: true,
+        log_x: true,
+        log_y: true,
     }
     .to_svg();
     let path = out.join("ladder.svg");

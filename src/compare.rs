@@ -129,7 +129,12 @@ struct JobOutcome {
     predicts_particles: bool,
     /// Whether the packing fills the slab in y (3D lattice), so interfaces are judged per y column.
     slab_columns: bool,
+    /// The packing probe's rows: (quantity, drained, x, z, value).
+    packing: Vec<PackingRow>,
 }
+
+/// A row of the packing probe's table: quantity, drained volume, x (d), z (d), value.
+type PackingRow = (String, f64, f64, f64, f64);
 
 fn heights(scene: &Scene) -> (Vec<f64>, f64) {
     for p in &scene.probes {
@@ -265,6 +270,17 @@ fn run_one(
             DIFFUSION_SNAPSHOTS,
         )));
     }
+    if let (Some(p), false) = (&scene.compare.packing, is_ckm) {
+        probes.push(Box::new(crate::probe::packing::PackingProbe::new(
+            crate::probe::packing::PackingBox {
+                width: scene.silo.width(),
+                thickness: scene.silo.thickness(),
+            },
+            scene.drained,
+            p.snapshots,
+            p.bin,
+        )));
+    }
     let label = if !is_ckm {
         format!("{}#{replica}", scene.models[model].name())
     } else {
@@ -337,10 +353,24 @@ fn run_one(
         crate::scene::ModelConfig::Void(c) => c.lattice.is_3d(),
         crate::scene::ModelConfig::Ckm(_) => false,
     };
+    let packing = run
+        .tables
+        .iter()
+        .find(|t| t.name == "packing")
+        .map_or(Vec::new(), |t| {
+            t.rows
+                .iter()
+                .map(|r| {
+                    let v = |k: usize| r[k].parse().unwrap_or(f64::NAN);
+                    (r[0].clone(), v(1), v(2), v(3), v(4))
+                })
+                .collect()
+        });
     Ok(JobOutcome {
         model,
         replica,
         predicts_particles: view.particles.is_some(),
+        packing,
         run,
         profiles,
         paths,
@@ -856,7 +886,8 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>, data: Option<&ReferenceData>)
                 x_label: "x [d]".into(),
                 y_label: "v_z / Q [1/d]".into(),
                 series,
-                log: false,
+                log_x: false,
+                log_y: false,
             }
             .to_svg(),
         ));
@@ -1023,7 +1054,8 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>, data: Option<&ReferenceData>)
                 x_label: "drop [d]".into(),
                 y_label: "var x [d^2]".into(),
                 series,
-                log: false,
+                log_x: false,
+                log_y: false,
             }
             .to_svg(),
         ));
@@ -1188,6 +1220,17 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>, data: Option<&ReferenceData>)
             ),
         ));
     }
+    if let Some(p) = &c.packing {
+        score_packing(
+            scene,
+            p,
+            &names,
+            &outcomes,
+            &mut scores,
+            &mut tables,
+            &mut charts,
+        );
+    }
     // Streamlines.
     if let Some(seeds) = &c.streamline_seeds {
         let mut table = Table::new("streamlines", &["model", "seed", "z [d]", "mean x [d]"]);
@@ -1309,7 +1352,8 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>, data: Option<&ReferenceData>)
                 x_label: "x [d]".into(),
                 y_label: "z [d]".into(),
                 series,
-                log: false,
+                log_x: false,
+                log_y: false,
             }
             .to_svg(),
         ));
@@ -1422,6 +1466,270 @@ fn score(scene: &Scene, outcomes: Vec<JobOutcome>, data: Option<&ReferenceData>)
     };
     comparison.report = report(scene, &comparison);
     comparison
+}
+
+/// Packing badness reported by Rycroft et al. 2010 for their spot model and DEM.
+pub const PACKING_LITERATURE: [(&str, f64, &str); 4] = [
+    (
+        "none",
+        0.50,
+        "spot model without relaxation: Rycroft et al. 2010",
+    ),
+    (
+        "1 in 10",
+        0.008,
+        "spot model relaxed after 1 in 10 moves: Rycroft et al. 2010",
+    ),
+    (
+        "every move",
+        0.0011,
+        "spot model relaxed after every move: Rycroft et al. 2010",
+    ),
+    ("DEM", 0.0037, "DEM of the same silo: Rycroft et al. 2010"),
+];
+
+/// Packing scores, series and pictures: B, close pairs, neighbours kept and the interior solid
+/// fraction at the end (and at the start), their course against drained volume, g(r) and the
+/// solid-fraction maps at the start and the end, averaged over replicas (snapshots are matched
+/// by their order).
+fn score_packing(
+    scene: &Scene,
+    spec: &crate::scene::PackingSpec,
+    names: &[String],
+    outcomes: &[JobOutcome],
+    scores: &mut Vec<Score>,
+    tables: &mut Vec<Table>,
+    charts: &mut Vec<(String, String)>,
+) {
+    let mut series_table = Table::new(
+        "packing_series",
+        &["model", "quantity", "drained [V_p]", "value", "ci95"],
+    );
+    let mut g_table = Table::new("g_r", &["model", "stage", "r [d]", "g"]);
+    let mut map_table = Table::new(
+        "solid_fraction_map",
+        &["model", "stage", "x [d]", "z [d]", "solid fraction"],
+    );
+    let mut badness_series = Vec::new();
+    let mut g_series = Vec::new();
+    let mut panels = Vec::new();
+    let nx = (scene.silo.width() / spec.bin).round().max(1.0) as usize;
+    for (m, name) in names.iter().enumerate() {
+        let jobs: Vec<&JobOutcome> = outcomes
+            .iter()
+            .filter(|o| o.model == m && !o.packing.is_empty())
+            .collect();
+        if jobs.is_empty() {
+            continue;
+        }
+        // Per quantity, per snapshot (by order): the replicas' values and drained volumes.
+        let snapshot = |job: &JobOutcome, quantity: &str| -> Vec<(f64, f64)> {
+            job.packing
+                .iter()
+                .filter(|r| r.0 == quantity)
+                .map(|r| (r.1, r.4))
+                .collect()
+        };
+        for quantity in ["badness", "close_pairs", "kept", "solid_fraction"] {
+            let per_job: Vec<Vec<(f64, f64)>> =
+                jobs.iter().map(|j| snapshot(j, quantity)).collect();
+            let count = per_job.iter().map(Vec::len).min().unwrap_or(0);
+            let mut points = Vec::new();
+            for k in 0..count {
+                let values: Vec<f64> = per_job.iter().map(|s| s[k].1).collect();
+                let drained = per_job.iter().map(|s| s[k].0).sum::<f64>() / per_job.len() as f64;
+                let (mean, ci) = mean_ci(&values);
+                series_table.rows.push(vec![
+                    name.clone(),
+                    quantity.into(),
+                    drained.to_string(),
+                    mean.to_string(),
+                    ci.map_or(String::new(), |c| c.to_string()),
+                ]);
+                points.push((drained, mean));
+                let note = match quantity {
+                    "badness" => "B = (1/p) sum of (overlap / d)^2 over overlapping pairs",
+                    "close_pairs" => "pairs closer than 0.99 d per particle",
+                    "kept" => {
+                        "fraction of the start's neighbour pairs (closer than 1.2 d) still closer than 1.2 d"
+                    }
+                    _ => "solid fraction 2 d or more from walls, floor and top",
+                };
+                let last = k + 1 == count;
+                if k == 0 || last {
+                    let score = if last {
+                        quantity.to_string()
+                    } else {
+                        format!("{quantity}_start")
+                    };
+                    if quantity == "kept" && k == 0 {
+                        continue;
+                    }
+                    scores.push(Score {
+                        model: name.clone(),
+                        score,
+                        height: None,
+                        value: mean,
+                        ci95: ci,
+                        note: format!("{note}; at {drained:.0} V_p drained"),
+                    });
+                }
+            }
+            if quantity == "badness" {
+                badness_series.push(Series {
+                    label: name.clone(),
+                    points: points.iter().map(|&(d, b)| (d, b.max(1e-12))).collect(),
+                    style: svg::STYLES[m % svg::STYLES.len()],
+                    markers_only: false,
+                });
+            }
+        }
+        // g(r) and maps at the start (first drained value) and the end (last), replica means.
+        let first = jobs[0].packing.first().map_or(0.0, |r| r.1);
+        for (stage, pick_last) in [("start", false), ("end", true)] {
+            let stage_rows = |job: &JobOutcome, quantity: &str| -> Vec<PackingRow> {
+                let drained = if pick_last {
+                    job.packing
+                        .iter()
+                        .map(|r| r.1)
+                        .fold(f64::NEG_INFINITY, f64::max)
+                } else {
+                    first
+                };
+                job.packing
+                    .iter()
+                    .filter(|r| r.0 == quantity && r.1 == drained)
+                    .cloned()
+                    .collect()
+            };
+            let average = |quantity: &str| -> Vec<(f64, f64, f64)> {
+                let per_job: Vec<Vec<PackingRow>> =
+                    jobs.iter().map(|j| stage_rows(j, quantity)).collect();
+                let count = per_job.iter().map(Vec::len).min().unwrap_or(0);
+                (0..count)
+                    .map(|k| {
+                        let v = per_job.iter().map(|rows| rows[k].4).sum::<f64>()
+                            / per_job.len() as f64;
+                        (per_job[0][k].2, per_job[0][k].3, v)
+                    })
+                    .collect()
+            };
+            let g = average("g");
+            for &(r, _, v) in &g {
+                g_table.rows.push(vec![
+                    name.clone(),
+                    stage.into(),
+                    r.to_string(),
+                    v.to_string(),
+                ]);
+            }
+            if pick_last {
+                let below = g
+                    .iter()
+                    .filter(|p| p.0 < crate::probe::packing::CLOSE_PAIR)
+                    .map(|p| p.2)
+                    .fold(0.0, f64::max);
+                scores.push(Score {
+                    model: name.clone(),
+                    score: "g_max_below_0.99".into(),
+                    height: None,
+                    value: below,
+                    ci95: None,
+                    note: "largest g(r) of the 0.02 d bins below 0.99 d, replica mean, at the end"
+                        .into(),
+                });
+            }
+            if pick_last || m == 0 {
+                g_series.push(Series {
+                    label: format!("{name}, {stage}"),
+                    points: g.iter().map(|p| (p.0, p.2)).collect(),
+                    style: if pick_last {
+                        svg::STYLES[m % svg::STYLES.len()]
+                    } else {
+                        svg::STYLES[svg::STYLES.len() - 1]
+                    },
+                    markers_only: false,
+                });
+            }
+            let map = average("phi");
+            for &(x, z, v) in &map {
+                map_table.rows.push(vec![
+                    name.clone(),
+                    stage.into(),
+                    x.to_string(),
+                    z.to_string(),
+                    v.to_string(),
+                ]);
+            }
+            if pick_last || m == 0 {
+                panels.push(svg::HeatPanel {
+                    title: format!("{name}, {stage}"),
+                    nx,
+                    bin: spec.bin,
+                    values: map.iter().map(|p| p.2).collect(),
+                });
+            }
+        }
+    }
+    for (variant, value, source) in PACKING_LITERATURE {
+        scores.push(Score {
+            model: format!("literature ({variant})"),
+            score: "badness".into(),
+            height: None,
+            value,
+            ci95: None,
+            note: source.into(),
+        });
+    }
+    let mut badness_chart = Chart {
+        title: "Packing badness B against drained volume".into(),
+        x_label: "drained volume [particle volumes]".into(),
+        y_label: "B = (1/p) sum (delta / d)^2".into(),
+        series: badness_series,
+        log_x: false,
+        log_y: true,
+    };
+    for (k, (variant, value, _)) in PACKING_LITERATURE.iter().enumerate() {
+        badness_chart.series.push(Series {
+            label: format!("Rycroft 2010: {variant}"),
+            points: vec![(scene.drained * 0.5, *value), (scene.drained, *value)],
+            style: svg::Style {
+                marker: 0,
+                ..svg::STYLES[(k + 2) % svg::STYLES.len()]
+            },
+            markers_only: false,
+        });
+    }
+    charts.push(("badness.svg".into(), badness_chart.to_svg()));
+    charts.push((
+        "g_r.svg".into(),
+        Chart {
+            title: "Radial distribution function".into(),
+            x_label: "r [d]".into(),
+            y_label: "g(r)".into(),
+            series: g_series,
+            log_x: false,
+            log_y: false,
+        }
+        .to_svg(),
+    ));
+    charts.push((
+        "solid_fraction.svg".into(),
+        svg::heat_panels(
+            &format!(
+                "Solid fraction on {} d cells, averaged through the thickness, at the start and after {} V_p drained",
+                spec.bin, scene.drained
+            ),
+            scene.silo.width(),
+            scene.silo.height(),
+            &panels,
+            (0.3, 0.75),
+            "solid fraction",
+        ),
+    ));
+    tables.push(series_table);
+    tables.push(g_table);
+    tables.push(map_table);
 }
 
 fn report(scene: &Scene, c: &Comparison) -> String {

@@ -293,3 +293,41 @@ fn relaxation_leaves_the_mean_flow_and_the_order_of_b_p_over_b() {
     let work = &c.get("relaxed", "cpu_seconds", None).unwrap().note;
     assert!(work.contains("relaxations"), "{work}");
 }
+
+#[test]
+fn relaxation_keeps_packings_physical_and_the_probe_reports_it() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/packing-small.toml");
+    let scene = Scene::load(&path).unwrap();
+    let c = compare::compare(&scene, scene.seed, 2, false).unwrap();
+    let b = |m: &str| value(&c, m, "badness").0;
+    let (none, tenth, every) = (b("unrelaxed"), b("relaxed-1-in-10"), b("relaxed"));
+    eprintln!("B: none {none:.3e}, 1 in 10 {tenth:.3e}, every move {every:.3e}");
+    // The random fills start free of overlaps, and each relaxation rate cuts B by orders of
+    // magnitude (measured at this seed: 0.19, 8.8e-5, 1.4e-6).
+    for m in ["unrelaxed", "relaxed-1-in-10", "relaxed"] {
+        assert!(
+            value(&c, m, "badness_start").0 < 1e-6,
+            "{m} starts with overlaps"
+        );
+        let kept = value(&c, m, "kept").0;
+        assert!(kept > 0.0 && kept < 1.0, "{m}: kept {kept}");
+        let phi = value(&c, m, "solid_fraction_start").0;
+        assert!((0.55..0.64).contains(&phi), "{m}: solid fraction {phi}");
+    }
+    assert!(none > 0.05, "unrelaxed B {none}");
+    assert!(
+        tenth < none / 100.0 && every < tenth / 10.0,
+        "{none} {tenth} {every}"
+    );
+    // With relaxation after every move g(r) is empty below 0.99 d in the interior, and hardly
+    // a pair anywhere is that close; without it, many are.
+    assert_eq!(value(&c, "relaxed", "g_max_below_0.99").0, 0.0);
+    assert!(value(&c, "relaxed", "close_pairs").0 < 0.01);
+    assert!(value(&c, "unrelaxed", "close_pairs").0 > 0.5);
+    for chart in ["badness.svg", "g_r.svg", "solid_fraction.svg"] {
+        assert!(c.charts.iter().any(|(name, _)| name == chart), "{chart}");
+    }
+    for table in ["packing_series", "g_r", "solid_fraction_map"] {
+        assert!(c.tables.iter().any(|t| t.name == table), "{table}");
+    }
+}

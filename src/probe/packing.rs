@@ -13,6 +13,8 @@
 //! a release build). They panic on a coordinate or cutoff that is not finite: that is a bug
 //! upstream, not a packing.
 
+use crate::model::{Needs, Request, View};
+use crate::probe::{Probe, Table};
 use std::f64::consts::PI;
 
 /// Default cutoff (d) for first neighbours: 1.2.
@@ -705,6 +707,155 @@ pub fn fraction_kept(
         f64::NAN
     } else {
         kept as f64 / present as f64
+    }
+}
+
+/// Distance (d) below which a pair counts as an unphysical overlap in the probe's summary:
+/// Rycroft et al. (2006) find g(r) zero below about 0.99 d in relaxed packings and in DEM.
+pub const CLOSE_PAIR: f64 = 0.99;
+/// Largest distance (d) and bin width (d) of the probe's g(r).
+const G_MAX: f64 = 3.0;
+const G_BIN: f64 = 0.02;
+/// Margin (d) from walls, floor and top of the region the interior solid fraction is taken in.
+const INTERIOR_MARGIN: f64 = 2.0;
+
+/// The packing's structure at snapshots of drained volume, as one long table `packing` with
+/// columns `quantity, drained, x [d], z [d], value`:
+/// - every snapshot (the start, then `snapshots` evenly spaced up to the run's drained volume,
+///   the last at the end): `badness` (B), `close_pairs` (pairs closer than [`CLOSE_PAIR`] per
+///   particle), `kept` (fraction of the first-neighbour pairs at the start still within
+///   [`FIRST_NEIGHBOUR_CUTOFF`]), `solid_fraction` (interior) and `particles`, with x, z empty;
+/// - the start and the last snapshot: `g` (x = r) and `phi` (the solid-fraction map, x and z
+///   the cell centre).
+pub struct PackingProbe {
+    geometry: PackingBox,
+    total: f64,
+    snapshots: usize,
+    taken: usize,
+    bin: f64,
+    start_pairs: Vec<(u32, u32)>,
+    rows: Vec<(String, f64, f64, f64, f64)>,
+}
+
+impl PackingProbe {
+    /// A probe of a packing in `geometry` over a run draining `total` particle volumes,
+    /// `snapshots` after the start, maps with cells `bin` (d) wide.
+    pub fn new(geometry: PackingBox, total: f64, snapshots: usize, bin: f64) -> Self {
+        Self {
+            geometry,
+            total,
+            snapshots,
+            taken: 0,
+            bin,
+            start_pairs: Vec::new(),
+            rows: Vec::new(),
+        }
+    }
+
+    /// Present particles: ids and positions (d).
+    fn gather(view: &View<'_>) -> (Vec<u32>, Vec<[f64; 3]>) {
+        let Some(set) = view.particles else {
+            return (Vec::new(), Vec::new());
+        };
+        (0..set.count())
+            .filter_map(|id| set.position(id).map(|p| (id as u32, [p.x, p.y, p.z])))
+            .unzip()
+    }
+
+    fn snapshot(&mut self, view: &View<'_>, full: bool) {
+        let (ids, positions) = Self::gather(view);
+        let drained = view.drained;
+        if self.taken == 0 {
+            self.start_pairs = neighbour_pairs(&positions, FIRST_NEIGHBOUR_CUTOFF)
+                .into_iter()
+                .map(|(i, j)| (ids[i as usize], ids[j as usize]))
+                .collect();
+        }
+        let kept = {
+            let set = view.particles;
+            fraction_kept(
+                &self.start_pairs,
+                |id| {
+                    set.and_then(|s| s.position(id as usize))
+                        .map(|p| [p.x, p.y, p.z])
+                },
+                FIRST_NEIGHBOUR_CUTOFF,
+            )
+        };
+        let phi = interior_density(&positions, &self.geometry, INTERIOR_MARGIN)
+            .map_or(f64::NAN, |rho| rho * self.geometry.particle_measure());
+        for (quantity, value) in [
+            ("badness", badness(&positions)),
+            ("close_pairs", pairs_closer_than(&positions, CLOSE_PAIR)),
+            ("kept", kept),
+            ("solid_fraction", phi),
+            ("particles", positions.len() as f64),
+        ] {
+            self.rows
+                .push((quantity.into(), drained, f64::NAN, f64::NAN, value));
+        }
+        if full {
+            for (r, g) in radial_distribution(&positions, &self.geometry, G_MAX, G_BIN) {
+                self.rows.push(("g".into(), drained, r, f64::NAN, g));
+            }
+            let map = packing_fraction_map(&positions, &self.geometry, self.bin, None);
+            for iz in 0..map.nz {
+                for ix in 0..map.nx {
+                    let (x, z) = map.cell_centre(ix, iz);
+                    self.rows
+                        .push(("phi".into(), drained, x, z, map.cell(ix, iz)));
+                }
+            }
+        }
+        self.taken += 1;
+    }
+}
+
+impl Probe for PackingProbe {
+    fn request(&self) -> Request {
+        Request {
+            needs: Needs::PACKING,
+            ..Request::default()
+        }
+    }
+
+    fn start(&mut self, view: &View<'_>) {
+        self.snapshot(view, true);
+    }
+
+    fn observe(&mut self, view: &View<'_>) {
+        // The start is snapshot 0; snapshot k < snapshots is taken at k / snapshots of the
+        // drained volume; the last waits for finish, so that it is the end of the run whatever
+        // stopped it.
+        let due = self.taken as f64 / self.snapshots as f64 * self.total;
+        if self.taken < self.snapshots && view.drained >= due {
+            self.snapshot(view, false);
+        }
+    }
+
+    fn finish(&mut self, view: &View<'_>) -> Table {
+        self.snapshot(view, true);
+        let mut table = Table::new(
+            "packing",
+            &["quantity", "drained", "x [d]", "z [d]", "value"],
+        );
+        for (q, drained, x, z, v) in &self.rows {
+            let cell = |v: f64| {
+                if v.is_nan() {
+                    String::new()
+                } else {
+                    v.to_string()
+                }
+            };
+            table.rows.push(vec![
+                q.clone(),
+                drained.to_string(),
+                cell(*x),
+                cell(*z),
+                v.to_string(),
+            ]);
+        }
+        table
     }
 }
 

@@ -74,8 +74,10 @@ pub struct Chart {
     pub y_label: String,
     /// The series.
     pub series: Vec<Series>,
-    /// Log-log axes.
-    pub log: bool,
+    /// Logarithmic x axis.
+    pub log_x: bool,
+    /// Logarithmic y axis.
+    pub log_y: bool,
 }
 
 const W: f64 = 900.0;
@@ -144,15 +146,20 @@ fn marker(out: &mut String, x: f64, y: f64, style: Style) {
 impl Chart {
     /// The chart as an SVG document.
     pub fn to_svg(&self) -> String {
-        let tf = |v: f64| if self.log { v.max(1e-300).log10() } else { v };
+        let axis = |log: bool| move |v: f64| if log { v.max(1e-300).log10() } else { v };
+        let (tx, ty) = (axis(self.log_x), axis(self.log_y));
+        let shown = |p: &(f64, f64)| {
+            p.0.is_finite()
+                && p.1.is_finite()
+                && (!self.log_x || p.0 > 0.0)
+                && (!self.log_y || p.1 > 0.0)
+        };
         let pts: Vec<(f64, f64)> = self
             .series
             .iter()
             .flat_map(|s| s.points.iter().copied())
-            .filter(|p| {
-                p.0.is_finite() && p.1.is_finite() && (!self.log || (p.0 > 0.0 && p.1 > 0.0))
-            })
-            .map(|(x, y)| (tf(x), tf(y)))
+            .filter(shown)
+            .map(|(x, y)| (tx(x), ty(y)))
             .collect();
         let (mut x0, mut x1, mut y0, mut y1) = pts.iter().fold(
             (
@@ -169,16 +176,28 @@ impl Chart {
         if x1 - x0 < 1e-12 {
             x1 = x0 + 1.0;
         }
-        if !self.log {
+        if !self.log_y {
             y0 = y0.min(0.0);
         }
         let pad = 0.05 * (y1 - y0).max(1e-12);
         y1 += pad;
-        if self.log {
+        if self.log_y {
             y0 -= pad;
         }
-        let sx = |x: f64| LEFT + (tf(x) - x0) / (x1 - x0) * (W - LEFT - RIGHT);
-        let sy = |y: f64| H - BOTTOM - (tf(y) - y0) / (y1 - y0) * (H - TOP - BOTTOM);
+        let sx = |x: f64| LEFT + (tx(x) - x0) / (x1 - x0) * (W - LEFT - RIGHT);
+        let sy = |y: f64| H - BOTTOM - (ty(y) - y0) / (y1 - y0) * (H - TOP - BOTTOM);
+        // Decades only on a log axis (nice ticks of the exponent can fall between them).
+        let ticks = |lo: f64, hi: f64, log: bool| -> Vec<f64> {
+            let t = nice_ticks(lo, hi);
+            if log {
+                let decades: Vec<f64> = (lo.ceil() as i64..=hi.floor() as i64)
+                    .map(|e| e as f64)
+                    .collect();
+                if decades.len() >= 2 { decades } else { t }
+            } else {
+                t
+            }
+        };
         let mut out = String::new();
         let _ = write!(
             out,
@@ -198,10 +217,10 @@ impl Chart {
             px1 - px0,
             py1 - py0
         );
-        for t in nice_ticks(x0, x1) {
+        for t in ticks(x0, x1, self.log_x) {
             let x = LEFT + (t - x0) / (x1 - x0) * (W - LEFT - RIGHT);
-            let label = if self.log {
-                format!("1e{t:.0}")
+            let label = if self.log_x {
+                format!("1e{}", (t * 100.0).round() / 100.0)
             } else {
                 format!("{t}")
             };
@@ -212,10 +231,10 @@ impl Chart {
                 py1 + 18.0
             );
         }
-        for t in nice_ticks(y0, y1) {
+        for t in ticks(y0, y1, self.log_y) {
             let y = H - BOTTOM - (t - y0) / (y1 - y0) * (H - TOP - BOTTOM);
-            let label = if self.log {
-                format!("1e{t:.0}")
+            let label = if self.log_y {
+                format!("1e{}", (t * 100.0).round() / 100.0)
             } else {
                 format!("{}", (t * 1e6).round() / 1e6)
             };
@@ -242,14 +261,7 @@ impl Chart {
             escape(&self.y_label)
         );
         for s in &self.series {
-            let visible: Vec<(f64, f64)> = s
-                .points
-                .iter()
-                .copied()
-                .filter(|p| {
-                    p.0.is_finite() && p.1.is_finite() && (!self.log || (p.0 > 0.0 && p.1 > 0.0))
-                })
-                .collect();
+            let visible: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| shown(p)).collect();
             if !s.markers_only && visible.len() > 1 {
                 let d: Vec<String> = visible
                     .iter()
@@ -370,6 +382,126 @@ pub fn layer_panels(title: &str, width: f64, height: f64, panels: &[Panel]) -> S
             );
         }
     }
+    out.push_str("</svg>\n");
+    out
+}
+
+/// One heat-map panel: its title and a row-major grid (`z` outer) of `nx` cells across, each
+/// `bin` (d) square, from the floor up.
+pub struct HeatPanel {
+    /// Panel title.
+    pub title: String,
+    /// Cells across x.
+    pub nx: usize,
+    /// Cell width (d).
+    pub bin: f64,
+    /// Values, `values[iz * nx + ix]`; NaN cells are left blank.
+    pub values: Vec<f64>,
+}
+
+/// Heat-map panels side by side over a silo `width` x `height` (d), coloured from white (`lo`)
+/// through blue to black (`hi`), with a colour bar labelled `label` (readable in grey scale).
+pub fn heat_panels(
+    title: &str,
+    width: f64,
+    height: f64,
+    panels: &[HeatPanel],
+    range: (f64, f64),
+    label: &str,
+) -> String {
+    let (lo, hi) = range;
+    let scale = (300.0 / width).min(560.0 / height);
+    let (pw, ph) = (width * scale, height * scale);
+    let total_w = 20.0 + panels.len() as f64 * (pw + 30.0) + 90.0;
+    let total_h = ph + 80.0;
+    let colour = |v: f64| {
+        let t = ((v - lo) / (hi - lo)).clamp(0.0, 1.0);
+        // White to mid blue to near black: monotone in lightness.
+        let (r, g, b) = if t < 0.5 {
+            let u = t / 0.5;
+            (
+                255.0 * (1.0 - u) + 40.0 * u,
+                255.0 * (1.0 - u) + 90.0 * u,
+                255.0 * (1.0 - u) + 200.0 * u,
+            )
+        } else {
+            let u = (t - 0.5) / 0.5;
+            (
+                40.0 * (1.0 - u),
+                90.0 * (1.0 - u),
+                200.0 * (1.0 - u) + 30.0 * u,
+            )
+        };
+        format!("rgb({:.0},{:.0},{:.0})", r, g, b)
+    };
+    let mut out = String::new();
+    let _ = write!(
+        out,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{total_w:.0}" height="{total_h:.0}" font-family="DejaVu Sans, sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/>"#
+    );
+    let _ = write!(
+        out,
+        r#"<text x="{:.1}" y="20" text-anchor="middle" font-size="14">{}</text>"#,
+        total_w / 2.0,
+        escape(title)
+    );
+    let oy = 40.0;
+    for (k, panel) in panels.iter().enumerate() {
+        let ox = 20.0 + k as f64 * (pw + 30.0);
+        let cell = panel.bin * scale;
+        for (i, &v) in panel.values.iter().enumerate() {
+            if v.is_nan() {
+                continue;
+            }
+            let (ix, iz) = (i % panel.nx, i / panel.nx);
+            let (x, y) = (ox + ix as f64 * cell, oy + ph - (iz + 1) as f64 * cell);
+            if y + cell < oy {
+                continue;
+            }
+            let _ = write!(
+                out,
+                r#"<rect x="{x:.2}" y="{y:.2}" width="{:.2}" height="{:.2}" fill="{}"/>"#,
+                cell + 0.05,
+                cell + 0.05,
+                colour(v)
+            );
+        }
+        let _ = write!(
+            out,
+            r#"<rect x="{ox:.1}" y="{oy}" width="{pw:.1}" height="{ph:.1}" fill="none" stroke="black"/>"#
+        );
+        let _ = write!(
+            out,
+            r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
+            ox + pw / 2.0,
+            oy + ph + 20.0,
+            escape(&panel.title)
+        );
+    }
+    // Colour bar.
+    let bx = 20.0 + panels.len() as f64 * (pw + 30.0) + 10.0;
+    let steps = 20;
+    for k in 0..steps {
+        let v = lo + (hi - lo) * (k as f64 + 0.5) / steps as f64;
+        let y = oy + ph - (k + 1) as f64 * ph / steps as f64;
+        let _ = write!(
+            out,
+            r#"<rect x="{bx:.1}" y="{y:.2}" width="16" height="{:.2}" fill="{}"/>"#,
+            ph / steps as f64 + 0.05,
+            colour(v)
+        );
+    }
+    let _ = write!(
+        out,
+        r#"<rect x="{bx:.1}" y="{oy}" width="16" height="{ph:.1}" fill="none" stroke="black"/><text x="{:.1}" y="{:.1}">{hi}</text><text x="{:.1}" y="{:.1}">{lo}</text><text x="{:.1}" y="{:.1}">{}</text>"#,
+        bx + 20.0,
+        oy + 10.0,
+        bx + 20.0,
+        oy + ph,
+        bx,
+        oy + ph + 20.0,
+        escape(label)
+    );
     out.push_str("</svg>\n");
     out
 }
