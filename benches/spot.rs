@@ -42,6 +42,7 @@ fn rycroft_config(packing: Packing, relax: RelaxConfig) -> SpotConfig {
         frozen: false,
         planar: false,
         relax,
+        retire_early: true,
     }
 }
 

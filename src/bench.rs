@@ -189,7 +189,7 @@ pub fn void_ladder() -> Vec<Rung> {
                 / 6.0
         })
         .collect();
-    [1_000u64, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000]
+    let mut rungs: Vec<Rung> = [1_000u64, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000]
         .into_iter()
         .map(|voids| {
             let (profile, seconds) = void_profile(voids, 7);
@@ -199,6 +199,39 @@ pub fn void_ladder() -> Vec<Rung> {
                 setting: format!("{voids} voids"),
                 seconds,
                 error: relative_l2(&profile, &reference),
+            }
+        })
+        .collect();
+    rungs.extend(replica_rungs(
+        "void",
+        "replicas of 1e4 voids",
+        &reference,
+        |seed| void_profile(10_000, 100 + seed),
+    ));
+    rungs
+}
+
+/// Rungs of 1, 2, 4 and 8 independent replicas (seeds 0..8 of `run`), their profiles averaged:
+/// the same statistical slope as a longer run, bought in parallel.
+fn replica_rungs(
+    model: &'static str,
+    variant: &str,
+    reference: &[f64],
+    run: impl Fn(u64) -> (Vec<f64>, f64),
+) -> Vec<Rung> {
+    let runs: Vec<(Vec<f64>, f64)> = (0..8).map(&run).collect();
+    [1usize, 2, 4, 8]
+        .into_iter()
+        .map(|r| {
+            let mean: Vec<f64> = (0..reference.len())
+                .map(|i| runs[..r].iter().map(|p| p.0[i]).sum::<f64>() / r as f64)
+                .collect();
+            Rung {
+                model,
+                variant: variant.into(),
+                setting: format!("{r} replicas"),
+                seconds: runs[..r].iter().map(|p| p.1).sum(),
+                error: relative_l2(&mean, reference),
             }
         })
         .collect()
@@ -239,6 +272,7 @@ fn spot_profile(
         frozen,
         planar: true,
         relax: RelaxConfig::OFF,
+        retire_early: true,
     };
     let height = 15.0;
     let mut rng = rng::stream(seed, 0, 0);
@@ -282,6 +316,12 @@ pub fn spot_ladder() -> Vec<Rung> {
             error: relative_l2(&p, &reference),
         });
     }
+    rungs.extend(replica_rungs(
+        "spot",
+        "replicas of 3e3 spots, dz = 0.2 d",
+        &reference,
+        |seed| spot_profile(0.2, 3_000, 200 + seed, true, false),
+    ));
     for (variant, frozen, constant) in [
         ("moving particles", false, false),
         ("constant occupancy", true, true),
@@ -451,6 +491,85 @@ pub fn ladder(model: &str, out: &Path) -> Result<String> {
         .map_err(|e| Error::io(out.join("ladder.png"), std::io::Error::other(e)))?;
     std::fs::write(out.join("ladder.png"), png)
         .map_err(|e| Error::io(out.join("ladder.png"), e))?;
+    Ok(text)
+}
+
+/// The shipped thesis-2d scene: all three models, every score.
+const SKIPPING_SCENE: &str = include_str!("../comparisons/thesis-2d.toml");
+
+/// `siloflow bench skipping`: the thesis-2d comparison as shipped (mean flow, streamlines,
+/// mixing, diffusivity) against the same scene asking for mean flow only, and, for the spot
+/// model, mean flow only with spots kept to the top instead of retired above the highest
+/// profile height. Writes `skipping.csv` into `out` and returns a table of CPU seconds per
+/// model (all replicas) and their ratio to the full scene.
+pub fn skipping(out: &Path) -> Result<String> {
+    let full = crate::scene::Scene::parse(SKIPPING_SCENE, "thesis-2d.toml", "thesis-2d")?;
+    let mut mean_flow = full.clone();
+    mean_flow.compare.layer_thickness = None;
+    mean_flow.compare.diffusion = None;
+    mean_flow.compare.streamline_seeds = None;
+    let mut kept = mean_flow.clone();
+    for m in &mut kept.models {
+        if let crate::scene::ModelConfig::Spot(c) = m {
+            c.retire_early = false;
+        }
+    }
+    let variants = [
+        ("everything", &full),
+        ("mean flow only", &mean_flow),
+        ("mean flow only, spots kept to the top", &kept),
+    ];
+    let mut seconds = Vec::new();
+    for (name, scene) in variants {
+        let c = crate::compare::compare(scene, scene.seed, 2, false)?;
+        let per_model: Vec<(String, f64)> = scene
+            .models
+            .iter()
+            .enumerate()
+            .map(|(m, model)| {
+                let cpu = c
+                    .runs
+                    .iter()
+                    .filter(|(k, _, _)| *k == m)
+                    .map(|(_, _, r)| r.cpu_seconds)
+                    .sum();
+                (model.name().to_string(), cpu)
+            })
+            .collect();
+        seconds.push((name, per_model));
+    }
+    let mut text = String::new();
+    let _ = writeln!(
+        text,
+        "{:>8} {:>40} {:>10} {:>10}",
+        "model", "asks for", "CPU s", "saving"
+    );
+    let mut table = Table::new(
+        "skipping",
+        &["model", "variant", "cpu_seconds", "ratio_to_everything"],
+    );
+    for (m, (model, everything)) in seconds[0].1.iter().enumerate() {
+        for (variant, per_model) in &seconds {
+            let cpu = per_model[m].1;
+            let is_spot = matches!(full.models[m], crate::scene::ModelConfig::Spot(_));
+            if variant.contains("kept") && !is_spot {
+                continue;
+            }
+            let _ = writeln!(
+                text,
+                "{model:>8} {variant:>40} {cpu:>10.3} {:>9.2}x",
+                everything / cpu
+            );
+            table.rows.push(vec![
+                model.clone(),
+                variant.to_string(),
+                cpu.to_string(),
+                (everything / cpu).to_string(),
+            ]);
+        }
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    crate::driver::write_csv(&out.join("skipping.csv"), &table)?;
     Ok(text)
 }
 

@@ -50,14 +50,15 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
-    /// Benchmarks: `ladder` runs effort against error for each model.
+    /// Benchmarks: `ladder` runs effort against error for each model; `skipping` what a
+    /// scene saves by asking only for mean flow.
     Bench {
-        /// Which benchmark: ladder.
+        /// Which benchmark: ladder or skipping.
         name: String,
         /// ckm, void, spot or all.
         #[arg(long, default_value = "all")]
         model: String,
-        /// Directory for ladder.csv, ladder.svg and ladder.png.
+        /// Directory for ladder.csv, ladder.svg and ladder.png (or skipping.csv).
         #[arg(long, default_value = "out/bench")]
         out: PathBuf,
     },
@@ -125,13 +126,17 @@ fn execute(command: Command) -> Result<ExitCode, Error> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench { name, model, out } => {
-            if name != "ladder" {
-                return Err(Error::Invalid(siloflow::InvalidField::new(
-                    "bench",
-                    format!("unknown benchmark {name:?}: available: ladder"),
-                )));
-            }
-            print!("{}", siloflow::bench::ladder(&model, &out)?);
+            let text = match name.as_str() {
+                "ladder" => siloflow::bench::ladder(&model, &out)?,
+                "skipping" => siloflow::bench::skipping(&out)?,
+                other => {
+                    return Err(Error::Invalid(siloflow::InvalidField::new(
+                        "bench",
+                        format!("unknown benchmark {other:?}: available: ladder, skipping"),
+                    )));
+                }
+            };
+            print!("{text}");
             Ok(ExitCode::SUCCESS)
         }
         Command::Check { name } => {

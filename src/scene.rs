@@ -280,6 +280,14 @@ pub struct SpotSpec {
     /// Fraction of each overlap a relaxation pass removes (dimensionless; Rycroft: 0.8).
     #[serde(default = "default_relax_push")]
     pub relax_push: f64,
+    /// In a scene that asks only for mean flow, spots retire above the highest profile height
+    /// plus their range, since nothing below depends on them (default); `false` keeps them.
+    #[serde(default = "default_true")]
+    pub retire_early: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 fn default_relaxation() -> String {
@@ -1262,6 +1270,7 @@ fn spot_config(
             when,
             push: v.relax_push,
         },
+        retire_early: v.retire_early,
     })
 }
 

@@ -30,6 +30,7 @@ fn config(radius: f64, alpha: f64, walk: Walk, influence: Influence) -> SpotConf
         frozen: false,
         planar: false,
         relax: RelaxConfig::OFF,
+        retire_early: true,
     }
 }
 

@@ -113,6 +113,7 @@ mod particle_models {
             frozen: false,
             planar: false,
             relax: RelaxConfig::OFF,
+            retire_early: true,
         };
         SpotState::new(config, silo, None, &mut rng::stream(0, 0, 0)).unwrap()
     }
@@ -185,6 +186,75 @@ mod particle_models {
                 "more drained ({}) than the spots carried ({carried})",
                 state.drained
             );
+        }
+    }
+
+    /// Drained volume against the volume the spots carried (Rycroft 2010 spots, random
+    /// packing, draining, a quarter of the packing drained): at least what the retired spots
+    /// carried through, at most what all inserted spots carry, with relaxation and without
+    /// (measured at this seed: 671 drained against 615 retired and 855 inserted without
+    /// relaxation, 670 against 624 and 864 with it). Deterministic (fixed seeds).
+    #[test]
+    fn drained_volume_lies_between_the_spots_retired_and_inserted() {
+        use siloflow::models::spot::Relaxation;
+        let silo = Silo::new(
+            16.0,
+            Some(8.0),
+            20.0,
+            Orifice::Slot {
+                center_x: 8.0,
+                half_width: 3.0,
+            },
+        )
+        .unwrap();
+        let walk = Walk::calibrated(
+            WalkKind::Discrete {
+                dx: 0.676,
+                dy: 0.676,
+            },
+            1.0,
+            0.1,
+            Calibration::LongRun,
+            2,
+        );
+        let mut ratios = Vec::new();
+        for when in [Relaxation::Off, Relaxation::Every] {
+            let config = SpotConfig {
+                name: "balance".into(),
+                field_path: "model[0]".into(),
+                packing: Packing::Random,
+                radius: 2.6,
+                alpha: 72.0 / 399.0,
+                kappa: 1,
+                walk: SpotWalk::Free(walk),
+                influence: Influence::Step,
+                constant_occupancy: None,
+                timing: Timing::Midpoint,
+                walls: WallRule::Truncate { buffer: 1.0 },
+                regime: Regime::Draining,
+                frozen: false,
+                planar: false,
+                relax: RelaxConfig { when, push: 0.8 },
+                retire_early: true,
+            };
+            let mut rng = rng::stream(5, 0, 0);
+            let mut state = SpotState::new(config, &silo, None, &mut rng).unwrap();
+            let start = state.origins.len();
+            while state.drained < start as u64 / 4 {
+                state.step(&mut rng, |_, _, _| {});
+            }
+            // Retired spots delivered all their volume, those in flight part of it.
+            let alpha = 72.0 / 399.0;
+            let retired = alpha * (state.spots_inserted - state.spots.len() as u64) as f64;
+            let inserted = alpha * state.spots_inserted as f64;
+            let drained = state.drained as f64;
+            eprintln!(
+                "{when:?}: {start} particles, drained {drained}, volume of retired spots {retired:.1}, of all inserted {inserted:.1}"
+            );
+            ratios.push((drained, retired, inserted));
+        }
+        for &(drained, retired, inserted) in &ratios {
+            assert!(drained >= retired && drained <= inserted, "{ratios:?}");
         }
     }
 

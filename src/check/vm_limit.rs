@@ -30,6 +30,7 @@ pub fn limit_config(lattice: LatticeKind, regime: Regime) -> SpotConfig {
         frozen: false,
         planar: false,
         relax: RelaxConfig::OFF,
+        retire_early: true,
     }
 }
 

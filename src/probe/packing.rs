@@ -274,47 +274,83 @@ pub fn pairs_closer_than(positions: &[[f64; 3]], r: f64) -> f64 {
     pairs as f64 / positions.len() as f64
 }
 
-/// The interior region of a packing: an axis-aligned box (d); y is ignored in 2D.
-#[derive(Debug, Clone, Copy)]
+/// Width (d) of the columns in which the free surface is found: the highest centre per column.
+const SURFACE_COLUMN: f64 = 1.0;
+
+/// The interior region of a packing: a box across x and y (y ignored in 2D) from the floor up to
+/// a ceiling that follows the free surface column by column (d), so that a cratered surface
+/// (a silo drained from its middle) does not count empty space as packing.
+#[derive(Debug, Clone)]
 struct Interior {
     lo: [f64; 3],
-    hi: [f64; 3],
+    hi: [f64; 2],
+    /// Per surface column of [`SURFACE_COLUMN`] d: the highest interior height (d).
+    ceiling: Vec<f64>,
     dims: usize,
 }
 
 impl Interior {
     /// Where a ball of radius `margin` (d) about a centre lies wholly where centres can be: at
     /// least `margin + 1/2` from the side walls (and y walls in 3D) and the floor, because a
-    /// wall keeps centres half a diameter away, and at least `margin` below the highest
-    /// centre. `None` when that leaves nothing (or there are no particles).
+    /// wall keeps centres half a diameter away, and at least `margin` below the highest centre
+    /// of every surface column within `margin` across x. `None` when that leaves nothing (or
+    /// there are no particles).
     fn of(positions: &[[f64; 3]], geometry: &PackingBox, margin: f64) -> Option<Self> {
-        let top = positions
-            .iter()
-            .map(|p| p[2])
-            .fold(f64::NEG_INFINITY, f64::max);
+        let columns = ((geometry.width / SURFACE_COLUMN).ceil() as usize).max(1);
+        let mut top = vec![f64::NEG_INFINITY; columns];
+        for p in positions {
+            let k = ((p[0] / SURFACE_COLUMN).max(0.0) as usize).min(columns - 1);
+            top[k] = top[k].max(p[2]);
+        }
+        let reach = (margin / SURFACE_COLUMN).ceil() as usize;
+        let ceiling: Vec<f64> = (0..columns)
+            .map(|k| {
+                let near = &top[k.saturating_sub(reach)..(k + reach + 1).min(columns)];
+                near.iter().copied().fold(f64::INFINITY, f64::min) - margin
+            })
+            .collect();
         let wall = margin + 0.5;
         let (y_lo, y_hi) = match geometry.thickness {
             Some(t) => (wall, t - wall),
             None => (f64::NEG_INFINITY, f64::INFINITY),
         };
-        let lo = [wall, y_lo, wall];
-        let hi = [geometry.width - wall, y_hi, top - margin];
-        // `hi > lo` is false for NaN too, so a NaN bound also means no interior.
-        let open = (0..3).all(|a| hi[a] > lo[a]);
-        open.then_some(Self {
-            lo,
-            hi,
+        let interior = Self {
+            lo: [wall, y_lo, wall],
+            hi: [geometry.width - wall, y_hi],
+            ceiling,
             dims: geometry.dims(),
-        })
+        };
+        // `>` is false for NaN too, so a NaN bound also means no interior.
+        let open = interior.hi[0] > interior.lo[0]
+            && interior.hi[1] > interior.lo[1]
+            && interior.measure() > 0.0;
+        open.then_some(interior)
+    }
+
+    fn ceiling_at(&self, x: f64) -> f64 {
+        let k = ((x / SURFACE_COLUMN).max(0.0) as usize).min(self.ceiling.len() - 1);
+        self.ceiling[k]
     }
 
     fn contains(&self, p: &[f64; 3]) -> bool {
-        (0..3).all(|a| p[a] >= self.lo[a] && p[a] <= self.hi[a])
+        (0..2).all(|a| p[a] >= self.lo[a] && p[a] <= self.hi[a])
+            && p[2] >= self.lo[2]
+            && p[2] <= self.ceiling_at(p[0])
     }
 
-    /// Volume (d^3) in 3D, area (d^2) in 2D.
+    /// Volume (d^3) in 3D, area (d^2) in 2D: column by column, the part of each surface
+    /// column inside the side margins times its interior height.
     fn measure(&self) -> f64 {
-        let base = (self.hi[0] - self.lo[0]) * (self.hi[2] - self.lo[2]);
+        let base: f64 = self
+            .ceiling
+            .iter()
+            .enumerate()
+            .map(|(k, &c)| {
+                let (a, b) = (k as f64 * SURFACE_COLUMN, (k + 1) as f64 * SURFACE_COLUMN);
+                let width = (b.min(self.hi[0]) - a.max(self.lo[0])).max(0.0);
+                width * (c - self.lo[2]).max(0.0)
+            })
+            .sum();
         if self.dims == 3 {
             base * (self.hi[1] - self.lo[1])
         } else {
@@ -325,7 +361,8 @@ impl Interior {
 
 /// Number density (particles per d^3 in 3D, per d^2 in 2D) of the interior of the packing:
 /// the centres at least `margin + 1/2` from the side walls (y walls in 3D) and the floor and at
-/// least `margin` below the highest centre, divided by the volume (area) of that region. This
+/// least `margin` below the free surface (the highest centre of each 1 d column across x, within
+/// `margin`), divided by the volume (area) of that region. This
 /// is the `rho` that [`radial_distribution`] uses with `margin = r_max`. `None` when no centre
 /// qualifies.
 ///
@@ -935,6 +972,28 @@ mod tests {
     const FCC_SPACING: f64 = 1.0 + 1e-9;
 
     #[test]
+    fn a_cratered_surface_does_not_dilute_the_interior_density() {
+        // Uniform random centres at density 1 per d^3 in a 60 x 10 x 60 d box, with a V-shaped
+        // crater cut into the top as a silo drained from its middle leaves it. The interior
+        // follows the surface column by column, so its density stays 1, where one flat ceiling
+        // at the highest centre would count the crater as packing (about 0.6). About 8,000
+        // centres fall in the interior (Poisson), so the estimate's relative standard deviation
+        // is 1.1 %: 7 % is over 6 sigma, a false failure rarer than 1e-8.
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+        let (w, t, h) = (60.0, 10.0, 60.0);
+        let positions: Vec<[f64; 3]> = (0..(w * t * h) as usize)
+            .map(|_| [w, t, h].map(|e| e * rng.random::<f64>()))
+            .filter(|p| p[2] <= 0.25 * h + 1.5 * (p[0] - w / 2.0).abs())
+            .collect();
+        let geometry = PackingBox {
+            width: w,
+            thickness: Some(t),
+        };
+        let rho = interior_density(&positions, &geometry, 2.0).unwrap();
+        assert!((rho - 1.0).abs() < 0.07, "density {rho}");
+    }
+
+    #[test]
     fn fcc_block_has_no_overlap_and_twelve_first_neighbours() {
         let cells = 6;
         let positions = fcc([cells; 3], FCC_SPACING, [0.5; 3]);
@@ -1100,8 +1159,8 @@ mod tests {
     /// Uniform random points at one per d^3 (d^2 in 2D) in a box of side `side` (thickness
     /// `side` in 3D), `r_max` being the radius g(r) will use: exactly one per unit volume in
     /// the interior region that `radial_distribution` takes its centres from and exactly one
-    /// per unit volume in the rest, the highest at `z = side` exactly (which fixes the
-    /// interior's top). Returns the points, the box, and the number in the interior and in
+    /// per unit volume in the rest, the highest a row at `z = side` exactly, one in every
+    /// surface column (which fixes the interior's top). Returns the points, the box, and the number in the interior and in
     /// the rest.
     fn poisson_box(dims: usize, side: f64, r_max: f64) -> (Vec<[f64; 3]>, PackingBox, f64, f64) {
         let geometry = PackingBox {
@@ -1122,8 +1181,11 @@ mod tests {
         );
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
         let y_top = if dims == 3 { side / 2.0 } else { 0.0 };
-        let mut positions = vec![[side / 2.0, y_top, side]];
-        let (mut got_in, mut got_out) = (0.0, 1.0);
+        // One point at the top of every 1 d surface column: the free surface is flat.
+        let mut positions: Vec<[f64; 3]> = (0..side as usize)
+            .map(|k| [k as f64 + 0.5, y_top, side])
+            .collect();
+        let (mut got_in, mut got_out) = (0.0, positions.len() as f64);
         while got_in < n_in || got_out < n_out {
             let x = side * rng.random::<f64>();
             let y = if dims == 3 {
@@ -1153,7 +1215,7 @@ mod tests {
         assert_eq!(g.len(), 25);
         // Given the construction, each interior centre sees the other n_in - 1 interior points
         // spread uniformly over the interior and n_out - 1 random exterior ones over the rest
-        // (the fixed top point is never within r_max of a centre), so E[g] lies between
+        // (the fixed top points are never within r_max of a centre), so E[g] lies between
         // 1 - 1/n_in - 1/n_out and 1: that is the finite-size correction. The count in a bin
         // is a sum over pairs in a thin shell, as good as Poisson in the number of pairs, but
         // a pair of two centres counts twice, so its variance is at most 2 * expected. The

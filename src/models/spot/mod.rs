@@ -155,6 +155,9 @@ pub struct SpotConfig {
     pub planar: bool,
     /// Relaxation of the packing after spot moves.
     pub relax: RelaxConfig,
+    /// In a velocity-only run, spots retire above the highest height looked at plus their
+    /// range (nothing lower depends on them); `false` keeps them to the top of the packing.
+    pub retire_early: bool,
 }
 
 /// Particle radius (d).
@@ -849,7 +852,9 @@ impl Model for SpotModel {
 
     fn setup(&mut self, silo: &Silo, request: &Request, rng: &mut SimRng) -> Result<()> {
         // A velocity-only scene lets spots retire above the highest height it looks at.
-        let velocity_only = !request.needs.is_empty() && request.needs == Needs::VELOCITY;
+        let velocity_only = self.config.retire_early
+            && !request.needs.is_empty()
+            && request.needs == Needs::VELOCITY;
         let top =
             (velocity_only && request.top_of_interest > 0.0).then_some(request.top_of_interest);
         let state = SpotState::new(self.config.clone(), silo, top, rng).map_err(Error::Invalid)?;

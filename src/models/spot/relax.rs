@@ -35,6 +35,8 @@ pub struct Relaxer {
     ys: Vec<f64>,
     zs: Vec<f64>,
     share: Vec<f64>,
+    /// Sorted indices of one point's overlapping partners (scratch; only the first few valid).
+    hits: Vec<u32>,
     /// Largest overlap (d) a mobile point had in the last pass, before it.
     pub largest_overlap: f64,
 }
@@ -97,38 +99,52 @@ impl Relaxer {
             self.zs[k] = p[2];
             self.share[k] = if i < mobile { 0.5 } else { 1.0 };
         }
+        if self.hits.len() < n {
+            self.hits.resize(n, 0);
+        }
         for (i, p) in points[..mobile].iter().enumerate() {
             let c = self.cell_of[i] as usize;
             let cx = c % dims[0];
             let cy = (c / dims[0]) % dims[1];
             let cz = c / (dims[0] * dims[1]);
             let (x0, x1) = (cx.saturating_sub(1), (cx + 1).min(dims[0] - 1));
-            let mut m = wall(*p);
-            let mut largest = self.largest_overlap;
+            // First the overlapping partners, by branch-free compaction: in a relaxed packing
+            // about a quarter of the candidates are contacts overlapping by a hair (each pass
+            // leaves a fifth of an overlap), too many and too random for a branch on the
+            // overlap to be predicted (measured: 50 us a relaxation with that branch).
+            let mut count = 0;
             for z in cz.saturating_sub(1)..=(cz + 1).min(dims[2] - 1) {
                 for y in cy.saturating_sub(1)..=(cy + 1).min(dims[1] - 1) {
                     let row = (z * dims[1] + y) * dims[0];
                     let run = self.start[row + x0] as usize..self.start[row + x1 + 1] as usize;
-                    let (xs, ys) = (&self.xs[run.clone()], &self.ys[run.clone()]);
-                    let (zs, share) = (&self.zs[run.clone()], &self.share[run]);
+                    let first = run.start;
+                    let (xs, ys, zs) =
+                        (&self.xs[run.clone()], &self.ys[run.clone()], &self.zs[run]);
+                    let hits = &mut self.hits[count..count + xs.len()];
+                    let mut k_hit = 0;
                     for k in 0..xs.len() {
                         let dx = p[0] - xs[k];
                         let dy = p[1] - ys[k];
                         let dz = p[2] - zs[k];
                         let r2 = dx * dx + dy * dy + dz * dz;
-                        // Rare in a relaxed packing, so the branch is well predicted and the
-                        // square root and division are paid for overlaps only. r2 == 0 is the
-                        // point itself (or an exact duplicate, which has no line of centres).
-                        if r2 < D * D && r2 > 0.0 {
-                            let r = r2.sqrt();
-                            let f = push * share[k] * (D - r) / r;
-                            largest = largest.max(D - r);
-                            m[0] += f * dx;
-                            m[1] += f * dy;
-                            m[2] += f * dz;
-                        }
+                        hits[k_hit] = (first + k) as u32;
+                        // r2 == 0 is the point itself (or an exact duplicate: no line of centres).
+                        k_hit += (r2 < D * D && r2 > 0.0) as usize;
                     }
+                    count += k_hit;
                 }
+            }
+            let mut m = wall(*p);
+            let mut largest = self.largest_overlap;
+            for &j in &self.hits[..count] {
+                let j = j as usize;
+                let (dx, dy, dz) = (p[0] - self.xs[j], p[1] - self.ys[j], p[2] - self.zs[j]);
+                let r = (dx * dx + dy * dy + dz * dz).sqrt();
+                let f = push * self.share[j] * (D - r) / r;
+                largest = largest.max(D - r);
+                m[0] += f * dx;
+                m[1] += f * dy;
+                m[2] += f * dz;
             }
             self.largest_overlap = largest;
             moves.push(m);
