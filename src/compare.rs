@@ -1553,7 +1553,9 @@ fn score_packing(
                     "kept" => {
                         "fraction of the start's neighbour pairs (closer than 1.2 d) still closer than 1.2 d"
                     }
-                    _ => "solid fraction 2 d or more from the walls, the floor and the free surface (column by column)",
+                    _ => {
+                        "solid fraction 2 d or more from the walls, the floor and the free surface (column by column)"
+                    }
                 };
                 let last = k + 1 == count;
                 if k == 0 || last {
