@@ -9,8 +9,12 @@
 //!   voids: the statistical error falls as 1/sqrt(work) onto the lattice's discreteness floor.
 //! - spot: frozen BN spots (r_s = 1.5 d, b = 0.8 d, 2D mode in a 3 d slab, 60 d wide) for
 //!   dz = 0.8 to 0.05 d and 1e3 to 3e4 spots, against the finest, longest run (the converged
-//!   reference): the dz rows show the discretisation bias, the spot-count rows the statistics;
-//!   moving particles and the thesis's constant occupancy at 3e4 spots show what they change.
+//!   reference): the spot-count rows show the statistics, the dz rows sit at that level; the
+//!   dz bias itself comes from coupled rungs ([`spot_dz_bias`]: 2e5 spots on shared Brownian
+//!   paths, each rung against dz = 0.05 d), resolved below 1e-3; replica rungs show that R
+//!   replicas buy what one R times longer run does; moving particles and the thesis's
+//!   constant occupancy at 3e4 spots show what they change.
+//! - replicas: void and spot rungs of 1, 2, 4 and 8 replicas averaged.
 
 use crate::check::ckm::{
     B, Z_END, Z_START, case_grid, case_profile, exact_on, median_seconds, relative_l2, run_case,
@@ -292,6 +296,133 @@ fn spot_profile(
     (hist.iter().map(|h| h / total).collect(), seconds)
 }
 
+/// Finest rise of the coupled dz rungs (d): the reference resolution.
+const COUPLED_DZ: f64 = 0.05;
+
+/// The spot model's dz bias, resolved below its statistics by coupling: each spot's horizontal
+/// path is one Brownian path, drawn as BN increments `N(0, 2 b COUPLED_DZ)` at the finest rise
+/// and summed `m` at a time for the rung `dz = m COUPLED_DZ` (a sum of BN increments is the BN
+/// increment of the longer step, so every rung's walk has its exact law). All rungs then move
+/// the same spots, and their profiles differ by the discretisation alone. The model's own
+/// frozen shift ([`SpotState::shift`], midpoint timing) does the work; only moves whose spot
+/// reaches the measured slab are made (frozen particles never move, so the others cannot
+/// matter). Returns, per rung `(dz, bias, noise, seconds)`: the bias `||E[P_dz - P_ref]|| /
+/// ||P_ref||` (the batch means' squared norm less its noise, so unbiased), its noise (the same
+/// norm of the batch standard errors) and the rung's CPU seconds.
+pub fn spot_dz_bias(spots_per_batch: u64, batches: u64) -> Vec<(f64, f64, f64, f64)> {
+    use rand::RngExt;
+    use rand_distr::{Distribution, Normal};
+    let height = 15.0;
+    let radius = 1.5;
+    let steps = [1usize, 2, 4, 8, 16];
+    let silo = Silo::new(
+        60.0,
+        Some(3.0),
+        30.0,
+        Orifice::Slot {
+            center_x: 30.0,
+            half_width: 3.0,
+        },
+    )
+    .expect("valid");
+    let walk = Walk::calibrated(WalkKind::Bn, 0.8, COUPLED_DZ, Calibration::LongRun, 1);
+    let config = SpotConfig {
+        name: "coupled".into(),
+        field_path: "bench".into(),
+        packing: Packing::Lattice(LatticeKind::Fcc001),
+        radius,
+        alpha: 0.5,
+        kappa: 1,
+        walk: SpotWalk::Free(walk),
+        influence: Influence::Step,
+        constant_occupancy: None,
+        timing: Timing::Midpoint,
+        walls: WallRule::Truncate { buffer: 0.0 },
+        regime: Regime::Steady,
+        frozen: true,
+        planar: true,
+        relax: RelaxConfig::OFF,
+        retire_early: true,
+    };
+    let mut rng = rng::stream(31, 0, 0);
+    let mut state = SpotState::new(config, &silo, None, &mut rng).expect("valid");
+    let fine = Normal::new(0.0, walk.sigma).expect("finite sigma");
+    let top = height + radius + 1.0;
+    let levels = (top / COUPLED_DZ).ceil() as usize + 16;
+    // histograms[batch][rung][bin], and each rung's CPU seconds.
+    let mut histograms = vec![vec![vec![0.0; 60]; steps.len()]; batches as usize];
+    let mut seconds = vec![0.0; steps.len()];
+    let mut increments = vec![0.0; levels];
+    for batch in histograms.iter_mut() {
+        for _ in 0..spots_per_batch {
+            let x0 = 27.0 + 6.0 * rng.random::<f64>();
+            for h in increments.iter_mut() {
+                *h = fine.sample(&mut rng);
+            }
+            for (r, &m) in steps.iter().enumerate() {
+                let dz = m as f64 * COUPLED_DZ;
+                let hist = &mut batch[r];
+                let ((), cpu_s) = cpu(|| {
+                    let (mut x, mut z) = (x0, 0.0);
+                    for block in increments.chunks_exact(m) {
+                        let to_x = (x + block.iter().sum::<f64>()).clamp(0.0, 60.0);
+                        let to_z = z + dz;
+                        let mid = [0.5 * (x + to_x), 1.5, 0.5 * (z + to_z)];
+                        if (mid[2] - height).abs() < 0.5 + radius + dz {
+                            state.shift(mid, [to_x - x, 0.0, dz], |_, from, to| {
+                                if (0.5 * (from[2] + to[2]) - height).abs() < 0.5 {
+                                    hist[(0.5 * (from[0] + to[0])) as usize] += from[2] - to[2];
+                                }
+                            });
+                        }
+                        (x, z) = (to_x, to_z);
+                        if z > top {
+                            break;
+                        }
+                    }
+                });
+                seconds[r] += cpu_s;
+            }
+        }
+    }
+    let normalised = |h: &[f64]| -> Vec<f64> {
+        let total: f64 = h.iter().sum();
+        h.iter().map(|v| v / total).collect()
+    };
+    let n = batches as f64;
+    let reference: Vec<f64> = (0..60)
+        .map(|i| histograms.iter().map(|b| normalised(&b[0])[i]).sum::<f64>() / n)
+        .collect();
+    let norm = reference.iter().map(|v| v * v).sum::<f64>().sqrt();
+    steps
+        .iter()
+        .enumerate()
+        .map(|(r, &m)| {
+            let diffs: Vec<Vec<f64>> = histograms
+                .iter()
+                .map(|b| {
+                    let (p, q) = (normalised(&b[r]), normalised(&b[0]));
+                    p.iter().zip(&q).map(|(a, b)| a - b).collect()
+                })
+                .collect();
+            let (mut bias2, mut noise2) = (0.0, 0.0);
+            for i in 0..60 {
+                let mean = diffs.iter().map(|d| d[i]).sum::<f64>() / n;
+                let var = diffs.iter().map(|d| (d[i] - mean).powi(2)).sum::<f64>() / (n - 1.0);
+                bias2 += mean * mean;
+                noise2 += var / n;
+            }
+            // E[mean^2] = bias^2 + var / n per bin: the noise is taken out of the estimate.
+            (
+                m as f64 * COUPLED_DZ,
+                (bias2 - noise2).max(0.0).sqrt() / norm,
+                noise2.sqrt() / norm,
+                seconds[r],
+            )
+        })
+        .collect()
+}
+
 /// The spot-model ladder.
 pub fn spot_ladder() -> Vec<Rung> {
     let (reference, _) = spot_profile(0.05, 60_000, 99, true, false);
@@ -314,6 +445,15 @@ pub fn spot_ladder() -> Vec<Rung> {
             setting: format!("{spots} spots"),
             seconds,
             error: relative_l2(&p, &reference),
+        });
+    }
+    for (dz, bias, noise, seconds) in spot_dz_bias(20_000, 10).into_iter().skip(1) {
+        rungs.push(Rung {
+            model: "spot",
+            variant: "dz bias, coupled paths".into(),
+            setting: format!("dz = {dz} d (noise {noise:.1e})"),
+            seconds,
+            error: bias,
         });
     }
     rungs.extend(replica_rungs(
@@ -596,6 +736,20 @@ mod tests {
             rung(0.5, 5e-2),
         ];
         assert_eq!(pareto(&rungs), vec![true, true, false, true]);
+    }
+
+    #[test]
+    fn coupled_dz_rungs_share_their_paths() {
+        // With shared paths the finest rung is its own reference exactly, and a coarse rung's
+        // difference is small: the coupling works (a few hundred spots suffice to see it).
+        let rungs = spot_dz_bias(300, 4);
+        assert_eq!((rungs[0].1, rungs[0].2), (0.0, 0.0));
+        for &(dz, bias, noise, _) in &rungs[1..] {
+            assert!(
+                bias.is_finite() && noise > 0.0 && noise < 0.05,
+                "dz {dz}: {bias} {noise}"
+            );
+        }
     }
 
     #[test]
