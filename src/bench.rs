@@ -241,13 +241,10 @@ fn replica_rungs(
         .collect()
 }
 
-fn spot_profile(
-    dz: f64,
-    spots: u64,
-    seed: u64,
-    frozen: bool,
-    constant_occupancy: bool,
-) -> (Vec<f64>, f64) {
+/// The spot ladders' silo (60 d wide, a 3 d slab, 30 d high, 6 d slot) and spot (r_s = 1.5 d,
+/// alpha = 0.5, BN walk with b = 0.8 d rising `dz`, 2D mode, exact occupancy unless
+/// `constant_occupancy`).
+fn ladder_spot(dz: f64, frozen: bool, constant_occupancy: bool) -> (Silo, SpotConfig) {
     let silo = Silo::new(
         60.0,
         Some(3.0),
@@ -278,6 +275,17 @@ fn spot_profile(
         relax: RelaxConfig::OFF,
         retire_early: true,
     };
+    (silo, config)
+}
+
+fn spot_profile(
+    dz: f64,
+    spots: u64,
+    seed: u64,
+    frozen: bool,
+    constant_occupancy: bool,
+) -> (Vec<f64>, f64) {
+    let (silo, config) = ladder_spot(dz, frozen, constant_occupancy);
     let height = 15.0;
     let mut rng = rng::stream(seed, 0, 0);
     let mut state = SpotState::new(config, &silo, Some(height), &mut rng).expect("valid");
@@ -313,36 +321,11 @@ pub fn spot_dz_bias(spots_per_batch: u64, batches: u64) -> Vec<(f64, f64, f64, f
     use rand::RngExt;
     use rand_distr::{Distribution, Normal};
     let height = 15.0;
-    let radius = 1.5;
     let steps = [1usize, 2, 4, 8, 16];
-    let silo = Silo::new(
-        60.0,
-        Some(3.0),
-        30.0,
-        Orifice::Slot {
-            center_x: 30.0,
-            half_width: 3.0,
-        },
-    )
-    .expect("valid");
-    let walk = Walk::calibrated(WalkKind::Bn, 0.8, COUPLED_DZ, Calibration::LongRun, 1);
-    let config = SpotConfig {
-        name: "coupled".into(),
-        field_path: "bench".into(),
-        packing: Packing::Lattice(LatticeKind::Fcc001),
-        radius,
-        alpha: 0.5,
-        kappa: 1,
-        walk: SpotWalk::Free(walk),
-        influence: Influence::Step,
-        constant_occupancy: None,
-        timing: Timing::Midpoint,
-        walls: WallRule::Truncate { buffer: 0.0 },
-        regime: Regime::Steady,
-        frozen: true,
-        planar: true,
-        relax: RelaxConfig::OFF,
-        retire_early: true,
+    let (silo, config) = ladder_spot(COUPLED_DZ, true, false);
+    let radius = config.radius;
+    let SpotWalk::Free(walk) = config.walk else {
+        unreachable!("the ladder spot walks freely")
     };
     let mut rng = rng::stream(31, 0, 0);
     let mut state = SpotState::new(config, &silo, None, &mut rng).expect("valid");

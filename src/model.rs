@@ -30,6 +30,15 @@ impl Needs {
     pub const DIFFUSION: Needs = Needs(1 << 5);
     /// Packing structure.
     pub const PACKING: Needs = Needs(1 << 6);
+    /// Everything a model that moves particles can provide (the void and spot models).
+    pub const PARTICLE_MODEL: Needs = Needs(
+        Self::VELOCITY.0
+            | Self::TRACERS.0
+            | Self::PATHS.0
+            | Self::DIFFUSION.0
+            | Self::LAYERS.0
+            | Self::PACKING.0,
+    );
 
     /// Whether every flag of `other` is set.
     pub fn contains(self, other: Needs) -> bool {

@@ -337,27 +337,50 @@ impl Chart {
     }
 }
 
+/// The frame of side-by-side silo panels: the SVG opened with a white page and the title,
+/// and the scale (pixels per d) and panel size (pixels).
+struct PanelFrame {
+    out: String,
+    scale: f64,
+    pw: f64,
+    ph: f64,
+}
+
+impl PanelFrame {
+    /// `count` panels of a silo `width` x `height` (d), `extra` pixels of room on the right.
+    fn new(title: &str, width: f64, height: f64, count: usize, extra: f64) -> Self {
+        let scale = (300.0 / width).min(560.0 / height);
+        let (pw, ph) = (width * scale, height * scale);
+        let total_w = 20.0 + count as f64 * (pw + 30.0) + extra;
+        let total_h = ph + 80.0;
+        let mut out = String::new();
+        let _ = write!(
+            out,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{total_w:.0}" height="{total_h:.0}" font-family="DejaVu Sans, sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/>"#
+        );
+        let _ = write!(
+            out,
+            r#"<text x="{:.1}" y="20" text-anchor="middle" font-size="14">{}</text>"#,
+            total_w / 2.0,
+            escape(title)
+        );
+        Self { out, scale, pw, ph }
+    }
+}
+
 /// One scatter panel: its title and points `(x, z, colour index)`.
 pub type Panel = (String, Vec<(f64, f64, usize)>);
 
 /// Scatter panels side by side, one per model: points `(x, z, colour index)`; even colours
 /// filled black, odd ones white with a black rim (readable in grey scale).
 pub fn layer_panels(title: &str, width: f64, height: f64, panels: &[Panel]) -> String {
-    let scale = (300.0 / width).min(560.0 / height);
-    let (pw, ph) = (width * scale, height * scale);
-    let total_w = 20.0 + panels.len() as f64 * (pw + 30.0);
-    let total_h = ph + 80.0;
-    let mut out = String::new();
-    let _ = write!(
-        out,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{total_w:.0}" height="{total_h:.0}" font-family="DejaVu Sans, sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/>"#
-    );
-    let _ = write!(
-        out,
-        r#"<text x="{:.1}" y="20" text-anchor="middle" font-size="14">{}</text>"#,
-        total_w / 2.0,
-        escape(title)
-    );
+    let PanelFrame {
+        mut out,
+        scale,
+        pw,
+        ph,
+        ..
+    } = PanelFrame::new(title, width, height, panels.len(), 0.0);
     for (k, (name, points)) in panels.iter().enumerate() {
         let ox = 20.0 + k as f64 * (pw + 30.0);
         let oy = 40.0;
@@ -410,10 +433,12 @@ pub fn heat_panels(
     label: &str,
 ) -> String {
     let (lo, hi) = range;
-    let scale = (300.0 / width).min(560.0 / height);
-    let (pw, ph) = (width * scale, height * scale);
-    let total_w = 20.0 + panels.len() as f64 * (pw + 30.0) + 90.0;
-    let total_h = ph + 80.0;
+    let PanelFrame {
+        mut out,
+        scale,
+        pw,
+        ph,
+    } = PanelFrame::new(title, width, height, panels.len(), 90.0);
     let colour = |v: f64| {
         let t = ((v - lo) / (hi - lo)).clamp(0.0, 1.0);
         // White to mid blue to near black: monotone in lightness.
@@ -432,19 +457,8 @@ pub fn heat_panels(
                 200.0 * (1.0 - u) + 30.0 * u,
             )
         };
-        format!("rgb({:.0},{:.0},{:.0})", r, g, b)
+        format!("rgb({r:.0},{g:.0},{b:.0})")
     };
-    let mut out = String::new();
-    let _ = write!(
-        out,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{total_w:.0}" height="{total_h:.0}" font-family="DejaVu Sans, sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/>"#
-    );
-    let _ = write!(
-        out,
-        r#"<text x="{:.1}" y="20" text-anchor="middle" font-size="14">{}</text>"#,
-        total_w / 2.0,
-        escape(title)
-    );
     let oy = 40.0;
     for (k, panel) in panels.iter().enumerate() {
         let ox = 20.0 + k as f64 * (pw + 30.0);

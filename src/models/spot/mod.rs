@@ -842,12 +842,7 @@ impl Model for SpotModel {
     }
 
     fn provides(&self) -> Needs {
-        Needs::VELOCITY
-            | Needs::TRACERS
-            | Needs::PATHS
-            | Needs::DIFFUSION
-            | Needs::LAYERS
-            | Needs::PACKING
+        Needs::PARTICLE_MODEL
     }
 
     fn setup(&mut self, silo: &Silo, request: &Request, rng: &mut SimRng) -> Result<()> {

@@ -264,12 +264,7 @@ impl Model for VoidModel {
     }
 
     fn provides(&self) -> Needs {
-        Needs::VELOCITY
-            | Needs::TRACERS
-            | Needs::PATHS
-            | Needs::DIFFUSION
-            | Needs::LAYERS
-            | Needs::PACKING
+        Needs::PARTICLE_MODEL
     }
 
     fn setup(&mut self, silo: &Silo, request: &Request, _rng: &mut SimRng) -> Result<()> {
