@@ -49,6 +49,9 @@ pub struct Rung {
     pub seconds: f64,
     /// Relative L2 error against the reference.
     pub error: f64,
+    /// The error is a bias alone (a coupled difference), not the whole error of a run: such
+    /// rungs are shown but take no part in the Pareto front and the cheapest routes.
+    pub bias_only: bool,
 }
 
 fn cpu<T>(f: impl FnOnce() -> T) -> (T, f64) {
@@ -73,6 +76,7 @@ pub fn ckm_ladder() -> Vec<Rung> {
             setting,
             seconds,
             error,
+            bias_only: false,
         });
     };
     for n in [50, 100, 200, 400, 800, 1600, 3200] {
@@ -133,6 +137,7 @@ pub fn ckm_ladder() -> Vec<Rung> {
             setting: format!("{n} cells"),
             seconds,
             error: relative_l2(&v, &reference),
+            bias_only: false,
         });
     }
     rungs
@@ -203,6 +208,7 @@ pub fn void_ladder() -> Vec<Rung> {
                 setting: format!("{voids} voids"),
                 seconds,
                 error: relative_l2(&profile, &reference),
+                bias_only: false,
             }
         })
         .collect();
@@ -236,6 +242,7 @@ fn replica_rungs(
                 setting: format!("{r} replicas"),
                 seconds: runs[..r].iter().map(|p| p.1).sum(),
                 error: relative_l2(&mean, reference),
+                bias_only: false,
             }
         })
         .collect()
@@ -418,6 +425,7 @@ pub fn spot_ladder() -> Vec<Rung> {
             setting: format!("dz = {dz} d"),
             seconds,
             error: relative_l2(&p, &reference),
+            bias_only: false,
         });
     }
     for spots in [1_000u64, 3_000, 10_000, 30_000] {
@@ -428,6 +436,7 @@ pub fn spot_ladder() -> Vec<Rung> {
             setting: format!("{spots} spots"),
             seconds,
             error: relative_l2(&p, &reference),
+            bias_only: false,
         });
     }
     for (dz, bias, noise, seconds) in spot_dz_bias(20_000, 10).into_iter().skip(1) {
@@ -437,6 +446,7 @@ pub fn spot_ladder() -> Vec<Rung> {
             setting: format!("dz = {dz} d (noise {noise:.1e})"),
             seconds,
             error: bias,
+            bias_only: true,
         });
     }
     rungs.extend(replica_rungs(
@@ -456,6 +466,7 @@ pub fn spot_ladder() -> Vec<Rung> {
             setting: "30000 spots".into(),
             seconds,
             error: relative_l2(&p, &reference),
+            bias_only: false,
         });
     }
     rungs
@@ -466,9 +477,10 @@ pub fn pareto(rungs: &[Rung]) -> Vec<bool> {
     rungs
         .iter()
         .map(|r| {
-            !rungs
-                .iter()
-                .any(|o| o.seconds < r.seconds && o.error < r.error)
+            !r.bias_only
+                && !rungs
+                    .iter()
+                    .any(|o| !o.bias_only && o.seconds < r.seconds && o.error < r.error)
         })
         .collect()
 }
@@ -497,7 +509,7 @@ pub fn ladder(model: &str, out: &Path) -> Result<String> {
     let _ = writeln!(
         text,
         "{:>6} {:>34} {:>16} {:>12} {:>12} {:>7}",
-        "model", "variant", "setting", "CPU s", "rel L2", "pareto"
+        "model", "variant", "setting", "CPU s", "rel L2", "pareto (bias: a bias alone)"
     );
     let mut table = Table::new(
         "ladder",
@@ -570,7 +582,11 @@ pub fn ladder(model: &str, out: &Path) -> Result<String> {
                 r.setting,
                 r.seconds,
                 r.error,
-                if *f { "*" } else { "" }
+                match (r.bias_only, *f) {
+                    (true, _) => "bias",
+                    (false, true) => "*",
+                    (false, false) => "",
+                }
             );
             table.rows.push(vec![
                 r.model.into(),
@@ -585,7 +601,7 @@ pub fn ladder(model: &str, out: &Path) -> Result<String> {
         for target in [1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6] {
             if let Some(best) = of
                 .iter()
-                .filter(|r| r.error <= target)
+                .filter(|r| !r.bias_only && r.error <= target)
                 .min_by(|a, b| a.seconds.total_cmp(&b.seconds))
             {
                 let _ = writeln!(
@@ -707,6 +723,7 @@ mod tests {
             setting: String::new(),
             seconds,
             error,
+            bias_only: false,
         }
     }
 
@@ -719,6 +736,13 @@ mod tests {
             rung(0.5, 5e-2),
         ];
         assert_eq!(pareto(&rungs), vec![true, true, false, true]);
+        // A bias-only rung is never on the front and hides no rung.
+        let mut with_bias = rungs.to_vec();
+        with_bias.push(Rung {
+            bias_only: true,
+            ..rung(0.1, 1e-6)
+        });
+        assert_eq!(pareto(&with_bias), vec![true, true, false, true, false]);
     }
 
     #[test]
