@@ -118,8 +118,8 @@ mod particle_models {
         SpotState::new(config, silo, None, &mut rng::stream(0, 0, 0)).unwrap()
     }
 
-    /// Runs `steps` steps and checks, every step, that positions are finite and inside and
-    /// that the shifts of the step sum to -alpha times the step's spot displacements.
+    /// Runs `steps` steps and checks that every step's moves are finite and, at the end, that
+    /// every particle is finite and inside the box.
     fn run_checked(state: &mut SpotState, steps: u64, seed: u64) {
         let silo_w = 12.0;
         let mut rng = rng::stream(seed, 0, 0);
@@ -311,6 +311,37 @@ mod particle_models {
             "spot soak: {} spot moves, {} drained",
             state.spot_moves, state.drained
         );
+    }
+
+    /// Soak: the million-step soak's silo and spot (which jams after ~6e4 steps without
+    /// relaxation), relaxed after every move, 1e5 steps in blocks of 1e4: does it keep draining?
+    #[test]
+    #[ignore]
+    fn soak_spot_relaxed() {
+        use siloflow::models::spot::Relaxation;
+        let silo = Silo::new(
+            12.0,
+            Some(6.0),
+            14.0,
+            Orifice::Slot {
+                center_x: 6.0,
+                half_width: 2.0,
+            },
+        )
+        .unwrap();
+        let mut state = spot(1.5, 0.3, 0.99, 0.2, &silo);
+        state.config.regime = Regime::Steady;
+        state.config.relax = RelaxConfig {
+            when: Relaxation::Every,
+            push: 0.8,
+        };
+        for block in 0..10 {
+            run_checked(&mut state, 10_000, 13 + block);
+            eprintln!(
+                "relaxed spot soak: {} steps, {} spot moves, {} drained",
+                state.steps, state.spot_moves, state.drained
+            );
+        }
     }
 
     /// Soak: 1e7 void steps on a 1e6-site lattice (see BENCHMARKS.md for the command).
