@@ -19,6 +19,7 @@ use crate::scene::{ProbeSpec, Scene};
 use nalgebra::Point3;
 use rayon::prelude::*;
 use statrs::distribution::{ContinuousCDF, StudentsT};
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -133,8 +134,11 @@ struct JobOutcome {
     packing: Vec<PackingRow>,
 }
 
-/// A row of the packing probe's table: quantity, drained volume, x (d), z (d), value.
-type PackingRow = (String, f64, f64, f64, f64);
+/// A row of the packing probe's table: quantity, snapshot, drained volume, x (d), z (d), value.
+type PackingRow = (String, usize, f64, f64, f64, f64);
+
+/// Key width (d) for matching g(r) bins across replicas: below the probe's 0.02 d bins.
+const G_KEY: f64 = 1e-3;
 
 fn heights(scene: &Scene) -> (Vec<f64>, f64) {
     for p in &scene.probes {
@@ -271,10 +275,18 @@ fn run_one(
         )));
     }
     if let (Some(p), false) = (&scene.compare.packing, is_ckm) {
+        // A triangular lattice in a slab is a packing of discs, measured as one.
+        let discs = match &scene.models[model] {
+            crate::scene::ModelConfig::Spot(c) => {
+                matches!(c.packing, crate::models::spot::Packing::Lattice(k) if !k.is_3d())
+            }
+            crate::scene::ModelConfig::Void(c) => !c.lattice.is_3d(),
+            crate::scene::ModelConfig::Ckm(_) => false,
+        };
         probes.push(Box::new(crate::probe::packing::PackingProbe::new(
             crate::probe::packing::PackingBox {
                 width: scene.silo.width(),
-                thickness: scene.silo.thickness(),
+                thickness: if discs { None } else { scene.silo.thickness() },
             },
             scene.drained,
             p.snapshots,
@@ -362,7 +374,14 @@ fn run_one(
                 .iter()
                 .map(|r| {
                     let v = |k: usize| r[k].parse().unwrap_or(f64::NAN);
-                    (r[0].clone(), v(1), v(2), v(3), v(4))
+                    (
+                        r[0].clone(),
+                        r[1].parse().unwrap_or(0),
+                        v(2),
+                        v(3),
+                        v(4),
+                        v(5),
+                    )
                 })
                 .collect()
         });
@@ -1513,7 +1532,10 @@ fn score_packing(
     let mut badness_series = Vec::new();
     let mut g_series = Vec::new();
     let mut panels = Vec::new();
+    // The probe's map cells tile the width as the velocity grid does.
     let nx = (scene.silo.width() / spec.bin).round().max(1.0) as usize;
+    let cell = scene.silo.width() / nx as f64;
+    let end = spec.snapshots;
     for (m, name) in names.iter().enumerate() {
         let jobs: Vec<&JobOutcome> = outcomes
             .iter()
@@ -1522,22 +1544,28 @@ fn score_packing(
         if jobs.is_empty() {
             continue;
         }
-        // Per quantity, per snapshot (by order): the replicas' values and drained volumes.
-        let snapshot = |job: &JobOutcome, quantity: &str| -> Vec<(f64, f64)> {
-            job.packing
-                .iter()
-                .filter(|r| r.0 == quantity)
-                .map(|r| (r.1, r.4))
-                .collect()
-        };
+        // Snapshots are matched across replicas by their index (a replica that stopped early or
+        // skipped a due point lacks some); the start (0) and the end (`end`) every run has.
         for quantity in ["badness", "close_pairs", "kept", "solid_fraction"] {
-            let per_job: Vec<Vec<(f64, f64)>> =
-                jobs.iter().map(|j| snapshot(j, quantity)).collect();
-            let count = per_job.iter().map(Vec::len).min().unwrap_or(0);
+            let per_job: Vec<BTreeMap<usize, (f64, f64)>> = jobs
+                .iter()
+                .map(|j| {
+                    j.packing
+                        .iter()
+                        .filter(|r| r.0 == quantity)
+                        .map(|r| (r.1, (r.2, r.5)))
+                        .collect()
+                })
+                .collect();
             let mut points = Vec::new();
-            for k in 0..count {
-                let values: Vec<f64> = per_job.iter().map(|s| s[k].1).collect();
-                let drained = per_job.iter().map(|s| s[k].0).sum::<f64>() / per_job.len() as f64;
+            for &k in per_job[0].keys() {
+                let Some(at): Option<Vec<(f64, f64)>> =
+                    per_job.iter().map(|s| s.get(&k).copied()).collect()
+                else {
+                    continue;
+                };
+                let values: Vec<f64> = at.iter().map(|a| a.1).collect();
+                let drained = at.iter().map(|a| a.0).sum::<f64>() / at.len() as f64;
                 let (mean, ci) = mean_ci(&values);
                 series_table.rows.push(vec![
                     name.clone(),
@@ -1557,25 +1585,19 @@ fn score_packing(
                         "solid fraction 2 d or more from the walls, the floor and the free surface (column by column)"
                     }
                 };
-                let last = k + 1 == count;
-                if k == 0 || last {
-                    let score = if last {
-                        quantity.to_string()
-                    } else {
-                        format!("{quantity}_start")
-                    };
-                    if quantity == "kept" && k == 0 {
-                        continue;
-                    }
-                    scores.push(Score {
-                        model: name.clone(),
-                        score,
-                        height: None,
-                        value: mean,
-                        ci95: ci,
-                        note: format!("{note}; at {drained:.0} V_p drained"),
-                    });
-                }
+                let score = match k {
+                    0 if quantity != "kept" => format!("{quantity}_start"),
+                    k if k == end => quantity.to_string(),
+                    _ => continue,
+                };
+                scores.push(Score {
+                    model: name.clone(),
+                    score,
+                    height: None,
+                    value: mean,
+                    ci95: ci,
+                    note: format!("{note}; at {drained:.0} V_p drained"),
+                });
             }
             if quantity == "badness" {
                 badness_series.push(Series {
@@ -1586,37 +1608,35 @@ fn score_packing(
                 });
             }
         }
-        // g(r) and maps at the start (first drained value) and the end (last), replica means.
-        let first = jobs[0].packing.first().map_or(0.0, |r| r.1);
-        for (stage, pick_last) in [("start", false), ("end", true)] {
-            let stage_rows = |job: &JobOutcome, quantity: &str| -> Vec<PackingRow> {
-                let drained = if pick_last {
-                    job.packing
+        // g(r) and maps at the start and the end: replica means keyed by the bin (r) or the
+        // cell (x, z); a map cell a replica lacks lies above its packing, so counts as empty.
+        for (stage, index) in [("start", 0), ("end", end)] {
+            let key = |v: f64, width: f64| (v / width).floor() as i64;
+            let average = |quantity: &str, missing_is_zero: bool| -> Vec<(f64, f64, f64)> {
+                let mut sums: BTreeMap<(i64, i64), (f64, f64, f64, usize)> = BTreeMap::new();
+                for job in &jobs {
+                    for r in job
+                        .packing
                         .iter()
-                        .map(|r| r.1)
-                        .fold(f64::NEG_INFINITY, f64::max)
-                } else {
-                    first
-                };
-                job.packing
-                    .iter()
-                    .filter(|r| r.0 == quantity && r.1 == drained)
-                    .cloned()
-                    .collect()
-            };
-            let average = |quantity: &str| -> Vec<(f64, f64, f64)> {
-                let per_job: Vec<Vec<PackingRow>> =
-                    jobs.iter().map(|j| stage_rows(j, quantity)).collect();
-                let count = per_job.iter().map(Vec::len).min().unwrap_or(0);
-                (0..count)
-                    .map(|k| {
-                        let v = per_job.iter().map(|rows| rows[k].4).sum::<f64>()
-                            / per_job.len() as f64;
-                        (per_job[0][k].2, per_job[0][k].3, v)
+                        .filter(|r| r.0 == quantity && r.1 == index)
+                    {
+                        let k = (
+                            key(r.3, G_KEY),
+                            if r.4.is_nan() { 0 } else { key(r.4, cell) },
+                        );
+                        let e = sums.entry(k).or_insert((r.3, r.4, 0.0, 0));
+                        e.2 += r.5;
+                        e.3 += 1;
+                    }
+                }
+                sums.into_values()
+                    .map(|(x, z, sum, n)| {
+                        let over = if missing_is_zero { jobs.len() } else { n };
+                        (x, z, sum / over as f64)
                     })
                     .collect()
             };
-            let g = average("g");
+            let g = average("g", false);
             for &(r, _, v) in &g {
                 g_table.rows.push(vec![
                     name.clone(),
@@ -1625,27 +1645,38 @@ fn score_packing(
                     v.to_string(),
                 ]);
             }
-            if pick_last {
-                let below = g
+            if index == end {
+                // No bin: no centre was far enough from walls and surface to measure g.
+                let below: Vec<f64> = g
                     .iter()
                     .filter(|p| p.0 < crate::probe::packing::CLOSE_PAIR)
                     .map(|p| p.2)
-                    .fold(0.0, f64::max);
+                    .collect();
+                let (value, note) = if below.is_empty() {
+                    (
+                        f64::NAN,
+                        "not measured: no particle 3.5 d from the walls, floor and surface",
+                    )
+                } else {
+                    (
+                        below.iter().copied().fold(0.0, f64::max),
+                        "largest g(r) of the 0.02 d bins below 0.99 d, replica mean, at the end",
+                    )
+                };
                 scores.push(Score {
                     model: name.clone(),
                     score: "g_max_below_0.99".into(),
                     height: None,
-                    value: below,
+                    value,
                     ci95: None,
-                    note: "largest g(r) of the 0.02 d bins below 0.99 d, replica mean, at the end"
-                        .into(),
+                    note: note.into(),
                 });
             }
-            if pick_last || m == 0 {
+            if index == end || m == 0 {
                 g_series.push(Series {
                     label: format!("{name}, {stage}"),
                     points: g.iter().map(|p| (p.0, p.2)).collect(),
-                    style: if pick_last {
+                    style: if index == end {
                         svg::STYLES[m % svg::STYLES.len()]
                     } else {
                         svg::STYLES[svg::STYLES.len() - 1]
@@ -1653,7 +1684,7 @@ fn score_packing(
                     markers_only: false,
                 });
             }
-            let map = average("phi");
+            let map = average("phi", true);
             for &(x, z, v) in &map {
                 map_table.rows.push(vec![
                     name.clone(),
@@ -1663,12 +1694,26 @@ fn score_packing(
                     v.to_string(),
                 ]);
             }
-            if pick_last || m == 0 {
+            if index == end || m == 0 {
+                // Row-major from the floor up, as the panels want it.
+                let nz = map
+                    .iter()
+                    .map(|p| key(p.1, cell) + 1)
+                    .max()
+                    .unwrap_or(0)
+                    .max(0) as usize;
+                let mut values = vec![f64::NAN; nx * nz];
+                for &(x, z, v) in &map {
+                    let (ix, iz) = (key(x, cell), key(z, cell));
+                    if (0..nx as i64).contains(&ix) && iz >= 0 {
+                        values[iz as usize * nx + ix as usize] = v;
+                    }
+                }
                 panels.push(svg::HeatPanel {
                     title: format!("{name}, {stage}"),
                     nx,
-                    bin: spec.bin,
-                    values: map.iter().map(|p| p.2).collect(),
+                    bin: cell,
+                    values,
                 });
             }
         }

@@ -947,11 +947,11 @@ fn validate_compare(
                 format!("must lie in 1..=1000 (got {})", p.snapshots),
             ));
         }
-        if !(p.bin.is_finite() && p.bin > 0.0 && p.bin <= silo.width().min(silo.height())) {
+        if !(p.bin.is_finite() && p.bin >= 0.1 && p.bin <= silo.width().min(silo.height())) {
             return Err(bad(
                 "compare.packing.bin",
                 format!(
-                    "must be a positive width no larger than the silo (got {} d)",
+                    "must lie between 0.1 d and the silo's width and height (got {} d)",
                     p.bin
                 ),
             ));
@@ -1243,6 +1243,12 @@ fn spot_config(
         return Err(bad(
             field("relaxation"),
             "a frozen packing does not move, so there is nothing to relax",
+        ));
+    }
+    if when != Relaxation::Off && walk == SpotWalk::Lattice {
+        return Err(bad(
+            field("relaxation"),
+            "the lattice walk needs its particles on lattice sites, which relaxation moves them off",
         ));
     }
     if packing == Packing::Random && walk == SpotWalk::Lattice {

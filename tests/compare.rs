@@ -255,12 +255,14 @@ fn relaxation_leaves_the_mean_flow_and_the_order_of_b_p_over_b() {
     // Far from the walls: bins whose centres are 3 d or more from both side walls.
     let (lo, hi) = (3.0, scene.silo.width() - 3.0);
     let mut tests = Vec::new();
+    let mut largest_relative = 0.0f64;
     for &h in &[6.0, 10.0] {
         let a = profile_with_errors(&c, "unrelaxed", h, replicas);
         let b = profile_with_errors(&c, "relaxed", h, replicas);
         for (p, q) in a.iter().zip(&b) {
             if p.0 >= lo && p.0 <= hi {
                 tests.push((h, p.0, (q.1 - p.1) / (p.2 * p.2 + q.2 * q.2).sqrt()));
+                largest_relative = largest_relative.max((q.1 - p.1).abs() / p.1);
             }
         }
     }
@@ -281,6 +283,17 @@ fn relaxation_leaves_the_mean_flow_and_the_order_of_b_p_over_b() {
     for (h, x, t) in &tests {
         assert!(t.abs() < critical, "height {h} d, x = {x} d: t = {t}");
     }
+    // That bound is lenient (|t| up to 10 passes), and the sum of t^2 (208 at this seed, where
+    // about 23 is expected if the flows were equal) shows that relaxation does change the flow
+    // a little: it sharpens the profile. How much, directly: the largest relative difference of
+    // the mean profiles far from the walls (measured: see the line printed above), held below
+    // 15 %, which a real change of the mean flow would break and the replica noise (2-4 % a
+    // bin) cannot reach at this fixed seed.
+    eprintln!("largest relative difference far from the walls: {largest_relative:.3}");
+    assert!(
+        largest_relative < 0.15,
+        "relaxation changed the mean flow by {largest_relative}"
+    );
     // b_p / b: the same order of magnitude with and without relaxation.
     let (unrelaxed, _) = value(&c, "unrelaxed", "b_p_ratio");
     let (relaxed, _) = value(&c, "relaxed", "b_p_ratio");

@@ -753,25 +753,31 @@ pub const CLOSE_PAIR: f64 = 0.99;
 /// Largest distance (d) and bin width (d) of the probe's g(r).
 const G_MAX: f64 = 3.0;
 const G_BIN: f64 = 0.02;
-/// Margin (d) from walls, floor and top of the region the interior solid fraction is taken in.
+/// Margin (d) from walls, floor and free surface of the region the bulk solid fraction is
+/// measured in.
 const INTERIOR_MARGIN: f64 = 2.0;
 
 /// The packing's structure at snapshots of drained volume, as one long table `packing` with
-/// columns `quantity, drained, x [d], z [d], value`:
-/// - every snapshot (the start, then `snapshots` evenly spaced up to the run's drained volume,
-///   the last at the end): `badness` (B), `close_pairs` (pairs closer than [`CLOSE_PAIR`] per
+/// columns `quantity, snapshot, drained, x [d], z [d], value`:
+/// - every snapshot: `badness` (B), `close_pairs` (pairs closer than [`CLOSE_PAIR`] per
 ///   particle), `kept` (fraction of the first-neighbour pairs at the start still within
 ///   [`FIRST_NEIGHBOUR_CUTOFF`]), `solid_fraction` (interior) and `particles`, with x, z empty;
 /// - the start and the last snapshot: `g` (x = r) and `phi` (the solid-fraction map, x and z
 ///   the cell centre).
+///
+/// Snapshot 0 is the start, snapshot `k` of `1..snapshots` is due at `k / snapshots` of the
+/// run's target drained volume (taken after the first step that reaches it; a step that passes
+/// several due points takes the last of them, the others are left out), and snapshot
+/// `snapshots` is the end of the run, whatever stopped it.
 pub struct PackingProbe {
     geometry: PackingBox,
     total: f64,
     snapshots: usize,
+    /// The index of the next snapshot due (after the start).
     taken: usize,
     bin: f64,
     start_pairs: Vec<(u32, u32)>,
-    rows: Vec<(String, f64, f64, f64, f64)>,
+    rows: Vec<(String, usize, f64, f64, f64, f64)>,
 }
 
 impl PackingProbe {
@@ -799,10 +805,11 @@ impl PackingProbe {
             .unzip()
     }
 
-    fn snapshot(&mut self, view: &View<'_>, full: bool) {
+    /// Takes snapshot `index` of the view; `full` adds g(r) and the map.
+    fn snapshot(&mut self, view: &View<'_>, index: usize, full: bool) {
         let (ids, positions) = Self::gather(view);
         let drained = view.drained;
-        if self.taken == 0 {
+        if index == 0 {
             self.start_pairs = neighbour_pairs(&positions, FIRST_NEIGHBOUR_CUTOFF)
                 .into_iter()
                 .map(|(i, j)| (ids[i as usize], ids[j as usize]))
@@ -829,22 +836,21 @@ impl PackingProbe {
             ("particles", positions.len() as f64),
         ] {
             self.rows
-                .push((quantity.into(), drained, f64::NAN, f64::NAN, value));
+                .push((quantity.into(), index, drained, f64::NAN, f64::NAN, value));
         }
         if full {
             for (r, g) in radial_distribution(&positions, &self.geometry, G_MAX, G_BIN) {
-                self.rows.push(("g".into(), drained, r, f64::NAN, g));
+                self.rows.push(("g".into(), index, drained, r, f64::NAN, g));
             }
             let map = packing_fraction_map(&positions, &self.geometry, self.bin, None);
             for iz in 0..map.nz {
                 for ix in 0..map.nx {
                     let (x, z) = map.cell_centre(ix, iz);
                     self.rows
-                        .push(("phi".into(), drained, x, z, map.cell(ix, iz)));
+                        .push(("phi".into(), index, drained, x, z, map.cell(ix, iz)));
                 }
             }
         }
-        self.taken += 1;
     }
 }
 
@@ -857,26 +863,27 @@ impl Probe for PackingProbe {
     }
 
     fn start(&mut self, view: &View<'_>) {
-        self.snapshot(view, true);
+        self.snapshot(view, 0, true);
+        self.taken = 1;
     }
 
     fn observe(&mut self, view: &View<'_>) {
-        // The start is snapshot 0; snapshot k < snapshots is taken at k / snapshots of the
-        // drained volume; the last waits for finish, so that it is the end of the run whatever
-        // stopped it.
-        let due = self.taken as f64 / self.snapshots as f64 * self.total;
-        if self.taken < self.snapshots && view.drained >= due {
-            self.snapshot(view, false);
+        // The last due point this step has reached; the end waits for finish.
+        let reached = (view.drained / self.total * self.snapshots as f64).floor();
+        let due = (reached.max(0.0) as usize).min(self.snapshots - 1);
+        if due >= self.taken {
+            self.snapshot(view, due, false);
+            self.taken = due + 1;
         }
     }
 
     fn finish(&mut self, view: &View<'_>) -> Table {
-        self.snapshot(view, true);
+        self.snapshot(view, self.snapshots, true);
         let mut table = Table::new(
             "packing",
-            &["quantity", "drained", "x [d]", "z [d]", "value"],
+            &["quantity", "snapshot", "drained", "x [d]", "z [d]", "value"],
         );
-        for (q, drained, x, z, v) in &self.rows {
+        for (q, index, drained, x, z, v) in &self.rows {
             let cell = |v: f64| {
                 if v.is_nan() {
                     String::new()
@@ -886,6 +893,7 @@ impl Probe for PackingProbe {
             };
             table.rows.push(vec![
                 q.clone(),
+                index.to_string(),
                 drained.to_string(),
                 cell(*x),
                 cell(*z),

@@ -289,23 +289,12 @@ impl SpotState {
                 "a frozen packing does not move, so there is nothing to relax",
             ));
         }
-        let (lattice, positions) = match config.packing {
-            Packing::Lattice(kind) => {
-                let lattice = Lattice::build(kind, silo, &config.field_path)?;
-                let positions = lattice.positions.clone();
-                (Some(lattice), positions)
-            }
-            Packing::Random => {
-                let fill = relax::random_fill(silo, rng);
-                if fill.positions.is_empty() {
-                    return Err(InvalidField::new(
-                        field("packing"),
-                        "the silo is too small to hold a random packing",
-                    ));
-                }
-                (None, fill.positions)
-            }
-        };
+        if config.relax.when != Relaxation::Off && config.walk == SpotWalk::Lattice {
+            return Err(InvalidField::new(
+                field("relaxation"),
+                "the lattice walk needs its particles on lattice sites, which relaxation moves them off",
+            ));
+        }
         if config.timing == Timing::Late && config.walk == SpotWalk::Lattice {
             return Err(InvalidField::new(
                 field("timing"),
@@ -341,6 +330,39 @@ impl SpotState {
                 ),
             ));
         }
+        // The packing last: a random fill takes seconds, and a bad scene should not wait for it.
+        let (lattice, positions) = match config.packing {
+            Packing::Lattice(kind) => {
+                let lattice = Lattice::build(kind, silo, &config.field_path)?;
+                let positions = lattice.positions.clone();
+                (Some(lattice), positions)
+            }
+            Packing::Random => {
+                let thin = w < 1.0 || silo.height() < 1.0 || (silo.is_3d() && t < 1.0);
+                if thin {
+                    return Err(InvalidField::new(
+                        field("packing"),
+                        "a random packing needs a silo at least 1 d wide, thick and high",
+                    ));
+                }
+                let fill = relax::random_fill(silo, rng);
+                // Random sequential addition gives up on a particle after 1,000 misses; a
+                // silo too thin for the loose fill's density would be silently short.
+                if fill.positions.is_empty()
+                    || (fill.positions.len() as f64) < 0.9 * fill.target as f64
+                {
+                    return Err(InvalidField::new(
+                        field("packing"),
+                        format!(
+                            "the silo is too thin for a random packing: {} of {} particles fitted",
+                            fill.positions.len(),
+                            fill.target
+                        ),
+                    ));
+                }
+                (None, fill.positions)
+            }
+        };
         let range = match config.influence {
             Influence::Step => config.radius * (1.0 + 1e-9),
             Influence::Bump { cutoff } => cutoff,
@@ -510,7 +532,12 @@ impl SpotState {
     /// overlapping pair apart by `push` times its overlap (half each between mobile particles)
     /// and particles off the walls. `on_shift(id, from, to)` sees every move.
     pub fn relax(&mut self, centre: [f64; 3], mut on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
-        let mobile_range = self.config.radius + 1.0;
+        // Mobile: everything the move shifted (r_s, or the bump's cutoff) plus one diameter.
+        let shifted = match self.config.influence {
+            Influence::Step => self.config.radius,
+            Influence::Bump { cutoff } => cutoff,
+        };
+        let mobile_range = shifted + 1.0;
         let mut found = std::mem::take(&mut self.relax_found);
         let count = self.cells.query(centre, mobile_range + 1.0, &mut found);
         found.truncate(count);
@@ -564,6 +591,10 @@ impl SpotState {
         on_shift: &mut impl FnMut(u32, [f64; 3], [f64; 3]),
     ) {
         self.shift(centre, d_s, &mut *on_shift);
+        if d_s == [0.0; 3] {
+            // Nothing moved (a late shift's first step): nothing to relax.
+            return;
+        }
         let relax = match self.config.relax.when {
             Relaxation::Off => false,
             Relaxation::Every => true,

@@ -188,10 +188,13 @@ pub fn wall_push(
     ]
 }
 
-/// Solid fraction of the loose fill (well below random sequential addition's jamming limit,
-/// 0.38 in 3D and 0.55 in 2D, so insertion never stalls) and of the compacted packing, the
-/// whole silo's including its looser wall layers (below random close packing, 0.64 in 3D and
-/// 0.84 for discs, so the overlaps can always be relaxed away).
+/// Solid fraction of the loose fill, over the whole column (below random sequential
+/// addition's jamming limit, 0.38 in 3D and 0.55 in 2D; counted over the volume centres can
+/// reach it is higher, 0.35 in the 50 x 8 d silo, so insertion gives up on 1-2 % of the
+/// particles there and on more in thinner silos, which [`super::SpotState::new`] refuses below
+/// 90 %), and of the compacted packing, the whole silo's including its looser wall layers
+/// (below random close packing, 0.64 in 3D and 0.84 for discs, so the overlaps can always be
+/// relaxed away; the bulk away from the walls comes out near 0.58).
 const LOOSE_3D: f64 = 0.30;
 const LOOSE_2D: f64 = 0.45;
 const DENSE_3D: f64 = 0.56;
@@ -206,18 +209,21 @@ const FILL_PUSH: f64 = 0.8;
 pub struct RandomFill {
     /// Particle centres (d), sorted by height.
     pub positions: Vec<[f64; 3]>,
+    /// Particles aimed for; fewer are placed when random sequential addition gives up.
+    pub target: usize,
     /// Relaxation passes spent compacting.
     pub passes: usize,
     /// Largest overlap between two particles (d) in the last pass, before that pass.
     pub max_overlap: f64,
 }
 
-/// A random packing of `silo` up to its height, at solid fraction 0.58 (3D; 0.80 for 2D
-/// discs): random sequential addition of that many particles into a column tall enough for a
-/// loose fill, then gravity-like compaction: a lid comes down in steps of 0.5 % of the column,
-/// squeezing the particles' heights towards the floor, and after each step relaxation passes
-/// (overlaps with each other, the walls, the closed floor and the lid) run until no overlap
-/// exceeds 1e-2 d; finally passes without the lid run until none exceeds 1e-4 d (or 1,000).
+/// A random packing of `silo` up to its height, aimed at solid fraction 0.56 over the silo
+/// (3D; 0.80 for 2D discs): random sequential addition of that many particles into a column
+/// tall enough for a loose fill, then gravity-like compaction: a lid comes down in steps of
+/// 0.5 % of the column, squeezing the particles' heights towards the floor, and after each step
+/// relaxation passes (pushing off each other, the walls, the closed floor and the lid) run
+/// until no overlap between two particles exceeds 1e-2 d; finally passes without the lid run
+/// until none exceeds 1e-4 d (or 1,000 passes).
 pub fn random_fill(silo: &Silo, rng: &mut SimRng) -> RandomFill {
     let w = silo.width();
     let t = silo.thickness().unwrap_or(0.0);
@@ -274,6 +280,7 @@ pub fn random_fill(silo: &Silo, rng: &mut SimRng) -> RandomFill {
     points.sort_by(|a, b| a[2].total_cmp(&b[2]));
     RandomFill {
         positions: points,
+        target: count,
         passes,
         max_overlap,
     }
