@@ -910,6 +910,73 @@ mod tests {
     use rand::{RngExt, SeedableRng};
     use rand_xoshiro::Xoshiro256PlusPlus;
 
+    /// A fixed set of particles, all present, for driving the probe.
+    struct Fixed(Vec<[f64; 3]>);
+
+    impl crate::model::ParticleSet for Fixed {
+        fn count(&self) -> usize {
+            self.0.len()
+        }
+        fn position(&self, id: usize) -> Option<nalgebra::Point3<f64>> {
+            Some(nalgebra::Point3::from(self.0[id]))
+        }
+        fn origin(&self, id: usize) -> nalgebra::Point3<f64> {
+            nalgebra::Point3::from(self.0[id])
+        }
+        fn returns(&self, _: usize) -> u32 {
+            0
+        }
+    }
+
+    #[test]
+    fn the_probe_takes_its_snapshots_by_index() {
+        let set = Fixed(fcc([3, 3, 3], FCC_SPACING, [0.5; 3]));
+        let view = |drained: f64| View {
+            drained,
+            field: None,
+            tracers: &[],
+            moves: &[],
+            particles: Some(&set),
+        };
+        // Target 4 particle volumes, 4 snapshots: 1, 2, 3 due at 1, 2, 3; 4 is the end.
+        let mut probe = PackingProbe::new(
+            PackingBox {
+                width: 5.0,
+                thickness: Some(5.0),
+            },
+            4.0,
+            4,
+            1.0,
+        );
+        probe.start(&view(0.0));
+        // Not yet due; then a step past both 1 and 2 takes 2 only; 3 once; the end at finish.
+        for drained in [0.5, 2.6, 2.9, 3.1, 3.5] {
+            probe.observe(&view(drained));
+        }
+        let table = probe.finish(&view(4.0));
+        let snapshots: Vec<(String, String)> = table
+            .rows
+            .iter()
+            .filter(|r| r[0] == "badness")
+            .map(|r| (r[1].clone(), r[2].clone()))
+            .collect();
+        let expected = [("0", "0"), ("2", "2.6"), ("3", "3.1"), ("4", "4")];
+        assert_eq!(
+            snapshots,
+            expected
+                .map(|(a, b)| (a.to_string(), b.to_string()))
+                .to_vec()
+        );
+        // g and the map at the start and the end only.
+        let full: std::collections::BTreeSet<&str> = table
+            .rows
+            .iter()
+            .filter(|r| r[0] == "phi")
+            .map(|r| r[1].as_str())
+            .collect();
+        assert_eq!(full.into_iter().collect::<Vec<_>>(), vec!["0", "4"]);
+    }
+
     /// FCC sites: `cells` cubic cells of side `sqrt(2) * spacing` (nearest neighbours at
     /// `spacing`), 4 sites each, the lowest site at `offset`.
     fn fcc(cells: [usize; 3], spacing: f64, offset: [f64; 3]) -> Vec<[f64; 3]> {
