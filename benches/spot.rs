@@ -4,7 +4,7 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::RngExt;
-use siloflow::models::spot::walk::{Calibration, Walk, WalkKind};
+use siloflow::models::spot::walk::Walk;
 use siloflow::models::spot::{
     Influence, Packing, RelaxConfig, Relaxation, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
 };
@@ -16,16 +16,7 @@ use std::hint::black_box;
 
 /// The Rycroft et al. 2010 spot on `packing`, relaxed as `relax` says.
 fn rycroft_config(packing: Packing, relax: RelaxConfig) -> SpotConfig {
-    let walk = Walk::calibrated(
-        WalkKind::Discrete {
-            dx: 0.676,
-            dy: 0.676,
-        },
-        1.0,
-        0.1,
-        Calibration::LongRun,
-        2,
-    );
+    let walk = Walk::rycroft_2010();
     SpotConfig {
         name: "rycroft".into(),
         field_path: "bench".into(),

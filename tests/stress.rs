@@ -118,6 +118,20 @@ mod particle_models {
         SpotState::new(config, silo, None, &mut rng::stream(0, 0, 0)).unwrap()
     }
 
+    /// The stress tests' and soaks' small silo: 12 x 6 x 14 d, 4 d slot.
+    fn small_slot_silo() -> Silo {
+        Silo::new(
+            12.0,
+            Some(6.0),
+            14.0,
+            Orifice::Slot {
+                center_x: 6.0,
+                half_width: 2.0,
+            },
+        )
+        .unwrap()
+    }
+
     /// Runs `steps` steps and checks that every step's moves are finite and, at the end, that
     /// every particle is finite and inside the box.
     fn run_checked(state: &mut SpotState, steps: u64, seed: u64) {
@@ -149,16 +163,7 @@ mod particle_models {
 
     #[test]
     fn spot_extremes_stay_finite_inside_and_balanced() {
-        let silo = Silo::new(
-            12.0,
-            Some(6.0),
-            14.0,
-            Orifice::Slot {
-                center_x: 6.0,
-                half_width: 2.0,
-            },
-        )
-        .unwrap();
+        let silo = small_slot_silo();
         // alpha = 0.01 (100 spots per particle), gamma = 0.99, r_s near half the width, and
         // dz from 0.01 to 2 d.
         for (radius, alpha, gamma, dz) in [
@@ -207,16 +212,7 @@ mod particle_models {
             },
         )
         .unwrap();
-        let walk = Walk::calibrated(
-            WalkKind::Discrete {
-                dx: 0.676,
-                dy: 0.676,
-            },
-            1.0,
-            0.1,
-            Calibration::LongRun,
-            2,
-        );
+        let walk = Walk::rycroft_2010();
         let mut ratios = Vec::new();
         for when in [Relaxation::Off, Relaxation::Every] {
             let config = SpotConfig {
@@ -294,16 +290,7 @@ mod particle_models {
     #[test]
     #[ignore]
     fn soak_spot_million_steps() {
-        let silo = Silo::new(
-            12.0,
-            Some(6.0),
-            14.0,
-            Orifice::Slot {
-                center_x: 6.0,
-                half_width: 2.0,
-            },
-        )
-        .unwrap();
+        let silo = small_slot_silo();
         let mut state = spot(1.5, 0.3, 0.99, 0.2, &silo);
         state.config.regime = Regime::Steady;
         run_checked(&mut state, 1_000_000, 11);
@@ -319,16 +306,7 @@ mod particle_models {
     #[ignore]
     fn soak_spot_relaxed() {
         use siloflow::models::spot::Relaxation;
-        let silo = Silo::new(
-            12.0,
-            Some(6.0),
-            14.0,
-            Orifice::Slot {
-                center_x: 6.0,
-                half_width: 2.0,
-            },
-        )
-        .unwrap();
+        let silo = small_slot_silo();
         let mut state = spot(1.5, 0.3, 0.99, 0.2, &silo);
         state.config.regime = Regime::Steady;
         state.config.relax = RelaxConfig {

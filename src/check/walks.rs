@@ -120,16 +120,7 @@ pub fn run() -> CheckReport {
             2,
         );
         v.push(("CBN, l_c = 0.5 d at dz = 0.05 d".into(), lc_walk, b, b));
-        let rycroft = Walk::calibrated(
-            WalkKind::Discrete {
-                dx: 0.676,
-                dy: 0.676,
-            },
-            1.0,
-            0.1,
-            Calibration::LongRun,
-            2,
-        );
+        let rycroft = Walk::rycroft_2010();
         v.push((
             "discrete (+-0.676, +-0.676, 0.1) d".into(),
             rycroft,

@@ -366,6 +366,24 @@ impl PanelFrame {
         );
         Self { out, scale, pw, ph }
     }
+
+    /// Top-left corner (pixels) of panel `k`.
+    fn origin(&self, k: usize) -> (f64, f64) {
+        (20.0 + k as f64 * (self.pw + 30.0), 40.0)
+    }
+
+    /// Draws panel `k`'s frame and `caption` below it.
+    fn outline(&mut self, k: usize, caption: &str) {
+        let (ox, oy) = self.origin(k);
+        let (pw, ph) = (self.pw, self.ph);
+        let _ = write!(
+            self.out,
+            r#"<rect x="{ox:.1}" y="{oy}" width="{pw:.1}" height="{ph:.1}" fill="none" stroke="black"/><text x="{:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
+            ox + pw / 2.0,
+            oy + ph + 20.0,
+            escape(caption)
+        );
+    }
 }
 
 /// One scatter panel: its title and points `(x, z, colour index)`.
@@ -374,39 +392,26 @@ pub type Panel = (String, Vec<(f64, f64, usize)>);
 /// Scatter panels side by side, one per model: points `(x, z, colour index)`; even colours
 /// filled black, odd ones white with a black rim (readable in grey scale).
 pub fn layer_panels(title: &str, width: f64, height: f64, panels: &[Panel]) -> String {
-    let PanelFrame {
-        mut out,
-        scale,
-        pw,
-        ph,
-        ..
-    } = PanelFrame::new(title, width, height, panels.len(), 0.0);
+    let mut frame = PanelFrame::new(title, width, height, panels.len(), 0.0);
+    let (scale, ph) = (frame.scale, frame.ph);
     for (k, (name, points)) in panels.iter().enumerate() {
-        let ox = 20.0 + k as f64 * (pw + 30.0);
-        let oy = 40.0;
-        let _ = write!(
-            out,
-            r#"<rect x="{ox:.1}" y="{oy}" width="{pw:.1}" height="{ph:.1}" fill="none" stroke="black"/>"#
+        frame.outline(
+            k,
+            &format!("{name} (x across, z up; {width} d x {height} d)"),
         );
-        let _ = write!(
-            out,
-            r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{} (x across, z up; {width} d x {height} d)</text>"#,
-            ox + pw / 2.0,
-            oy + ph + 20.0,
-            escape(name)
-        );
+        let (ox, oy) = frame.origin(k);
         let r = (0.5 * scale).max(0.6);
         for &(x, z, colour) in points {
             let (cx, cy) = (ox + x * scale, oy + ph - z * scale);
             let fill = if colour % 2 == 0 { "black" } else { "white" };
             let _ = write!(
-                out,
+                frame.out,
                 r#"<circle cx="{cx:.1}" cy="{cy:.1}" r="{r:.2}" fill="{fill}" stroke="black" stroke-width="0.3"/>"#
             );
         }
     }
-    out.push_str("</svg>\n");
-    out
+    frame.out.push_str("</svg>\n");
+    frame.out
 }
 
 /// One heat-map panel: its title and a row-major grid (`z` outer) of `nx` cells across, each
@@ -433,12 +438,8 @@ pub fn heat_panels(
     label: &str,
 ) -> String {
     let (lo, hi) = range;
-    let PanelFrame {
-        mut out,
-        scale,
-        pw,
-        ph,
-    } = PanelFrame::new(title, width, height, panels.len(), 90.0);
+    let mut frame = PanelFrame::new(title, width, height, panels.len(), 90.0);
+    let (scale, ph) = (frame.scale, frame.ph);
     let colour = |v: f64| {
         let t = ((v - lo) / (hi - lo)).clamp(0.0, 1.0);
         // White to mid blue to near black: monotone in lightness.
@@ -459,9 +460,8 @@ pub fn heat_panels(
         };
         format!("rgb({r:.0},{g:.0},{b:.0})")
     };
-    let oy = 40.0;
     for (k, panel) in panels.iter().enumerate() {
-        let ox = 20.0 + k as f64 * (pw + 30.0);
+        let (ox, oy) = frame.origin(k);
         let cell = panel.bin * scale;
         for (i, &v) in panel.values.iter().enumerate() {
             if v.is_nan() {
@@ -473,27 +473,20 @@ pub fn heat_panels(
                 continue;
             }
             let _ = write!(
-                out,
+                frame.out,
                 r#"<rect x="{x:.2}" y="{y:.2}" width="{:.2}" height="{:.2}" fill="{}"/>"#,
                 cell + 0.05,
                 cell + 0.05,
                 colour(v)
             );
         }
-        let _ = write!(
-            out,
-            r#"<rect x="{ox:.1}" y="{oy}" width="{pw:.1}" height="{ph:.1}" fill="none" stroke="black"/>"#
-        );
-        let _ = write!(
-            out,
-            r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
-            ox + pw / 2.0,
-            oy + ph + 20.0,
-            escape(&panel.title)
-        );
+        // The frame over the cells, so that edge cells do not hide it.
+        frame.outline(k, &panel.title);
     }
-    // Colour bar.
-    let bx = 20.0 + panels.len() as f64 * (pw + 30.0) + 10.0;
+    // Colour bar, right of the last panel.
+    let (bx, oy) = frame.origin(panels.len());
+    let bx = bx + 10.0;
+    let mut out = frame.out;
     let steps = 20;
     for k in 0..steps {
         let v = lo + (hi - lo) * (k as f64 + 0.5) / steps as f64;

@@ -60,6 +60,20 @@ pub struct Walk {
 }
 
 impl Walk {
+    /// Rycroft et al. 2010's discrete walk: `(+-0.676, +-0.676, 0.1)` d, in 3D.
+    pub fn rycroft_2010() -> Self {
+        Self::calibrated(
+            WalkKind::Discrete {
+                dx: 0.676,
+                dy: 0.676,
+            },
+            1.0,
+            0.1,
+            Calibration::LongRun,
+            2,
+        )
+    }
+
     /// A walk of `kind` with rise `dz` (d) calibrated to `b` (d) by `calibration`, moving in
     /// `axes` horizontal axes. The discrete walk carries its own scale and ignores `b`.
     pub fn calibrated(
