@@ -1,0 +1,406 @@
+//! The comparison's jobs: every (model, replica) pair run on a rayon pool with only the probes
+//! the score families need, each from its own stream (`rng::stream(seed, model, replica)`),
+//! gathered in job order so the result does not depend on the number of threads.
+
+use crate::driver::{self, ModelRun};
+use crate::error::{Error, Result};
+use crate::model::{Model, Needs, ParticleSet};
+use crate::models::spot::Packing;
+use crate::probe::diffusion::Diffusion;
+use crate::probe::packing::{PackingBox, PackingProbe};
+use crate::probe::profile::VelocityProfile;
+use crate::probe::streamline::Streamlines;
+use crate::probe::tracers::Tracers;
+use crate::probe::{Probe, Table};
+use crate::scene::{ModelConfig, ProbeSpec, Scene};
+use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
+
+/// Snapshots of the diffusion window per run.
+pub const DIFFUSION_SNAPSHOTS: usize = 8;
+
+/// A row of the packing probe's table: quantity, snapshot, drained volume, x (d), z (d), value.
+pub type PackingRow = (String, usize, f64, f64, f64, f64);
+
+/// What one job measured.
+pub struct JobOutcome {
+    /// Index of the model in the scene.
+    pub model: usize,
+    /// Replica number, from 0.
+    pub replica: usize,
+    /// The driver's summary of the run (tables, timings, work, stop reason).
+    pub run: ModelRun,
+    /// Per requested height (d): flux-normalised bins `(x [d], v_z / Q [1/d])`.
+    pub profiles: Vec<(f64, Vec<(f64, f64)>)>,
+    /// Per streamline seed: the paths followed from it (shifted to start at the seed).
+    pub paths: Vec<Vec<Vec<Point3<f64>>>>,
+    /// Final particles: (origin, position) (d) of those never put back on top.
+    pub particles: Vec<([f64; 3], [f64; 3])>,
+    /// Diffusion snapshots of `(drop, dx)` (d).
+    pub diffusion: Vec<Vec<(f64, f64)>>,
+    /// CKM interface tracers at the end: (interface, x [d], z [d]).
+    pub interface_points: Vec<(usize, f64, f64)>,
+    /// Whether the model moves particles (so has particle diffusion and mixing).
+    pub predicts_particles: bool,
+    /// Whether the packing fills the slab in y (3D lattice), so interfaces are judged per y column.
+    pub slab_columns: bool,
+    /// The packing probe's rows.
+    pub packing: Vec<PackingRow>,
+}
+
+/// Heights (d) and bin width (d) of the scene's velocity-profile probe; none without one.
+pub fn heights(scene: &Scene) -> (Vec<f64>, f64) {
+    for p in &scene.probes {
+        if let ProbeSpec::VelocityProfile { heights, bin } = p {
+            return (heights.clone(), *bin);
+        }
+    }
+    (Vec::new(), 1.0)
+}
+
+/// The streamline seeds of `[compare]` as points (d); `[x, z]` seeds lie at y = 0.
+pub fn streamline_seeds(scene: &Scene) -> Vec<Point3<f64>> {
+    scene
+        .compare
+        .streamline_seeds
+        .as_ref()
+        .map_or(Vec::new(), |s| {
+            s.iter()
+                .map(|c| {
+                    if c.len() == 2 {
+                        Point3::new(c[0], 0.0, c[1])
+                    } else {
+                        Point3::new(c[0], c[1], c[2])
+                    }
+                })
+                .collect()
+        })
+}
+
+/// The (model, replica) jobs in order: the CKM once, stochastic models `replicas` times.
+pub fn job_list(scene: &Scene) -> Vec<(usize, usize)> {
+    (0..scene.models.len())
+        .flat_map(|m| {
+            let n = match scene.models[m].kind() {
+                "ckm" => 1,
+                _ => scene
+                    .compare
+                    .model_replicas
+                    .get(scene.models[m].name())
+                    .copied()
+                    .unwrap_or(scene.compare.replicas),
+            };
+            (0..n).map(move |r| (m, r))
+        })
+        .collect()
+}
+
+/// Runs every job of `scene` on `threads` threads (0: all cores), with the probes `needs` asks for.
+pub fn run_all(
+    scene: &Scene,
+    seed: u64,
+    threads: usize,
+    progress: bool,
+    needs: Needs,
+) -> Result<Vec<JobOutcome>> {
+    let jobs = job_list(scene);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::Model {
+            model: "compare".into(),
+            message: e.to_string(),
+        })?;
+    pool.install(|| {
+        jobs.par_iter()
+            .map(|&(m, r)| run_one(scene, m, r, seed, progress, needs))
+            .collect::<Result<Vec<_>>>()
+    })
+}
+
+/// Interface k lies between layers k and k + 1, at z = (k + 1) layer, as in
+/// `scores::mixing::interfaces`: 41 CKM tracers across the width on each.
+fn interface_seeds(scene: &Scene) -> Vec<(usize, Point3<f64>)> {
+    let Some(layer) = scene.compare.layer_thickness else {
+        return Vec::new();
+    };
+    let (w, y) = (
+        scene.silo.width(),
+        scene.silo.thickness().map_or(0.0, |t| t / 2.0),
+    );
+    let n = (scene.silo.height() / layer).floor() as usize;
+    (0..n.saturating_sub(1))
+        .flat_map(|k| {
+            (0..=40).map(move |i| {
+                (
+                    k,
+                    Point3::new(0.5 + (w - 1.0) * i as f64 / 40.0, y, (k + 1) as f64 * layer),
+                )
+            })
+        })
+        .collect()
+}
+
+/// A particle model follows the nine particles nearest a 3 x 3 grid (0.7 d apart, in x and z)
+/// about each seed, so one replica already averages several paths; the CKM follows the seed's
+/// own streamline.
+const PARTICLE_OFFSETS: [(f64, f64); 9] = [
+    (-0.7, -0.7),
+    (0.0, -0.7),
+    (0.7, -0.7),
+    (-0.7, 0.0),
+    (0.0, 0.0),
+    (0.7, 0.0),
+    (-0.7, 0.7),
+    (0.0, 0.7),
+    (0.7, 0.7),
+];
+
+/// The probes of one job and how to read their tracers back.
+struct ProbePlan {
+    probes: Vec<Box<dyn Probe>>,
+    /// Streamline seeds (d).
+    seeds: Vec<Point3<f64>>,
+    /// Offsets (d) of the followed points about each seed.
+    offsets: &'static [(f64, f64)],
+    /// Number of followed points (seeds times offsets).
+    tracked: usize,
+    /// CKM interface tracers: (interface, start point).
+    interfaces: Vec<(usize, Point3<f64>)>,
+    /// Index of the first interface tracer among the job's tracers.
+    interface_offset: usize,
+}
+
+/// Whether model `model` of the scene packs discs: a triangular lattice in a slab is a packing
+/// of discs, measured as one.
+fn packs_discs(config: &ModelConfig) -> bool {
+    match config {
+        ModelConfig::Spot(c) => matches!(c.packing, Packing::Lattice(k) if !k.is_3d()),
+        ModelConfig::Void(c) => !c.lattice.is_3d(),
+        ModelConfig::Ckm(_) => false,
+    }
+}
+
+/// Whether the packing fills the slab in y, so interfaces are judged per y column.
+fn fills_slab(scene: &Scene, config: &ModelConfig) -> bool {
+    match config {
+        ModelConfig::Spot(c) => match c.packing {
+            Packing::Lattice(kind) => kind.is_3d(),
+            Packing::Random => scene.silo.is_3d(),
+        },
+        ModelConfig::Void(c) => c.lattice.is_3d(),
+        ModelConfig::Ckm(_) => false,
+    }
+}
+
+fn plan_probes(scene: &Scene, model: usize, needs: Needs) -> ProbePlan {
+    let mut probes: Vec<Box<dyn Probe>> = Vec::new();
+    let (hs, bin) = heights(scene);
+    if needs.contains(Needs::VELOCITY) && !hs.is_empty() {
+        probes.push(Box::new(VelocityProfile::new(
+            hs,
+            scene.silo.width(),
+            scene.silo.thickness(),
+            bin,
+        )));
+    }
+    let is_ckm = scene.models[model].kind() == "ckm";
+    let seeds = streamline_seeds(scene);
+    let offsets: &'static [(f64, f64)] = if is_ckm {
+        &[(0.0, 0.0)]
+    } else {
+        &PARTICLE_OFFSETS
+    };
+    let tracked: Vec<Point3<f64>> = seeds
+        .iter()
+        .flat_map(|s| {
+            offsets
+                .iter()
+                .map(move |&(dx, dz)| Point3::new(s.x + dx, s.y, s.z + dz))
+        })
+        .collect();
+    if needs.contains(Needs::PATHS) && !seeds.is_empty() {
+        probes.push(Box::new(Streamlines::new(tracked.clone(), 1.0, 0.5)));
+    }
+    let interfaces = if is_ckm && needs.contains(Needs::LAYERS) {
+        interface_seeds(scene)
+    } else {
+        Vec::new()
+    };
+    if !interfaces.is_empty() {
+        probes.push(Box::new(Tracers::new(
+            interfaces.iter().map(|s| s.1).collect(),
+            u64::MAX,
+        )));
+    }
+    if let (true, Some(d), false) = (
+        needs.contains(Needs::DIFFUSION),
+        &scene.compare.diffusion,
+        is_ckm,
+    ) {
+        probes.push(Box::new(Diffusion::new(
+            d.x,
+            d.z,
+            scene.drained,
+            DIFFUSION_SNAPSHOTS,
+        )));
+    }
+    if let (true, Some(p), false) = (
+        needs.contains(Needs::PACKING),
+        &scene.compare.packing,
+        is_ckm,
+    ) {
+        let discs = packs_discs(&scene.models[model]);
+        probes.push(Box::new(PackingProbe::new(
+            PackingBox {
+                width: scene.silo.width(),
+                thickness: if discs { None } else { scene.silo.thickness() },
+            },
+            scene.drained,
+            p.snapshots,
+            p.bin,
+        )));
+    }
+    ProbePlan {
+        probes,
+        seeds,
+        offsets,
+        tracked: tracked.len(),
+        interfaces,
+        interface_offset: tracked.len(),
+    }
+}
+
+fn run_one(
+    scene: &Scene,
+    model: usize,
+    replica: usize,
+    seed: u64,
+    progress: bool,
+    needs: Needs,
+) -> Result<JobOutcome> {
+    let mut plan = plan_probes(scene, model, needs);
+    let label = if scene.models[model].kind() != "ckm" {
+        format!("{}#{replica}", scene.models[model].name())
+    } else {
+        scene.models[model].name().to_string()
+    };
+    let bar = driver::progress_bar(scene, &label, progress);
+    let probes = std::mem::take(&mut plan.probes);
+    let (run, final_model): (ModelRun, Box<dyn Model>) =
+        driver::run_job(scene, model, replica, seed, probes, &bar)?;
+    let table = |name: &str| run.tables.iter().find(|t| t.name == name);
+    let profiles = table("profiles").map_or(Vec::new(), parse_profiles);
+    let all_paths = table("streamlines").map_or(Vec::new(), |t| parse_paths(t, plan.tracked));
+    let paths = group_paths(&plan, &all_paths);
+    let diffusion =
+        table("diffusion_samples").map_or(vec![Vec::new(); DIFFUSION_SNAPSHOTS], parse_diffusion);
+    let packing = table("packing").map_or(Vec::new(), parse_packing);
+    let view = final_model.view();
+    let particles = view.particles.map_or(Vec::new(), |p: &dyn ParticleSet| {
+        (0..p.count())
+            .filter(|&id| p.returns(id) == 0)
+            .filter_map(|id| {
+                p.position(id)
+                    .map(|now| (p.origin(id).coords.into(), now.coords.into()))
+            })
+            .collect()
+    });
+    let interface_points = view
+        .tracers
+        .iter()
+        .filter(|t| t.seed >= plan.interface_offset && !t.drained)
+        .map(|t| {
+            (
+                plan.interfaces[t.seed - plan.interface_offset].0,
+                t.position.x,
+                t.position.z,
+            )
+        })
+        .collect();
+    Ok(JobOutcome {
+        model,
+        replica,
+        predicts_particles: view.particles.is_some(),
+        slab_columns: fills_slab(scene, &scene.models[model]),
+        packing,
+        run,
+        profiles,
+        paths,
+        particles,
+        diffusion,
+        interface_points,
+    })
+}
+
+/// Paths grouped by seed: the seed's followed particles, each shifted to start at the seed.
+fn group_paths(plan: &ProbePlan, all_paths: &[Vec<Point3<f64>>]) -> Vec<Vec<Vec<Point3<f64>>>> {
+    let per_seed = plan.offsets.len();
+    (0..plan.seeds.len())
+        .map(|s| {
+            (0..per_seed)
+                .filter_map(|k| all_paths.get(s * per_seed + k))
+                .map(|p| {
+                    let shift = p
+                        .first()
+                        .map_or(Vector3::zeros(), |start| plan.seeds[s] - start);
+                    p.iter().map(|q| q + shift).collect()
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn numbers(row: &[String]) -> Vec<f64> {
+    row.iter().map(|c| c.parse().unwrap_or(f64::NAN)).collect()
+}
+
+fn parse_profiles(table: &Table) -> Vec<(f64, Vec<(f64, f64)>)> {
+    let mut out: Vec<(f64, Vec<(f64, f64)>)> = Vec::new();
+    for row in &table.rows {
+        let v = numbers(row);
+        match out.iter_mut().find(|(h, _)| *h == v[0]) {
+            Some((_, bins)) => bins.push((v[1], v[2])),
+            None => out.push((v[0], vec![(v[1], v[2])])),
+        }
+    }
+    out
+}
+
+fn parse_paths(table: &Table, tracked: usize) -> Vec<Vec<Point3<f64>>> {
+    let mut paths = vec![Vec::new(); tracked];
+    for row in &table.rows {
+        let v = numbers(row);
+        paths[v[0] as usize].push(Point3::new(v[1], v[2], v[3]));
+    }
+    paths
+}
+
+fn parse_diffusion(table: &Table) -> Vec<Vec<(f64, f64)>> {
+    let mut diffusion = vec![Vec::new(); DIFFUSION_SNAPSHOTS];
+    for row in &table.rows {
+        let v = numbers(row);
+        if let Some(snapshot) = diffusion.get_mut(v[0] as usize) {
+            snapshot.push((v[1], v[2]));
+        }
+    }
+    diffusion
+}
+
+fn parse_packing(table: &Table) -> Vec<PackingRow> {
+    table
+        .rows
+        .iter()
+        .map(|r| {
+            let v = |k: usize| r[k].parse().unwrap_or(f64::NAN);
+            (
+                r[0].clone(),
+                r[1].parse().unwrap_or(0),
+                v(2),
+                v(3),
+                v(4),
+                v(5),
+            )
+        })
+        .collect()
+}

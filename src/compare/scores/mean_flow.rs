@@ -1,0 +1,128 @@
+//! Mean flow: each model's replica-mean flux-normalised v_z(x) at every profile height, its
+//! relative L2 distance from the reference model (`mean_flow_l2`) and from reference data
+//! (`data_l2`), with the profile charts.
+
+use super::{Outcomes, ScoreFamily, Scored};
+use crate::compare::stats::{mean_ci, profile_distance};
+use crate::model::Needs;
+use crate::probe::Table;
+use crate::report::svg::{Chart, STYLES, Series};
+use crate::scene::Scene;
+
+/// The mean-flow family.
+pub struct MeanFlow;
+
+impl ScoreFamily for MeanFlow {
+    fn needs(&self, scene: &Scene) -> Needs {
+        if crate::compare::jobs::heights(scene).0.is_empty() {
+            Needs::NONE
+        } else {
+            Needs::VELOCITY
+        }
+    }
+
+    fn score(&self, o: &Outcomes) -> Scored {
+        let mut out = Scored::default();
+        let mut table = Table::new(
+            "profiles",
+            &[
+                "model",
+                "height [d]",
+                "x [d]",
+                "v_z / Q [1/d]",
+                "ci95 [1/d]",
+            ],
+        );
+        for k in 0..o.heights.len() {
+            let chart = height(o, k, &mut table, &mut out);
+            out.charts.push(chart);
+        }
+        out.tables.push(table);
+        out
+    }
+}
+
+/// The rows, scores and chart of height index `k`.
+fn height(o: &Outcomes, k: usize, table: &mut Table, out: &mut Scored) -> (String, String) {
+    let h = o.heights[k];
+    let mut series = Vec::new();
+    for (m, name) in o.names.iter().enumerate() {
+        let mean = o.mean_profile(m, k);
+        let jobs = o.of(m);
+        for (i, bin) in mean.iter().enumerate() {
+            let (_, ci) = mean_ci(
+                &jobs
+                    .iter()
+                    .map(|j| j.profiles[k].1[i].1)
+                    .collect::<Vec<_>>(),
+            );
+            table.rows.push(vec![
+                name.clone(),
+                h.to_string(),
+                bin.0.to_string(),
+                bin.1.to_string(),
+                ci.map_or(String::new(), |c| c.to_string()),
+            ]);
+        }
+        let distances = |reference: &[(f64, f64)]| -> Vec<f64> {
+            jobs.iter()
+                .map(|j| profile_distance(&j.profiles[k].1, reference))
+                .collect()
+        };
+        if let Some(r) = o.reference_of(m) {
+            let values = distances(&o.mean_profile(r, k));
+            out.push(
+                name,
+                "mean_flow_l2",
+                Some(h),
+                &values,
+                &format!("relative L2 from {}", o.names[r]),
+            );
+        }
+        if let Some(reference) = o.data.and_then(|d| d.profile_on(h, &mean)) {
+            let values = distances(&reference);
+            out.push(
+                name,
+                "data_l2",
+                Some(h),
+                &values,
+                "relative L2 from the reference data",
+            );
+        }
+        series.push(Series {
+            label: name.clone(),
+            points: mean,
+            style: STYLES[m % STYLES.len()],
+            markers_only: false,
+        });
+    }
+    if let Some(reference) = o.data.and_then(|d| d.profile_on(h, &series[0].points)) {
+        for bin in &reference {
+            table.rows.push(vec![
+                "data".into(),
+                h.to_string(),
+                bin.0.to_string(),
+                bin.1.to_string(),
+                String::new(),
+            ]);
+        }
+        series.push(Series {
+            label: "reference data".into(),
+            points: reference,
+            style: STYLES[5],
+            markers_only: true,
+        });
+    }
+    (
+        format!("profile_{h}.svg"),
+        Chart {
+            title: format!("Flux-normalised v_z at z = {h} d"),
+            x_label: "x [d]".into(),
+            y_label: "v_z / Q [1/d]".into(),
+            series,
+            log_x: false,
+            log_y: false,
+        }
+        .to_svg(),
+    )
+}

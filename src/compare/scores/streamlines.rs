@@ -1,0 +1,168 @@
+//! Streamlines: each model's mean tracer path from every common seed (the mean x at which its
+//! paths cross each whole height below the seed), the spread of `(x - x_h)^2 / z` along it
+//! (`parabola_spread`, 0 for the CKM's parabolas) and its mean distance from the reference
+//! model's path (`streamline_distance`), with the chart.
+
+use super::{Outcomes, ScoreFamily, Scored};
+use crate::compare::stats::mean_ci;
+use crate::model::Needs;
+use crate::probe::Table;
+use crate::report::svg::{Chart, STYLES, Series};
+use crate::scene::Scene;
+use nalgebra::Point3;
+
+/// The streamline family.
+pub struct StreamlineScores;
+
+/// A mean path: `(z, mean x)` (d), from the seed down.
+type MeanPath = Vec<(f64, f64)>;
+
+impl ScoreFamily for StreamlineScores {
+    fn needs(&self, scene: &Scene) -> Needs {
+        match &scene.compare.streamline_seeds {
+            Some(seeds) if !seeds.is_empty() => Needs::PATHS,
+            _ => Needs::NONE,
+        }
+    }
+
+    fn score(&self, o: &Outcomes) -> Scored {
+        let mut out = Scored::default();
+        let Some(seeds) = &o.scene.compare.streamline_seeds else {
+            return out;
+        };
+        let mut table = Table::new("streamlines", &["model", "seed", "z [d]", "mean x [d]"]);
+        let mut series = Vec::new();
+        let seed_heights: Vec<f64> = seeds
+            .iter()
+            .map(|s| *s.last().expect("seed has z"))
+            .collect();
+        for m in 0..o.names.len() {
+            model(o, m, &seed_heights, &mut table, &mut series, &mut out);
+        }
+        series.retain(|s| !s.points.is_empty());
+        out.tables.push(table);
+        out.charts.push((
+            "streamlines.svg".into(),
+            Chart {
+                title: "Mean tracer paths from common seeds".into(),
+                x_label: "x [d]".into(),
+                y_label: "z [d]".into(),
+                series,
+                log_x: false,
+                log_y: false,
+            }
+            .to_svg(),
+        ));
+        out
+    }
+}
+
+/// Where `path` first crosses height `z` downwards: x (d), linearly interpolated.
+fn crossing(path: &[Point3<f64>], z: f64) -> Option<f64> {
+    path.windows(2)
+        .find(|w| w[0].z >= z && w[1].z < z)
+        .map(|w| w[0].x + (w[1].x - w[0].x) * (w[0].z - z) / (w[0].z - w[1].z))
+}
+
+/// Model `m`'s mean path per seed, seeds starting at `seed_heights` (d).
+fn mean_paths(o: &Outcomes, m: usize, seed_heights: &[f64]) -> Vec<MeanPath> {
+    let jobs = o.of(m);
+    seed_heights
+        .iter()
+        .enumerate()
+        .map(|(s, &z0)| {
+            (1..)
+                .map(|k| z0 - k as f64)
+                .take_while(|&z| z >= 1.0)
+                .filter_map(|z| {
+                    let xs: Vec<f64> = jobs
+                        .iter()
+                        .flat_map(|j| j.paths[s].iter().filter_map(|p| crossing(p, z)))
+                        .collect();
+                    (!xs.is_empty()).then(|| (z, xs.iter().sum::<f64>() / xs.len() as f64))
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Model `m`'s rows, series and scores.
+fn model(
+    o: &Outcomes,
+    m: usize,
+    seed_heights: &[f64],
+    table: &mut Table,
+    series: &mut Vec<Series>,
+    out: &mut Scored,
+) {
+    let name = &o.names[m];
+    let (xh, _) = o.scene.silo.orifice().center();
+    let paths = mean_paths(o, m, seed_heights);
+    let reference_index = o.reference_of(m);
+    let reference_paths = reference_index.map(|r| mean_paths(o, r, seed_heights));
+    let (mut distance, mut parabola) = (Vec::new(), Vec::new());
+    for (s, path) in paths.iter().enumerate() {
+        for &(z, x) in path {
+            table.rows.push(vec![
+                name.clone(),
+                s.to_string(),
+                z.to_string(),
+                x.to_string(),
+            ]);
+        }
+        let consts: Vec<f64> = path.iter().map(|&(z, x)| (x - xh).powi(2) / z).collect();
+        // A seed on the centreline has no parabola to fit (x = x_h all the way down).
+        let off_centre = path.first().is_some_and(|&(_, x)| (x - xh).abs() >= 1.0);
+        if consts.len() > 2 && off_centre {
+            let (mean, _) = mean_ci(&consts);
+            let sd = (consts.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / consts.len() as f64)
+                .sqrt();
+            parabola.push(sd / mean);
+        }
+        if let Some(refs) = &reference_paths {
+            let d: Vec<f64> = path
+                .iter()
+                .filter_map(|&(z, x)| {
+                    refs[s]
+                        .iter()
+                        .find(|p| (p.0 - z).abs() < 1e-9)
+                        .map(|p| (x - p.1).abs())
+                })
+                .collect();
+            if !d.is_empty() {
+                distance.push(d.iter().sum::<f64>() / d.len() as f64);
+            }
+        }
+        series.push(Series {
+            label: if s == 0 { name.clone() } else { String::new() },
+            points: path.iter().map(|&(z, x)| (x, z)).collect(),
+            style: STYLES[m % STYLES.len()],
+            markers_only: false,
+        });
+    }
+    if !parabola.is_empty() {
+        let (v, _) = mean_ci(&parabola);
+        out.push_value(
+            name,
+            "parabola_spread",
+            None,
+            v,
+            None,
+            "relative spread of (x - x_h)^2 / z along the mean paths (0 for a parabola)",
+        );
+    }
+    if !distance.is_empty() {
+        let (v, _) = mean_ci(&distance);
+        out.push_value(
+            name,
+            "streamline_distance",
+            None,
+            v,
+            None,
+            &format!(
+                "d, mean |x - x_ref| along the paths, reference {}",
+                reference_index.map_or(String::new(), |r| o.names[r].clone())
+            ),
+        );
+    }
+}
