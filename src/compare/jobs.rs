@@ -6,7 +6,7 @@ use crate::driver::{self, ModelRun};
 use crate::error::{Error, Result};
 use crate::model::{Model, Needs, ParticleSet};
 use crate::models::spot::Packing;
-use crate::probe::diffusion::Diffusion;
+use crate::probe::diffusion::{Diffusion, DiffusionSample};
 use crate::probe::packing::{PackingBox, PackingProbe};
 use crate::probe::profile::VelocityProfile;
 use crate::probe::streamline::Streamlines;
@@ -23,6 +23,7 @@ pub const DIFFUSION_SNAPSHOTS: usize = 8;
 pub type PackingRow = (String, usize, f64, f64, f64, f64);
 
 /// What one job measured.
+#[derive(Debug, Clone)]
 pub struct JobOutcome {
     /// Index of the model in the scene.
     pub model: usize,
@@ -36,8 +37,8 @@ pub struct JobOutcome {
     pub paths: Vec<Vec<Vec<Point3<f64>>>>,
     /// Final particles: (origin, position) (d) of those never put back on top.
     pub particles: Vec<([f64; 3], [f64; 3])>,
-    /// Diffusion snapshots of `(drop, dx)` (d).
-    pub diffusion: Vec<Vec<(f64, f64)>>,
+    /// Diffusion snapshots of the window's particles.
+    pub diffusion: Vec<Vec<DiffusionSample>>,
     /// CKM interface tracers at the end: (interface, x [d], z [d]).
     pub interface_points: Vec<(usize, f64, f64)>,
     /// Whether the model moves particles (so has particle diffusion and mixing).
@@ -376,12 +377,17 @@ fn parse_paths(table: &Table, tracked: usize) -> Vec<Vec<Point3<f64>>> {
     paths
 }
 
-fn parse_diffusion(table: &Table) -> Vec<Vec<(f64, f64)>> {
+fn parse_diffusion(table: &Table) -> Vec<Vec<DiffusionSample>> {
     let mut diffusion = vec![Vec::new(); DIFFUSION_SNAPSHOTS];
     for row in &table.rows {
         let v = numbers(row);
         if let Some(snapshot) = diffusion.get_mut(v[0] as usize) {
-            snapshot.push((v[1], v[2]));
+            snapshot.push(DiffusionSample {
+                x0: v[1],
+                z0: v[2],
+                drop: v[3],
+                dx: v[4],
+            });
         }
     }
     diffusion

@@ -39,8 +39,12 @@ pub struct Score {
     pub height: Option<f64>,
     /// Value; NaN when the model does not predict it.
     pub value: f64,
-    /// Half-width of the 95 % confidence interval over replicas, when there are 2 or more.
+    /// Half-width of the 95 % confidence interval over replicas, when there are 2 or more and
+    /// the interval is symmetric.
     pub ci95: Option<f64>,
+    /// The 95 % confidence interval `(low, high)`, symmetric or not (distances are clipped at
+    /// zero), when one can be given.
+    pub interval: Option<(f64, f64)>,
     /// Unit, fit window, source, or "not predicted".
     pub note: String,
 }
@@ -125,15 +129,29 @@ pub fn compare(scene: &Scene, seed: u64, threads: usize, progress: bool) -> Resu
 fn score_table(scores: &[Score]) -> Table {
     let mut table = Table::new(
         "scores",
-        &["model", "score", "height [d]", "value", "ci95", "note"],
+        &[
+            "model",
+            "score",
+            "height [d]",
+            "value",
+            "ci95",
+            "ci95_low",
+            "ci95_high",
+            "note",
+        ],
     );
     for s in scores {
+        let (low, high) = s.interval.map_or((String::new(), String::new()), |(l, h)| {
+            (l.to_string(), h.to_string())
+        });
         table.rows.push(vec![
             s.model.clone(),
             s.score.clone(),
             s.height.map_or(String::new(), |h| h.to_string()),
             s.value.to_string(),
             s.ci95.map_or(String::new(), |c| c.to_string()),
+            low,
+            high,
             s.note.clone(),
         ]);
     }

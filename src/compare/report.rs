@@ -37,7 +37,11 @@ pub fn report(scene: &Scene, c: &Comparison) -> String {
             s.model,
             s.score,
             s.height.map_or(String::new(), |h| h.to_string()),
-            s.ci95.map_or(String::new(), |v| format!("+- {v:.5}")),
+            match (s.ci95, s.interval) {
+                (Some(v), _) => format!("+- {v:.5}"),
+                (None, Some((low, high))) => format!("[{low:.5}, {high:.5}]"),
+                (None, None) => String::new(),
+            },
             s.note
         );
     }

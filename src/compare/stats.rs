@@ -11,22 +11,21 @@ pub fn mean_ci(values: &[f64]) -> (f64, Option<f64>) {
         return (mean, None);
     }
     let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    let t = StudentsT::new(0.0, 1.0, n - 1.0)
-        .expect("n > 1")
-        .inverse_cdf(0.975);
-    (mean, Some(t * (var / n).sqrt()))
+    (mean, Some(t95(n - 1.0) * (var / n).sqrt()))
 }
 
-/// 95 % half-width of the jackknife from the leave-one-out estimates (normal quantile 1.96).
+/// 95 % half-width of the delete-one jackknife from the leave-one-out estimates: Student t
+/// with n - 1 degrees of freedom (with 4 replicas 3.18, not the normal 1.96).
 pub fn jackknife_ci(leave_one_out: &[f64]) -> f64 {
     let n = leave_one_out.len() as f64;
     let mean = leave_one_out.iter().sum::<f64>() / n;
-    1.96 * ((n - 1.0) / n
-        * leave_one_out
-            .iter()
-            .map(|v| (v - mean).powi(2))
-            .sum::<f64>())
-    .sqrt()
+    t95(n - 1.0)
+        * ((n - 1.0) / n
+            * leave_one_out
+                .iter()
+                .map(|v| (v - mean).powi(2))
+                .sum::<f64>())
+        .sqrt()
 }
 
 /// Relative L2 distance between two flux-normalised profiles on the same bins.
@@ -70,4 +69,127 @@ pub fn b_from_variances(points: &[(f64, f64)]) -> (f64, Vec<f64>) {
         slope / 2.0,
         points.iter().map(|&(h, v)| (v - c) / (2.0 * h)).collect(),
     )
+}
+
+/// Student-t quantile for a two-sided 95 % interval with `dof` degrees of freedom.
+pub fn t95(dof: f64) -> f64 {
+    StudentsT::new(0.0, 1.0, dof)
+        .expect("dof > 0")
+        .inverse_cdf(0.975)
+}
+
+/// An estimate with its 95 % interval `(low, high)`, when one can be given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// The value.
+    pub value: f64,
+    /// The 95 % interval.
+    pub interval: Option<(f64, f64)>,
+}
+
+/// Per bin: mean and, with two or more replicas, the variance of that mean (sample variance
+/// over n); zero with one replica (a deterministic model, or noise that cannot be estimated).
+fn bin_means(profiles: &[&[(f64, f64)]]) -> Vec<(f64, f64)> {
+    let n = profiles.len() as f64;
+    (0..profiles[0].len())
+        .map(|i| {
+            let mean = profiles.iter().map(|p| p[i].1).sum::<f64>() / n;
+            let var = if profiles.len() > 1 {
+                profiles
+                    .iter()
+                    .map(|p| (p[i].1 - mean).powi(2))
+                    .sum::<f64>()
+                    / (n - 1.0)
+            } else {
+                0.0
+            };
+            (mean, var / n)
+        })
+        .collect()
+}
+
+/// Squared relative L2 distance of the replica means of `a` from those of `b`, with the
+/// replica noise subtracted from numerator and denominator: `E |mean_a - mean_b|^2` is the
+/// true squared distance plus the variances of both means, so the estimate is unbiased for
+/// the distance of the expected profiles and scatters about zero when the two agree.
+pub fn debiased_squared_distance(a: &[&[(f64, f64)]], b: &[&[(f64, f64)]]) -> f64 {
+    let (ma, mb) = (bin_means(a), bin_means(b));
+    let num: f64 = ma
+        .iter()
+        .zip(&mb)
+        .map(|(p, q)| (p.0 - q.0).powi(2) - p.1 - q.1)
+        .sum();
+    let den: f64 = mb.iter().map(|q| q.0 * q.0 - q.1).sum();
+    num / den
+}
+
+/// The debiased squared distance with its delete-one jackknife standard error over the
+/// replicas of both sets and the degrees of freedom of its t interval (the smaller set's
+/// n - 1); no error when neither set has three replicas (deleting one of two leaves no noise
+/// estimate). Sets of one replica are taken as exact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SquaredDistance {
+    /// The estimate of the squared relative L2 distance (may be negative from noise).
+    pub squared: f64,
+    /// Its standard error and degrees of freedom.
+    pub error: Option<(f64, f64)>,
+}
+
+/// [`debiased_squared_distance`] of `a` from `b` with its jackknife error.
+pub fn squared_distance(a: &[&[(f64, f64)]], b: &[&[(f64, f64)]]) -> SquaredDistance {
+    let squared = debiased_squared_distance(a, b);
+    let mut variance = 0.0;
+    let mut dof = f64::INFINITY;
+    for (set, is_a) in [(a, true), (b, false)] {
+        if set.len() < 3 {
+            continue;
+        }
+        let n = set.len() as f64;
+        let leave_one_out: Vec<f64> = (0..set.len())
+            .map(|skip| {
+                let rest: Vec<&[(f64, f64)]> = set
+                    .iter()
+                    .enumerate()
+                    .filter(|&(k, _)| k != skip)
+                    .map(|(_, p)| *p)
+                    .collect();
+                if is_a {
+                    debiased_squared_distance(&rest, b)
+                } else {
+                    debiased_squared_distance(a, &rest)
+                }
+            })
+            .collect();
+        let mean = leave_one_out.iter().sum::<f64>() / n;
+        variance += (n - 1.0) / n
+            * leave_one_out
+                .iter()
+                .map(|v| (v - mean).powi(2))
+                .sum::<f64>();
+        dof = dof.min(n - 1.0);
+    }
+    SquaredDistance {
+        squared,
+        error: dof.is_finite().then(|| (variance.sqrt(), dof)),
+    }
+}
+
+/// The relative L2 distance between the expected profiles of two models from their replicas
+/// (profiles on the same bins): the square root of [`debiased_squared_distance`] (0 where the
+/// noise exceeds the difference), with the 95 % t interval of the squared distance
+/// ([`squared_distance`]) mapped through the square root and clipped at zero, so the interval
+/// covers zero when the two models agree in distribution.
+pub fn profile_distance_estimate(a: &[&[(f64, f64)]], b: &[&[(f64, f64)]]) -> Estimate {
+    let d = squared_distance(a, b);
+    let interval = d.error.map(|(se, dof)| {
+        let half = t95(dof) * se;
+        (
+            (d.squared - half).max(0.0).sqrt(),
+            (d.squared + half).max(0.0).sqrt(),
+        )
+    });
+    Estimate {
+        value: d.squared.max(0.0).sqrt(),
+        interval,
+    }
 }

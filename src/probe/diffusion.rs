@@ -5,7 +5,20 @@
 use super::{Probe, Table};
 use crate::model::{Needs, Request, View};
 
-/// Snapshots of `(drop, lateral displacement)` of the window's particles.
+/// One particle in one snapshot: where it started and how far it has moved (d).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DiffusionSample {
+    /// Start x (d).
+    pub x0: f64,
+    /// Start z (d).
+    pub z0: f64,
+    /// Distance dropped, start z minus current z (d).
+    pub drop: f64,
+    /// Lateral displacement, current x minus start x (d).
+    pub dx: f64,
+}
+
+/// Snapshots of the window's particles: start position, drop and lateral displacement.
 #[derive(Debug, Clone)]
 pub struct Diffusion {
     x: [f64; 2],
@@ -14,9 +27,8 @@ pub struct Diffusion {
     snapshots: usize,
     ids: Vec<usize>,
     taken: usize,
-    /// Per snapshot: `(drop, dx)` (d) of the window's particles still in the packing and never
-    /// put back on top.
-    pub samples: Vec<Vec<(f64, f64)>>,
+    /// Per snapshot: the window's particles still in the packing and never put back on top.
+    pub samples: Vec<Vec<DiffusionSample>>,
 }
 
 impl Diffusion {
@@ -42,7 +54,12 @@ impl Diffusion {
             .filter(|&&id| p.returns(id) == 0)
             .filter_map(|&id| {
                 let (o, now) = (p.origin(id), p.position(id)?);
-                Some((o.z - now.z, now.x - o.x))
+                Some(DiffusionSample {
+                    x0: o.x,
+                    z0: o.z,
+                    drop: o.z - now.z,
+                    dx: now.x - o.x,
+                })
             })
             .collect();
         self.samples.push(sample);
@@ -82,10 +99,13 @@ impl Probe for Diffusion {
 
     fn finish(&mut self, view: &View<'_>) -> Table {
         self.take(view);
-        let mut table = Table::new("diffusion_samples", &["snapshot", "drop [d]", "dx [d]"]);
+        let mut table = Table::new(
+            "diffusion_samples",
+            &["snapshot", "x0 [d]", "z0 [d]", "drop [d]", "dx [d]"],
+        );
         for (k, s) in self.samples.iter().enumerate() {
-            for &(drop, dx) in s {
-                table.push(&[k as f64, drop, dx]);
+            for p in s {
+                table.push(&[k as f64, p.x0, p.z0, p.drop, p.dx]);
             }
         }
         table

@@ -4,55 +4,133 @@
 
 use super::{Outcomes, ScoreFamily, Scored};
 use crate::compare::jobs::{DIFFUSION_SNAPSHOTS, JobOutcome};
-use crate::compare::stats::{fit_line, jackknife_ci};
+use crate::compare::stats::jackknife_ci;
 use crate::model::Needs;
 use crate::probe::Table;
+use crate::probe::diffusion::DiffusionSample;
 use crate::report::svg::{Chart, STYLES, Series};
 use crate::scene::{DiffusionSpec, Scene};
+use std::collections::BTreeMap;
 
 /// The diffusion family.
 pub struct Diffusion;
 
-/// Lateral diffusion from snapshots of `(drop, dx)` (d) of the window's particles: within each
-/// snapshot, particles are binned by drop (1 d bins, at least 10 particles) and each bin gives
-/// a point (mean drop, variance of dx about the bin's mean); `b_p` (d) is half the slope of
-/// the least-squares line through the points from a drop of `fit_from` on. Returns the points
-/// `(drop, variance, count)` and `b_p`. The window should sit where the mean flow is near
-/// uniform: converging streamlines bias the lateral steps (a void model's particle then steps
-/// inward with probability p != 1/2 and spreads by 4p(1-p) of the uniform rate).
-pub fn diffusion(snapshots: &[Vec<(f64, f64)>], fit_from: f64) -> (Vec<(f64, f64, usize)>, f64) {
+/// How the mean drift is taken out of the lateral displacements, and which drops count.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriftRemoval {
+    /// Start cells: width in x and height in z (d).
+    pub cell: [f64; 2],
+    /// Only particles now at or above this height (d) count: near the orifice the flow is
+    /// fast and far from diffusive.
+    pub above: f64,
+    /// Drops (d) the fit of variance against drop uses, from and to.
+    pub fit: [f64; 2],
+}
+
+/// Fewest particles in a (snapshot, start cell) group for it to give a point.
+const MIN_GROUP: usize = 6;
+
+/// The drift-free lateral variance of one group of particles that started in one cell:
+/// least squares of `dx` on start x and drop (the mean flow's displacement varies with both
+/// across a cell; with one of them constant in the group it is left out), and the residual
+/// variance on the remaining degrees of freedom. Returns `(mean drop, variance, dof)`.
+fn residual_variance(group: &[DiffusionSample]) -> Option<(f64, f64, usize)> {
+    let n = group.len();
+    if n < MIN_GROUP {
+        return None;
+    }
+    let nf = n as f64;
+    let mean = |f: fn(&DiffusionSample) -> f64| group.iter().map(f).sum::<f64>() / nf;
+    let (mx, ml, md) = (mean(|p| p.x0), mean(|p| p.drop), mean(|p| p.dx));
+    let (mut sxx, mut sxl, mut sll, mut sxd, mut sld, mut sdd) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for p in group {
+        let (x, l, d) = (p.x0 - mx, p.drop - ml, p.dx - md);
+        sxx += x * x;
+        sxl += x * l;
+        sll += l * l;
+        sxd += x * d;
+        sld += l * d;
+        sdd += d * d;
+    }
+    // A regressor with (relatively) no spread in the group cannot be fitted: drop it.
+    // (Rounding leaves sums of order 1e-30 where the spread is zero in exact arithmetic.)
+    let (use_x, use_l) = (
+        sxx > 1e-20 * nf * (1.0 + mx * mx),
+        sll > 1e-20 * nf * (1.0 + ml * ml),
+    );
+    let det = sxx * sll - sxl * sxl;
+    let (explained, regressors) = if use_x && use_l && det > 1e-9 * sxx * sll {
+        let c1 = (sll * sxd - sxl * sld) / det;
+        let c2 = (sxx * sld - sxl * sxd) / det;
+        (c1 * sxd + c2 * sld, 2)
+    } else if use_x {
+        (sxd * sxd / sxx, 1)
+    } else if use_l {
+        (sld * sld / sll, 1)
+    } else {
+        (0.0, 0)
+    };
+    let dof = n - 1 - regressors;
+    Some((ml, ((sdd - explained) / dof as f64).max(0.0), dof))
+}
+
+/// Lateral diffusion as DEM analysts measure it, from snapshots of the window's particles:
+/// within each snapshot, particles are grouped by start cell (`removal.cell`), and each
+/// group's mean displacement (linear in start x and drop, see `residual_variance`) is removed,
+/// so the converging mean flow is not counted as diffusion. Each group of at least
+/// `MIN_GROUP` particles now above `removal.above` gives a point (mean drop, residual
+/// variance, degrees of freedom); `b_p` (d) is half the slope of the line through the points
+/// with drops in `removal.fit`, weighted by their degrees of freedom. Returns the points and
+/// `b_p`.
+pub fn diffusion(
+    snapshots: &[Vec<DiffusionSample>],
+    removal: &DriftRemoval,
+) -> (Vec<(f64, f64, usize)>, f64) {
     let mut points = Vec::new();
     for sample in snapshots {
-        // (sum drop, sum dx, sum dx^2, count) per 1 d bin of drop.
-        let mut bins: Vec<(f64, f64, f64, usize)> = Vec::new();
-        for &(drop, dx) in sample.iter().filter(|s| s.0 >= 0.0) {
-            let k = drop.floor() as usize;
-            if bins.len() <= k {
-                bins.resize(k + 1, (0.0, 0.0, 0.0, 0));
-            }
-            bins[k].0 += drop;
-            bins[k].1 += dx;
-            bins[k].2 += dx * dx;
-            bins[k].3 += 1;
+        let mut groups: BTreeMap<(i64, i64), Vec<DiffusionSample>> = BTreeMap::new();
+        for p in sample
+            .iter()
+            .filter(|p| p.drop >= 0.0 && p.z0 - p.drop >= removal.above)
+        {
+            let key = (
+                (p.x0 / removal.cell[0]).floor() as i64,
+                (p.z0 / removal.cell[1]).floor() as i64,
+            );
+            groups.entry(key).or_default().push(*p);
         }
-        for b in bins.iter().filter(|b| b.3 >= 10) {
-            let n = b.3 as f64;
-            let mean = b.1 / n;
-            points.push((b.0 / n, (b.2 / n - mean * mean) * n / (n - 1.0), b.3));
-        }
+        points.extend(groups.values().filter_map(|g| residual_variance(g)));
     }
     points.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let fit: Vec<(f64, f64)> = points
+    let fit: Vec<(f64, f64, f64)> = points
         .iter()
-        .filter(|p| p.0 >= fit_from)
-        .map(|p| (p.0, p.1))
+        .filter(|p| (removal.fit[0]..=removal.fit[1]).contains(&p.0))
+        .map(|p| (p.0, p.1, p.2 as f64))
         .collect();
     let b_p = if fit.len() >= 2 {
-        fit_line(&fit).0 / 2.0
+        weighted_slope(&fit) / 2.0
     } else {
         f64::NAN
     };
     (points, b_p)
+}
+
+/// Slope of the weighted least-squares line through `(x, y, weight)` points; NaN when the
+/// xs do not spread.
+fn weighted_slope(points: &[(f64, f64, f64)]) -> f64 {
+    let w: f64 = points.iter().map(|p| p.2).sum();
+    let mx = points.iter().map(|p| p.2 * p.0).sum::<f64>() / w;
+    let my = points.iter().map(|p| p.2 * p.1).sum::<f64>() / w;
+    let sxx: f64 = points.iter().map(|p| p.2 * (p.0 - mx).powi(2)).sum();
+    if sxx > 0.0 {
+        points
+            .iter()
+            .map(|p| p.2 * (p.0 - mx) * (p.1 - my))
+            .sum::<f64>()
+            / sxx
+    } else {
+        f64::NAN
+    }
 }
 
 /// Whether the orifice spans the whole floor, so the mean flow is uniform and has no b to fit.
@@ -78,7 +156,13 @@ impl ScoreFamily for Diffusion {
         };
         let mut table = Table::new(
             "diffusion",
-            &["model", "replica", "drop [d]", "var x [d^2]", "particles"],
+            &[
+                "model",
+                "replica",
+                "drop [d]",
+                "drift-free var x [d^2]",
+                "degrees of freedom",
+            ],
         );
         let mut series = Vec::new();
         for m in 0..o.names.len() {
@@ -127,7 +211,8 @@ fn model(
     // Pool the replicas (statistically identical, same starting packing) for the fit; the
     // interval is the jackknife's over replicas.
     let pooled = |skip: Option<usize>| pool(&jobs, skip);
-    let (bins, b_p) = diffusion(&pooled(None), d.fit_from);
+    let removal = drift_removal(d);
+    let (bins, b_p) = diffusion(&pooled(None), &removal);
     for b in &bins {
         table.rows.push(vec![
             name.clone(),
@@ -147,7 +232,7 @@ fn model(
         label: format!("{name} fit, b_p = {b_p:.4} d"),
         points: bins
             .iter()
-            .filter(|b| b.0 >= d.fit_from)
+            .filter(|b| (removal.fit[0]..=removal.fit[1]).contains(&b.0))
             .map(|b| (b.0, 2.0 * b_p * b.0))
             .collect(),
         style: STYLES[m % STYLES.len()],
@@ -156,13 +241,13 @@ fn model(
     let ci = (jobs.len() > 1).then(|| {
         let leave_one_out: Vec<f64> = jobs
             .iter()
-            .map(|j| diffusion(&pooled(Some(j.replica)), d.fit_from).1)
+            .map(|j| diffusion(&pooled(Some(j.replica)), &removal).1)
             .collect();
         jackknife_ci(&leave_one_out)
     });
     let window = format!(
-        "d; particles from x in {:?}, z in {:?} d, all replicas pooled; fit of var x = 2 b_p drop + c from a drop of {} d; 95 % jackknife interval",
-        d.x, d.z, d.fit_from
+        "d; particles from x in {:?}, z in {:?} d, all replicas pooled; drift removed per {} x {} d start cell (linear in start x and drop); fit of var x = 2 b_p drop + c from a drop of {} d; 95 % jackknife interval (Student t)",
+        d.x, d.z, removal.cell[0], removal.cell[1], d.fit_from
     );
     out.push_value(name, "b_p", None, b_p, ci, &window);
     // b from the mean flow where it can be fitted; in plug flow (no profile to fit) the
@@ -187,8 +272,17 @@ fn model(
     );
 }
 
+/// The drift removal a scene's `[compare.diffusion]` asks for.
+pub fn drift_removal(d: &DiffusionSpec) -> DriftRemoval {
+    DriftRemoval {
+        cell: [1.0, 2.0],
+        above: 0.0,
+        fit: [d.fit_from, f64::INFINITY],
+    }
+}
+
 /// The snapshots of every replica but `skip`, pooled snapshot by snapshot.
-fn pool(jobs: &[&JobOutcome], skip: Option<usize>) -> Vec<Vec<(f64, f64)>> {
+fn pool(jobs: &[&JobOutcome], skip: Option<usize>) -> Vec<Vec<DiffusionSample>> {
     (0..DIFFUSION_SNAPSHOTS)
         .map(|k| {
             jobs.iter()

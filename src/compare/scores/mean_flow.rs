@@ -3,7 +3,7 @@
 //! (`data_l2`), with the profile charts.
 
 use super::{Outcomes, ScoreFamily, Scored};
-use crate::compare::stats::{mean_ci, profile_distance};
+use crate::compare::stats::{mean_ci, profile_distance_estimate};
 use crate::model::Needs;
 use crate::probe::Table;
 use crate::report::svg::{Chart, STYLES, Series};
@@ -64,29 +64,29 @@ fn height(o: &Outcomes, k: usize, table: &mut Table, out: &mut Scored) -> (Strin
                 ci.map_or(String::new(), |c| c.to_string()),
             ]);
         }
-        let distances = |reference: &[(f64, f64)]| -> Vec<f64> {
-            jobs.iter()
-                .map(|j| profile_distance(&j.profiles[k].1, reference))
-                .collect()
-        };
+        let replicas: Vec<&[(f64, f64)]> =
+            jobs.iter().map(|j| j.profiles[k].1.as_slice()).collect();
         if let Some(r) = o.reference_of(m) {
-            let values = distances(&o.mean_profile(r, k));
-            out.push(
+            let reference: Vec<&[(f64, f64)]> =
+                o.of(r).iter().map(|j| j.profiles[k].1.as_slice()).collect();
+            out.push_estimate(
                 name,
                 "mean_flow_l2",
                 Some(h),
-                &values,
-                &format!("relative L2 from {}", o.names[r]),
+                profile_distance_estimate(&replicas, &reference),
+                &format!(
+                    "relative L2 of the expected v_z / Q from {}'s, replica noise subtracted",
+                    o.names[r]
+                ),
             );
         }
         if let Some(reference) = o.data.and_then(|d| d.profile_on(h, &mean)) {
-            let values = distances(&reference);
-            out.push(
+            out.push_estimate(
                 name,
                 "data_l2",
                 Some(h),
-                &values,
-                "relative L2 from the reference data",
+                profile_distance_estimate(&replicas, &[reference.as_slice()]),
+                "relative L2 of the expected v_z / Q from the reference data, replica noise subtracted",
             );
         }
         series.push(Series {

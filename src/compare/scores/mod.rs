@@ -15,7 +15,7 @@ pub mod streamlines;
 use super::Score;
 use super::jobs::{self, JobOutcome};
 use super::reference::ReferenceData;
-use super::stats::mean_ci;
+use super::stats::{Estimate, mean_ci};
 use crate::model::Needs;
 use crate::probe::Table;
 use crate::scene::Scene;
@@ -75,6 +75,26 @@ impl Scored {
         self.push_value(model, score, height, value, ci95, note);
     }
 
+    /// Adds a score with an interval that need not be symmetric.
+    pub fn push_estimate(
+        &mut self,
+        model: &str,
+        score: &str,
+        height: Option<f64>,
+        estimate: Estimate,
+        note: &str,
+    ) {
+        self.scores.push(Score {
+            model: model.into(),
+            score: score.into(),
+            height,
+            value: estimate.value,
+            ci95: None,
+            interval: estimate.interval,
+            note: note.into(),
+        });
+    }
+
     /// Adds a score row as it is.
     pub fn push_value(
         &mut self,
@@ -91,6 +111,7 @@ impl Scored {
             height,
             value,
             ci95,
+            interval: ci95.map(|c| (value - c, value + c)),
             note: note.into(),
         });
     }

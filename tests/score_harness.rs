@@ -1,0 +1,380 @@
+//! The score harness: every score family run on synthetic job outcomes whose answer is known
+//! (exact Gaussian profiles, profiles with noise of known size, tracers with known drift and
+//! diffusion, layers with known interface widths, paths that are exact parabolas), including
+//! the null case of a model scored against an identical copy of itself.
+//!
+//! Noise comes from fixed seeds, so every test is deterministic; each stochastic bound is
+//! sized so that it would fail for fewer than one seed in a million: the estimates are sums of
+//! many independent terms (near normal), and the bounds sit at 5.4 standard errors or more
+//! (two-sided normal tail 6.7e-8; Student t with 63 degrees of freedom, the fewest used here,
+//! 5.4 is its 1e-6 point), with the standard error computed from the known noise where the
+//! estimator's own error is what is under test.
+
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use rand_xoshiro::Xoshiro256PlusPlus;
+use siloflow::Scene;
+use siloflow::compare::jobs::JobOutcome;
+use siloflow::compare::scores::{Outcomes, ScoreFamily, Scored};
+use siloflow::compare::scores::{
+    b_fit::BFit, diffusion::Diffusion, mean_flow::MeanFlow, mixing::Mixing,
+    streamlines::StreamlineScores,
+};
+use siloflow::compare::stats::{self, squared_distance};
+use siloflow::driver::ModelRun;
+use siloflow::model::{StopReason, WorkCounters};
+use siloflow::probe::diffusion::DiffusionSample;
+
+/// One-in-a-million bound in standard errors (see the module docs).
+const SIGMAS: f64 = 5.4;
+
+/// A scene of two void models `a` and `b` (`b` the reference) with profiles at `heights`.
+fn scene(heights: &[f64], compare_extra: &str) -> Scene {
+    let text = format!(
+        r#"
+version = 1
+seed = 1
+[silo]
+width = 60.0
+height = 100.0
+orifice = {{ type = "slot", width = 6.0 }}
+[[model]]
+type = "void"
+name = "a"
+lattice = "triangular"
+[[model]]
+type = "void"
+name = "b"
+lattice = "triangular"
+[[probe]]
+type = "velocity_profile"
+heights = {heights:?}
+[run]
+drained = 100.0
+[compare]
+reference = "b"
+{compare_extra}
+"#
+    );
+    Scene::parse(&text, "harness.toml", "harness").unwrap()
+}
+
+fn run() -> ModelRun {
+    ModelRun {
+        name: String::new(),
+        kind: "void".into(),
+        description: String::new(),
+        tables: Vec::new(),
+        work: WorkCounters::default(),
+        setup_seconds: 0.0,
+        run_seconds: 0.0,
+        cpu_seconds: 0.0,
+        drained: 100.0,
+        stop: StopReason::Target,
+    }
+}
+
+fn job(model: usize, replica: usize) -> JobOutcome {
+    JobOutcome {
+        model,
+        replica,
+        run: run(),
+        profiles: Vec::new(),
+        paths: Vec::new(),
+        particles: Vec::new(),
+        diffusion: Vec::new(),
+        interface_points: Vec::new(),
+        predicts_particles: true,
+        slab_columns: false,
+        packing: Vec::new(),
+    }
+}
+
+/// A flux-normalised Gaussian of variance `var` (d^2) about x = 30 d on 1 d bins across 60 d.
+fn gaussian(var: f64) -> Vec<(f64, f64)> {
+    let raw: Vec<(f64, f64)> = (0..60)
+        .map(|i| {
+            let x = i as f64 + 0.5;
+            (x, (-(x - 30.0).powi(2) / (2.0 * var)).exp())
+        })
+        .collect();
+    let flux: f64 = raw.iter().map(|b| b.1).sum();
+    raw.into_iter().map(|(x, v)| (x, v / flux)).collect()
+}
+
+/// `profile` with independent normal noise of standard deviation `sd` in every bin.
+fn noisy(profile: &[(f64, f64)], sd: f64, rng: &mut Xoshiro256PlusPlus) -> Vec<(f64, f64)> {
+    profile
+        .iter()
+        .map(|&(x, v)| {
+            let z: f64 = rng.sample(StandardNormal);
+            (x, v + sd * z)
+        })
+        .collect()
+}
+
+fn find<'a>(
+    scored: &'a Scored,
+    model: &str,
+    score: &str,
+    height: Option<f64>,
+) -> &'a siloflow::compare::Score {
+    scored
+        .scores
+        .iter()
+        .find(|s| s.model == model && s.score == score && s.height == height)
+        .unwrap_or_else(|| panic!("{model} {score} {height:?} not scored"))
+}
+
+/// Replicas of models a and b at one height: `a` and `b` give each replica's profile.
+fn profile_jobs(
+    replicas: usize,
+    mut a: impl FnMut() -> Vec<(f64, f64)>,
+    mut b: impl FnMut() -> Vec<(f64, f64)>,
+) -> Vec<JobOutcome> {
+    let mut jobs = Vec::new();
+    for (m, make) in [(0, &mut a as &mut dyn FnMut() -> _), (1, &mut b)] {
+        for r in 0..replicas {
+            let mut j = job(m, r);
+            j.profiles = vec![(20.0, make())];
+            jobs.push(j);
+        }
+    }
+    jobs
+}
+
+#[test]
+fn mean_flow_of_a_model_against_an_identical_copy_is_zero_within_its_interval() {
+    let s = scene(&[20.0], "");
+    let exact = gaussian(2.0 * 1.3 * 20.0);
+    let (mut rng_a, mut rng_b) = (
+        Xoshiro256PlusPlus::seed_from_u64(17),
+        Xoshiro256PlusPlus::seed_from_u64(170),
+    );
+    // Noise of 20 % of the peak per bin: the naive replica-averaged distance would be ~1.
+    let sd = 0.2 * exact[30].1;
+    let jobs = profile_jobs(
+        64,
+        || noisy(&exact, sd, &mut rng_a),
+        || noisy(&exact, sd, &mut rng_b),
+    );
+    let scored = MeanFlow.score(&Outcomes::new(&s, &jobs, None));
+    let l2 = find(&scored, "a", "mean_flow_l2", Some(20.0));
+    let (low, high) = l2.interval.expect("an interval from 64 replicas");
+    eprintln!("null: mean_flow_l2 = {} in [{low}, {high}]", l2.value);
+    // The squared estimate is centred on zero: within the one-in-a-million bound (the 95 %
+    // interval reaches zero at 95 % of seeds, so that alone is no test).
+    let a: Vec<&[(f64, f64)]> = jobs[..64]
+        .iter()
+        .map(|j| j.profiles[0].1.as_slice())
+        .collect();
+    let b: Vec<&[(f64, f64)]> = jobs[64..]
+        .iter()
+        .map(|j| j.profiles[0].1.as_slice())
+        .collect();
+    let d = squared_distance(&a, &b);
+    let (se, _) = d.error.unwrap();
+    assert!(d.squared.abs() < SIGMAS * se, "{} vs se {se}", d.squared);
+    assert!(l2.value <= (SIGMAS * se).sqrt() && low <= l2.value && l2.value <= high);
+    // The replica-averaged distance the driver used to report is far from zero here: about
+    // sqrt(60 bins x sd^2 / sum of squares of the profile) = 0.44, with a spread of 1 %.
+    let mean_b: Vec<(f64, f64)> = (0..60)
+        .map(|i| (b[0][i].0, b.iter().map(|p| p[i].1).sum::<f64>() / 64.0))
+        .collect();
+    let naive: f64 = a
+        .iter()
+        .map(|p| stats::profile_distance(p, &mean_b))
+        .sum::<f64>()
+        / 64.0;
+    assert!(naive > 0.35, "naive {naive}");
+}
+
+#[test]
+fn mean_flow_recovers_a_known_distance_through_noise() {
+    let s = scene(&[20.0], "");
+    let (wide, narrow) = (gaussian(52.0), gaussian(30.0));
+    let exact: f64 = stats::profile_distance(&wide, &narrow);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(18);
+    let sd = 0.2 * wide[30].1;
+    let mut jobs = profile_jobs(64, || noisy(&wide, sd, &mut rng), || narrow.clone());
+    // The reference is exact: one replica.
+    jobs.truncate(65);
+    let scored = MeanFlow.score(&Outcomes::new(&s, &jobs, None));
+    let l2 = find(&scored, "a", "mean_flow_l2", Some(20.0));
+    let (low, high) = l2.interval.unwrap();
+    eprintln!("known {exact}: recovered {} in [{low}, {high}]", l2.value);
+    // Known noise: the squared estimate's error is that of a sum of 60 bins' squared means.
+    let den: f64 = narrow.iter().map(|q| q.1 * q.1).sum();
+    let var_mean = sd * sd / 64.0;
+    let se_squared =
+        (4.0 * exact * exact * den * var_mean + 120.0 * var_mean * var_mean).sqrt() / den;
+    assert!(
+        (l2.value.powi(2) - exact * exact).abs() < SIGMAS * se_squared,
+        "{} vs {exact}",
+        l2.value
+    );
+    assert!(low < exact && exact < high);
+}
+
+#[test]
+fn b_fit_recovers_b_from_exact_gaussian_profiles() {
+    // Heights low enough that the widest Gaussian (sigma 4.6 d) ends 6.5 sigma inside the
+    // 60 d of bins: the cut tails change its variance by under 1e-8. (In a silo whose walls
+    // cut the profile, sigma^2 = 2 b z + c is biased: the fitting issue's b from the exact
+    // CKM replaces it.)
+    let heights = [2.0, 4.0, 8.0];
+    let s = scene(&heights, "");
+    let b = 1.3;
+    let mut jobs = Vec::new();
+    for m in 0..2 {
+        let mut j = job(m, 0);
+        // sigma^2 = 2 b z + c with c = 0.5 d^2 (a finite source).
+        j.profiles = heights
+            .iter()
+            .map(|&h| (h, gaussian(2.0 * b * h + 0.5)))
+            .collect();
+        jobs.push(j);
+    }
+    let scored = BFit.score(&Outcomes::new(&s, &jobs, None));
+    let fitted = find(&scored, "a", "b_fit", None).value;
+    // Bins of 1 d add 1/12 d^2 to every variance: absorbed by c, not by b.
+    assert!((fitted - b).abs() < 1e-6 * b, "b_fit {fitted}");
+    for h in heights {
+        let per_height = find(&scored, "a", "b_fit", Some(h)).value;
+        assert!((per_height - b).abs() < 1e-6 * b, "{h}: {per_height}");
+    }
+}
+
+/// Particles on a grid in the window, each dropping `drop` with a converging drift
+/// `-0.02 (x0 - 30) drop` and lateral noise of variance `2 b_p drop`.
+fn drifting(b_p: f64, replicas: usize, seed: u64) -> Vec<JobOutcome> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    (0..replicas)
+        .map(|r| {
+            let mut j = job(0, r);
+            j.diffusion = (1..=8)
+                .map(|snapshot| {
+                    let mut sample = Vec::new();
+                    for i in 0..20 {
+                        for k in 0..40 {
+                            let (x0, z0) = (20.25 + 0.5 * i as f64, 40.25 + 0.5 * k as f64);
+                            let drop = 0.5 * snapshot as f64 * (1.0 + 0.01 * (x0 - 30.0).abs());
+                            let noise: f64 = rng.sample(StandardNormal);
+                            let dx = -0.02 * (x0 - 30.0) * drop + (2.0 * b_p * drop).sqrt() * noise;
+                            sample.push(DiffusionSample { x0, z0, drop, dx });
+                        }
+                    }
+                    sample
+                })
+                .collect();
+            j
+        })
+        .collect()
+}
+
+fn b_p_of(jobs: &[JobOutcome]) -> (f64, f64) {
+    let s = scene(
+        &[20.0],
+        "diffusion = { x = [20.0, 30.0], z = [40.0, 60.0], fit_from = 0.0 }",
+    );
+    // Model b (the reference) needs jobs too: give it the same samples.
+    let mut all = jobs.to_vec();
+    all.extend(jobs.iter().cloned().map(|mut j| {
+        j.model = 1;
+        j
+    }));
+    let scored = Diffusion.score(&Outcomes::new(&s, &all, None));
+    let b_p = find(&scored, "a", "b_p", None);
+    (b_p.value, b_p.ci95.unwrap_or(f64::NAN))
+}
+
+#[test]
+fn drift_removal_gives_zero_diffusion_for_a_converging_deterministic_flow() {
+    let (b_p, _) = b_p_of(&drifting(0.0, 4, 1));
+    // Without removal the drift alone gives var x ~ (0.02 * 5 d * drop)^2: b_p of order 0.01 d.
+    assert!(b_p.abs() < 1e-9, "b_p {b_p}");
+}
+
+#[test]
+fn drift_removal_recovers_a_known_diffusion_at_the_experimental_level() {
+    // b_p = 0.0024 b with b = 1.3 d: the experimental Peclet number.
+    let known = 0.0024 * 1.3;
+    let (b_p, ci) = b_p_of(&drifting(known, 4, 2));
+    eprintln!("known b_p {known}: recovered {b_p} +- {ci}");
+    // 4 replicas x 8 snapshots x 800 particles in 100 cells of 8 per replica: over seeds
+    // 100-299 the relative error had mean -0.2 % and standard deviation 2.3 % (largest 7.6 %);
+    // 5.4 standard deviations is 12.6 %, so allow 15 %.
+    assert!((b_p - known).abs() < 0.15 * known, "{b_p}");
+}
+
+#[test]
+fn interfaces_of_sharp_layers_have_zero_thickness_and_known_mixing_is_measured() {
+    let s = scene(&[20.0], "layer_thickness = 6.0");
+    // Two layers of particles on a 0.5 d grid, 0-6 d and 6-12 d, 60 d wide.
+    let mut particles = Vec::new();
+    for i in 0..120 {
+        for k in 0..24 {
+            let (x, z) = (0.25 + 0.5 * i as f64, 0.25 + 0.5 * k as f64);
+            particles.push(([x, 0.0, z], [x, 0.0, z]));
+        }
+    }
+    let mut sharp = job(0, 0);
+    sharp.particles = particles.clone();
+    let mut reference = job(1, 0);
+    reference.particles = particles.clone();
+    let scored = Mixing.score(&Outcomes::new(&s, &[sharp, reference], None));
+    assert_eq!(find(&scored, "a", "interface_thickness", None).value, 0.0);
+    assert_eq!(
+        find(&scored, "a", "layers_distinguishable", None).value,
+        1.0
+    );
+    // Lift every lower-layer particle of the row at z = 5.75 d by 1 d, to 6.75 d: the best
+    // split of a column (1 d wide, 48 particles) is then mid-gap between the highest lower
+    // particle left (5.25 d) and the lowest upper one (6.25 d), at 5.75 d, and its 2 lifted
+    // particles lie 1 d above it, so the RMS wrong-side distance is sqrt(2 / 48).
+    for p in particles
+        .iter_mut()
+        .filter(|p| (p.0[2] - 5.75).abs() < 1e-9)
+    {
+        p.1[2] += 1.0;
+    }
+    let mut mixed = job(0, 0);
+    mixed.particles = particles;
+    let mut reference = job(1, 0);
+    reference.particles = mixed.particles.clone();
+    let scored = Mixing.score(&Outcomes::new(&s, &[mixed, reference], None));
+    let thickness = find(&scored, "a", "interface_thickness", None).value;
+    let known = (2.0f64 / 48.0).sqrt();
+    assert!((thickness - known).abs() < 1e-12, "{thickness} vs {known}");
+}
+
+#[test]
+fn exact_parabolas_have_zero_spread_and_identical_paths_zero_distance() {
+    let s = scene(&[20.0], "streamline_seeds = [[20.0, 50.0], [40.0, 50.0]]");
+    let (xh, c) = (30.0, 2.0);
+    let paths: Vec<Vec<Vec<nalgebra::Point3<f64>>>> = [20.0, 40.0]
+        .iter()
+        .map(|&x0: &f64| {
+            let side = (x0 - xh).signum();
+            let c0 = (x0 - xh).powi(2) / 50.0;
+            vec![
+                (0..=500)
+                    .map(|k| {
+                        let z = 50.0 - 0.1 * k as f64;
+                        nalgebra::Point3::new(xh + side * (c0 * z).sqrt(), 0.0, z)
+                    })
+                    .collect(),
+            ]
+        })
+        .collect();
+    let _ = c;
+    let mut a = job(0, 0);
+    a.paths = paths.clone();
+    let mut b = job(1, 0);
+    b.paths = paths;
+    let scored = StreamlineScores.score(&Outcomes::new(&s, &[a, b], None));
+    let spread = find(&scored, "a", "parabola_spread", None).value;
+    // The mean path is read at whole heights by linear interpolation between 0.1 d steps.
+    assert!(spread < 1e-4, "spread {spread}");
+    assert_eq!(find(&scored, "a", "streamline_distance", None).value, 0.0);
+}
