@@ -7,9 +7,6 @@
 
 use crate::error::{Error, Result};
 use crate::model::{Model, Needs, Request, StopReason, View, WorkCounters};
-use crate::models::ckm::CkmModel;
-use crate::models::spot::SpotModel;
-use crate::models::void::VoidModel;
 use crate::probe::{Probe, Table};
 use crate::rng;
 use crate::scene::{ModelConfig, Scene};
@@ -17,13 +14,10 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Builds the model a configuration describes.
+/// Builds the model a configuration describes (each model's settings know how, through the
+/// scene's model registry).
 pub fn build_model(config: &ModelConfig) -> Box<dyn Model> {
-    match config {
-        ModelConfig::Ckm(c) => Box::new(CkmModel::new(c.clone())),
-        ModelConfig::Void(c) => Box::new(VoidModel::new(c.clone())),
-        ModelConfig::Spot(c) => Box::new(SpotModel::new(c.clone())),
-    }
+    config.build()
 }
 
 /// What one model's run produced.

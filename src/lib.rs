@@ -16,6 +16,7 @@ pub mod probe;
 pub mod report;
 pub mod rng;
 pub mod scene;
+pub mod settings;
 pub mod silo;
 
 pub use error::{Error, InvalidField, Result};

@@ -7,6 +7,7 @@
 pub mod blaw;
 pub mod exact;
 pub mod fd;
+pub mod settings;
 pub mod tracer;
 
 use crate::error::{Error, InvalidField, Result};

@@ -15,6 +15,7 @@
 
 pub mod cells;
 pub mod relax;
+pub mod settings;
 pub mod walk;
 
 use crate::error::{Error, InvalidField, Result};

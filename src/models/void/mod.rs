@@ -17,6 +17,7 @@
 //!   with two or more choices. The spot model's void-model limit reproduces exactly this order.
 
 pub mod lattice;
+pub mod settings;
 
 use crate::error::{Error, Result};
 use crate::model::{

@@ -1,0 +1,470 @@
+//! The spot model's scene settings: the `[[model]] type = "spot"` table and its validation
+//! into a [`SpotConfig`], one function per group of choices (packing, mode, walk, influence,
+//! timing, walls, relaxation). The groups are checked in a fixed order, so a table with
+//! several mistakes always reports the same one first.
+
+use super::walk::{Calibration, Walk, WalkKind};
+use super::{
+    Influence, Packing, RelaxConfig, Relaxation, SpotConfig, SpotModel, SpotWalk, Timing, WallRule,
+};
+use crate::error::InvalidField;
+use crate::model::Model;
+use crate::models::void::lattice::LatticeKind;
+use crate::models::void::settings::{default_regime, parse_regime};
+use crate::settings::{ModelSettings, ModelTable, bad, choose, field, positive, unknown};
+use crate::silo::{Orifice, Silo};
+use serde::Deserialize;
+
+/// `[[model]] type = "spot"`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpotSpec {
+    /// Name in outputs; defaults to the type, numbered if repeated.
+    pub name: Option<String>,
+    /// Initial packing: a lattice, `fcc001` (default), `fcc111`, `bcc001`, `triangular` (2D),
+    /// or `random` (a loose fill compacted by gravity-like relaxation).
+    #[serde(default = "default_packing")]
+    pub packing: String,
+    /// Spot radius r_s (d).
+    pub radius: f64,
+    /// Excess volume a spot carries (particle volumes).
+    pub alpha: f64,
+    /// Spots enter every kappa steps.
+    #[serde(default = "default_kappa")]
+    pub kappa: u64,
+    /// Rise per step (d); the lattice walk rises a layer per step instead.
+    pub dz: Option<f64>,
+    /// `bn`, `cd`, `cbn`, `discrete` or `lattice`.
+    #[serde(default = "default_walk")]
+    pub walk: String,
+    /// Target diffusion length b of the walk (d); not used by `discrete` and `lattice`.
+    pub b: Option<f64>,
+    /// `long-run` (default), `step-variance` (the thesis's CBN) or `thesis` (the thesis's CD radius).
+    #[serde(default = "default_calibration")]
+    pub calibration: String,
+    /// CBN step correlation in [0, 1) (dimensionless).
+    pub gamma: Option<f64>,
+    /// CBN correlation length l_c (d): gamma = exp(-dz / l_c).
+    pub correlation_length: Option<f64>,
+    /// Discrete walk step across x (d).
+    pub dx: Option<f64>,
+    /// Discrete walk step across y (d).
+    pub dy: Option<f64>,
+    /// `step` (thesis) or `bump` (smooth, compact).
+    #[serde(default = "default_influence")]
+    pub influence: String,
+    /// Range of the `bump` influence (d); 1.5 r_s by default.
+    pub cutoff: Option<f64>,
+    /// The thesis's constant occupancy phi (r_s/r_p)^3 with phi = 0.74 instead of the exact count.
+    #[serde(default)]
+    pub constant_occupancy: bool,
+    /// `midpoint` (Rycroft et al.) or `late` (thesis: one step late).
+    #[serde(default = "default_timing")]
+    pub timing: String,
+    /// `truncate` (Rycroft: wall buffer, moves truncated) or `incompressible` (thesis).
+    #[serde(default = "default_walls")]
+    pub walls: String,
+    /// Wall buffer d_w (d) for `truncate`.
+    #[serde(default = "default_wall_buffer")]
+    pub wall_buffer: f64,
+    /// `steady` or `draining`.
+    #[serde(default = "default_regime")]
+    pub regime: String,
+    /// Particles stay put; velocity probes get their would-be displacements.
+    #[serde(default)]
+    pub frozen: bool,
+    /// `3d`, or `2d`: spots keep to the slab's mid-plane and never move in y (thesis 4.4.4).
+    #[serde(default = "default_mode")]
+    pub mode: String,
+    /// Packing relaxation after spot moves (Rycroft et al. 2006): `off` (default), `every`
+    /// move, or `random`: each move with probability 1 / `relax_one_in`.
+    #[serde(default = "default_relaxation")]
+    pub relaxation: String,
+    /// k of Rycroft's "1 in k" for `relaxation = "random"`.
+    pub relax_one_in: Option<u32>,
+    /// Fraction of each overlap a relaxation pass removes (dimensionless; Rycroft: 0.8).
+    #[serde(default = "default_relax_push")]
+    pub relax_push: f64,
+    /// In a scene that asks only for mean flow, spots retire above the highest profile height
+    /// plus their range, since nothing below depends on them (default); `false` keeps them.
+    #[serde(default = "default_true")]
+    pub retire_early: bool,
+}
+
+fn default_packing() -> String {
+    "fcc001".into()
+}
+fn default_kappa() -> u64 {
+    1
+}
+fn default_walk() -> String {
+    "bn".into()
+}
+fn default_calibration() -> String {
+    "long-run".into()
+}
+fn default_influence() -> String {
+    "step".into()
+}
+fn default_timing() -> String {
+    "midpoint".into()
+}
+fn default_walls() -> String {
+    "truncate".into()
+}
+fn default_wall_buffer() -> f64 {
+    1.0
+}
+fn default_mode() -> String {
+    "3d".into()
+}
+fn default_relaxation() -> String {
+    "off".into()
+}
+fn default_relax_push() -> f64 {
+    0.8
+}
+fn default_true() -> bool {
+    true
+}
+
+impl ModelTable for SpotSpec {
+    type Config = SpotConfig;
+
+    fn validate(
+        &self,
+        path: &str,
+        silo: &Silo,
+        default_name: String,
+    ) -> Result<SpotConfig, InvalidField> {
+        let v = self;
+        let packing = parse_packing(v, path)?;
+        let radius = positive(field(path, "radius"), v.radius)?;
+        if !(v.alpha > 0.0 && v.alpha <= 1.0) {
+            return Err(bad(
+                field(path, "alpha"),
+                format!("must lie in (0, 1] particle volumes (got {})", v.alpha),
+            ));
+        }
+        if v.kappa == 0 {
+            return Err(bad(
+                field(path, "kappa"),
+                "must be at least 1 (spots enter every kappa steps)",
+            ));
+        }
+        let planar = parse_mode(v, path, silo)?;
+        // The walk's spread is calibrated per axis it moves along.
+        let axes = if silo.is_3d() && !planar { 2 } else { 1 };
+        let walk = parse_walk(v, path, axes)?;
+        let influence = parse_influence(v, path, radius)?;
+        let timing = parse_timing(v, path, walk)?;
+        let walls = parse_walls(v, path)?;
+        let regime = parse_regime(field(path, "regime"), &v.regime)?;
+        let relax = parse_relaxation(v, path, walk)?;
+        if packing == Packing::Random && walk == SpotWalk::Lattice {
+            return Err(bad(
+                field(path, "packing"),
+                "the lattice walk hops between lattice sites: it needs a lattice packing",
+            ));
+        }
+        Ok(SpotConfig {
+            name: v.name.clone().unwrap_or(default_name),
+            field_path: path.to_string(),
+            packing,
+            radius,
+            alpha: v.alpha,
+            kappa: v.kappa,
+            walk,
+            influence,
+            // phi = 0.74 of the spot's volume over a particle's (r_p = 0.5 d), as the thesis.
+            constant_occupancy: v.constant_occupancy.then(|| 0.74 * (radius / 0.5).powi(3)),
+            timing,
+            walls,
+            regime,
+            frozen: v.frozen,
+            planar,
+            relax,
+            retire_early: v.retire_early,
+        })
+    }
+}
+
+/// `packing`: a lattice by name, or `random`.
+fn parse_packing(v: &SpotSpec, path: &str) -> Result<Packing, InvalidField> {
+    if v.packing == "random" {
+        return Ok(Packing::Random);
+    }
+    LatticeKind::parse(&v.packing)
+        .map(Packing::Lattice)
+        .ok_or_else(|| {
+            unknown(
+                field(path, "packing"),
+                "packing",
+                &v.packing,
+                &["fcc001", "fcc111", "bcc001", "triangular", "random"],
+            )
+        })
+}
+
+/// `mode`: whether the spots keep to the mid-plane of a quasi-2D slot silo (`2d`).
+fn parse_mode(v: &SpotSpec, path: &str, silo: &Silo) -> Result<bool, InvalidField> {
+    match v.mode.as_str() {
+        "3d" => Ok(false),
+        "2d" if silo.is_3d() && matches!(silo.orifice(), Orifice::Slot { .. }) => Ok(true),
+        "2d" if silo.is_3d() => Err(bad(
+            field(path, "mode"),
+            "2d mode is the quasi-2D slot silo: the orifice must be a slot",
+        )),
+        "2d" => Err(bad(
+            field(path, "mode"),
+            "2d mode runs in a 3D slab: give silo.thickness (the thesis used 2 r_s)",
+        )),
+        other => Err(unknown(field(path, "mode"), "mode", other, &["3d", "2d"])),
+    }
+}
+
+/// `walk` with its step (`dz`), its kind's parameters, its target `b` and `calibration`
+/// over `axes` horizontal axes; or the lattice walk, which has none of these.
+fn parse_walk(v: &SpotSpec, path: &str, axes: usize) -> Result<SpotWalk, InvalidField> {
+    // Checked even for the lattice walk, which ignores it, so a misspelling never passes.
+    let calibration = choose(
+        field(path, "calibration"),
+        "calibration",
+        &v.calibration,
+        &[
+            ("long-run", Calibration::LongRun),
+            ("step-variance", Calibration::StepVariance),
+            ("thesis", Calibration::Thesis),
+        ],
+    )?;
+    if v.walk == "lattice" {
+        return Ok(SpotWalk::Lattice);
+    }
+    let dz = positive(
+        field(path, "dz"),
+        v.dz.ok_or_else(|| bad(field(path, "dz"), "missing: the rise per step in d"))?,
+    )?;
+    let kind = match v.walk.as_str() {
+        "bn" => WalkKind::Bn,
+        "cd" => WalkKind::Cd,
+        "cbn" => WalkKind::Cbn {
+            gamma: cbn_gamma(v, path, dz)?,
+        },
+        "discrete" => WalkKind::Discrete {
+            dx: positive(
+                field(path, "dx"),
+                v.dx.ok_or_else(|| {
+                    bad(
+                        field(path, "dx"),
+                        "missing: the discrete walk's step across x in d",
+                    )
+                })?,
+            )?,
+            dy: v.dy.map_or(Ok(0.0), |d| positive(field(path, "dy"), d))?,
+        },
+        other => {
+            return Err(unknown(
+                field(path, "walk"),
+                "walk",
+                other,
+                &["bn", "cd", "cbn", "discrete", "lattice"],
+            ));
+        }
+    };
+    // The discrete walk's spread is its steps dx, dy; b = 1 only fills scales it never uses.
+    let b = match kind {
+        WalkKind::Discrete { .. } => 1.0,
+        _ => positive(
+            field(path, "b"),
+            v.b.ok_or_else(|| {
+                bad(
+                    field(path, "b"),
+                    "missing: the walk's target diffusion length in d",
+                )
+            })?,
+        )?,
+    };
+    Ok(SpotWalk::Free(Walk::calibrated(
+        kind,
+        b,
+        dz,
+        calibration,
+        axes,
+    )))
+}
+
+/// The CBN walk's step correlation: `gamma`, or `exp(-dz / correlation_length)`.
+fn cbn_gamma(v: &SpotSpec, path: &str, dz: f64) -> Result<f64, InvalidField> {
+    let gamma = match (v.gamma, v.correlation_length) {
+        (Some(_), Some(_)) => {
+            return Err(bad(
+                field(path, "correlation_length"),
+                "give gamma or correlation_length, not both",
+            ));
+        }
+        (Some(g), None) => g,
+        (None, Some(l)) => (-dz / positive(field(path, "correlation_length"), l)?).exp(),
+        (None, None) => {
+            return Err(bad(
+                field(path, "gamma"),
+                "missing: a cbn walk needs gamma or correlation_length",
+            ));
+        }
+    };
+    if !(0.0..1.0).contains(&gamma) {
+        return Err(bad(
+            field(path, "gamma"),
+            format!("must lie in [0, 1) (got {gamma})"),
+        ));
+    }
+    Ok(gamma)
+}
+
+/// `influence` (with the bump's `cutoff`, 1.5 `radius` by default), and whether
+/// `constant_occupancy` may go with it.
+fn parse_influence(v: &SpotSpec, path: &str, radius: f64) -> Result<Influence, InvalidField> {
+    let influence = match v.influence.as_str() {
+        "step" => Influence::Step,
+        "bump" => Influence::Bump {
+            cutoff: positive(field(path, "cutoff"), v.cutoff.unwrap_or(1.5 * radius))?,
+        },
+        other => {
+            return Err(unknown(
+                field(path, "influence"),
+                "influence",
+                other,
+                &["step", "bump"],
+            ));
+        }
+    };
+    if v.constant_occupancy && influence != Influence::Step {
+        return Err(bad(
+            field(path, "constant_occupancy"),
+            "the thesis's constant occupancy is defined for the step influence only",
+        ));
+    }
+    Ok(influence)
+}
+
+/// `timing`, which the lattice walk allows only at the midpoint.
+fn parse_timing(v: &SpotSpec, path: &str, walk: SpotWalk) -> Result<Timing, InvalidField> {
+    let timing = choose(
+        field(path, "timing"),
+        "timing",
+        &v.timing,
+        &[("midpoint", Timing::Midpoint), ("late", Timing::Late)],
+    )?;
+    if timing == Timing::Late && walk == SpotWalk::Lattice {
+        return Err(bad(
+            field(path, "timing"),
+            "the lattice walk moves its particle with its own move (midpoint); one step late, a spot leaving the surface would find its last site still full",
+        ));
+    }
+    Ok(timing)
+}
+
+/// `walls`, with `wall_buffer` for `truncate`.
+fn parse_walls(v: &SpotSpec, path: &str) -> Result<WallRule, InvalidField> {
+    match v.walls.as_str() {
+        "truncate" => Ok(WallRule::Truncate {
+            // A zero buffer is allowed (spot centres may reach the walls); a negative is not.
+            buffer: positive(field(path, "wall_buffer"), v.wall_buffer).or_else(|e| {
+                if v.wall_buffer == 0.0 {
+                    Ok(0.0)
+                } else {
+                    Err(e)
+                }
+            })?,
+        }),
+        "incompressible" => Ok(WallRule::Incompressible),
+        other => Err(unknown(
+            field(path, "walls"),
+            "walls",
+            other,
+            &["truncate", "incompressible"],
+        )),
+    }
+}
+
+/// `relaxation` with `relax_one_in` and `relax_push`; relaxation needs particles that move
+/// freely, so neither a frozen packing nor the lattice walk.
+fn parse_relaxation(v: &SpotSpec, path: &str, walk: SpotWalk) -> Result<RelaxConfig, InvalidField> {
+    let when = match (v.relaxation.as_str(), v.relax_one_in) {
+        ("off", None) => Relaxation::Off,
+        ("every", None) => Relaxation::Every,
+        ("random", Some(k)) if k >= 1 => Relaxation::OneIn(k),
+        ("random", Some(_)) => {
+            return Err(bad(
+                field(path, "relax_one_in"),
+                "must be at least 1 (1 relaxes every move)",
+            ));
+        }
+        ("random", None) => {
+            return Err(bad(
+                field(path, "relax_one_in"),
+                "missing: relaxation = \"random\" relaxes 1 in relax_one_in moves",
+            ));
+        }
+        ("off" | "every", Some(_)) => {
+            return Err(bad(
+                field(path, "relax_one_in"),
+                "only meaningful with relaxation = \"random\"",
+            ));
+        }
+        (other, _) => {
+            return Err(unknown(
+                field(path, "relaxation"),
+                "relaxation",
+                other,
+                &["off", "every", "random"],
+            ));
+        }
+    };
+    if !(v.relax_push > 0.0 && v.relax_push <= 1.0) {
+        return Err(bad(
+            field(path, "relax_push"),
+            format!(
+                "must lie in (0, 1]: the fraction of an overlap removed (got {})",
+                v.relax_push
+            ),
+        ));
+    }
+    if when != Relaxation::Off && v.frozen {
+        return Err(bad(
+            field(path, "relaxation"),
+            "a frozen packing does not move, so there is nothing to relax",
+        ));
+    }
+    if when != Relaxation::Off && walk == SpotWalk::Lattice {
+        return Err(bad(
+            field(path, "relaxation"),
+            "the lattice walk needs its particles on lattice sites, which relaxation moves them off",
+        ));
+    }
+    Ok(RelaxConfig {
+        when,
+        push: v.relax_push,
+    })
+}
+
+impl ModelSettings for SpotConfig {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The free walk's long-run b, or the lattice's geometric b for the lattice walk.
+    fn nominal_b(&self) -> f64 {
+        match self.walk {
+            SpotWalk::Free(w) => w.b_long_run(),
+            SpotWalk::Lattice => match self.packing {
+                Packing::Lattice(kind) => kind.b_geometric(),
+                // Refused at validation: the lattice walk needs a lattice.
+                Packing::Random => f64::NAN,
+            },
+        }
+    }
+
+    fn build(&self) -> Box<dyn Model> {
+        Box::new(SpotModel::new(self.clone()))
+    }
+}

@@ -1,0 +1,221 @@
+//! `[compare]`: what `siloflow compare` scores, against what and with which bands, and its
+//! checks against the scene's models and silo.
+
+use super::ModelConfig;
+use super::probes::{default_bin, seeds_of};
+use crate::error::InvalidField;
+use crate::settings::bad;
+use crate::silo::Silo;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+
+fn default_replicas() -> usize {
+    1
+}
+fn default_fit_from() -> f64 {
+    1.0
+}
+fn default_packing_snapshots() -> usize {
+    4
+}
+
+/// `[compare]`: the comparison driver's settings.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct CompareSpec {
+    /// Model whose mean flow and streamlines are the reference; the first CKM by default.
+    pub reference: Option<String>,
+    /// Independent replicas of each stochastic model (confidence intervals need 2 or more).
+    #[serde(default = "default_replicas")]
+    pub replicas: usize,
+    /// Reference model per model name where it should differ from `reference` (a model's
+    /// own-b CKM, say).
+    #[serde(default)]
+    pub model_references: BTreeMap<String, String>,
+    /// Replicas per model name where they should differ (cheap models can afford more).
+    #[serde(default)]
+    pub model_replicas: BTreeMap<String, usize>,
+    /// Thickness (d) of the coloured horizontal layers for the mixing score; none: no mixing.
+    pub layer_thickness: Option<f64>,
+    /// Region and fit window of the diffusivity score; none: no diffusivity.
+    pub diffusion: Option<DiffusionSpec>,
+    /// Seed points `[x, z]` / `[x, y, z]` (d) of the streamline score; none: no streamlines.
+    pub streamline_seeds: Option<Vec<Vec<f64>>>,
+    /// Directory (relative to the scene file) of measured or DEM data in the documented CSV
+    /// format, scored like a model.
+    pub reference_data: Option<String>,
+    /// Packing structure (badness, g(r), solid-fraction maps, neighbours kept); none: not scored.
+    pub packing: Option<PackingSpec>,
+    /// Score bands a test holds the scene to.
+    #[serde(default, rename = "band")]
+    pub bands: Vec<BandSpec>,
+}
+
+/// `[compare.diffusion]`: where b_p is measured.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiffusionSpec {
+    /// Particles starting with x in this range (d).
+    pub x: [f64; 2],
+    /// ... and z in this range (d).
+    pub z: [f64; 2],
+    /// The fit starts at this drop (d), past the super-diffusive start (Choi et al. 2004).
+    #[serde(default = "default_fit_from")]
+    pub fit_from: f64,
+}
+
+/// `[compare.packing]`: when and how finely the packing's structure is measured.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PackingSpec {
+    /// Snapshots after the start, evenly spaced in drained volume (the last at the end).
+    #[serde(default = "default_packing_snapshots")]
+    pub snapshots: usize,
+    /// Cell width of the solid-fraction maps (d); the velocity grid's 1 d by default.
+    #[serde(default = "default_bin")]
+    pub bin: f64,
+}
+
+/// `[[compare.band]]`: a score must lie in `[min, max]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BandSpec {
+    /// Score name, as in `scores.csv`.
+    pub score: String,
+    /// Model name.
+    pub model: String,
+    /// Height (d) for per-height scores.
+    pub height: Option<f64>,
+    /// Lower bound (in the score's own unit).
+    pub min: Option<f64>,
+    /// Upper bound (in the score's own unit).
+    pub max: Option<f64>,
+}
+
+impl CompareSpec {
+    /// Checks the settings against the scene's validated models and silo: first the
+    /// replicas and the model names, then the regions, then the bands.
+    pub(super) fn validate(&self, models: &[ModelConfig], silo: &Silo) -> Result<(), InvalidField> {
+        self.check_models(models)?;
+        self.check_regions(silo)?;
+        for (k, band) in self.bands.iter().enumerate() {
+            // "data" is the reference data, scored like a model.
+            if !models.iter().any(|m| m.name() == band.model) && band.model != "data" {
+                return Err(bad(
+                    format!("compare.band[{k}].model"),
+                    format!("{:?} names no model of the scene", band.model),
+                ));
+            }
+            if band.min.is_none() && band.max.is_none() {
+                return Err(bad(format!("compare.band[{k}]"), "give min, max or both"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Replica counts, and every model name the settings use.
+    fn check_models(&self, models: &[ModelConfig]) -> Result<(), InvalidField> {
+        let known = |name: &str| models.iter().any(|m| m.name() == name);
+        if self.replicas == 0 || self.replicas > 1000 {
+            return Err(bad(
+                "compare.replicas",
+                format!("must lie in 1..=1000 (got {})", self.replicas),
+            ));
+        }
+        for (name, &n) in &self.model_replicas {
+            if !known(name) {
+                return Err(bad(
+                    "compare.model_replicas",
+                    format!("{name:?} names no model of the scene"),
+                ));
+            }
+            if n == 0 || n > 1000 {
+                return Err(bad(
+                    format!("compare.model_replicas.{name}"),
+                    format!("must lie in 1..=1000 (got {n})"),
+                ));
+            }
+        }
+        for (name, r) in &self.model_references {
+            if name == r {
+                return Err(bad(
+                    "compare.model_references",
+                    format!("{name:?} cannot be its own reference"),
+                ));
+            }
+            for n in [name, r] {
+                if !known(n) {
+                    return Err(bad(
+                        "compare.model_references",
+                        format!("{n:?} names no model of the scene"),
+                    ));
+                }
+            }
+        }
+        if let Some(r) = &self.reference
+            && !known(r)
+        {
+            return Err(bad(
+                "compare.reference",
+                format!("{r:?} names no model of the scene"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Layers, packing maps, the diffusion window and the streamline seeds, against the silo.
+    fn check_regions(&self, silo: &Silo) -> Result<(), InvalidField> {
+        if let Some(l) = self.layer_thickness
+            && !(l.is_finite() && l > 0.0 && l < silo.height())
+        {
+            return Err(bad(
+                "compare.layer_thickness",
+                format!("must lie in (0, {}) d (got {l})", silo.height()),
+            ));
+        }
+        if let Some(p) = &self.packing {
+            if p.snapshots == 0 || p.snapshots > 1000 {
+                return Err(bad(
+                    "compare.packing.snapshots",
+                    format!("must lie in 1..=1000 (got {})", p.snapshots),
+                ));
+            }
+            if !(p.bin.is_finite() && p.bin >= 0.1 && p.bin <= silo.width().min(silo.height())) {
+                return Err(bad(
+                    "compare.packing.bin",
+                    format!(
+                        "must lie between 0.1 d and the silo's width and height (got {} d)",
+                        p.bin
+                    ),
+                ));
+            }
+        }
+        if let Some(d) = &self.diffusion {
+            if !(d.x[0] < d.x[1]
+                && d.z[0] < d.z[1]
+                && d.x[0] >= 0.0
+                && d.x[1] <= silo.width()
+                && d.z[0] >= 0.0
+                && d.z[1] <= silo.height())
+            {
+                return Err(bad(
+                    "compare.diffusion",
+                    format!(
+                        "the window x = {:?}, z = {:?} d must be increasing ranges inside the silo",
+                        d.x, d.z
+                    ),
+                ));
+            }
+            if d.fit_from.is_nan() || d.fit_from < 0.0 {
+                return Err(bad(
+                    "compare.diffusion.fit_from",
+                    format!("must be a non-negative drop in d (got {})", d.fit_from),
+                ));
+            }
+        }
+        if let Some(seeds) = &self.streamline_seeds {
+            seeds_of("compare.streamline_seeds", silo, seeds)?;
+        }
+        Ok(())
+    }
+}
