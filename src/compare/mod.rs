@@ -8,6 +8,7 @@
 //! identical, bit for bit, whatever the number of threads; [`scores`] turns their outcomes
 //! into scores, tables and charts, one family per file; [`report`] writes the Markdown.
 
+pub mod bands;
 pub mod jobs;
 pub mod reference;
 pub mod report;
