@@ -39,7 +39,10 @@ pub fn derive(
     for &seed in seeds {
         let c = compare(scene, seed, threads, false)?;
         for (b, v) in scene.compare.bands.iter().zip(&mut values) {
-            v.push(c.get(&b.model, &b.score, b.height).map_or(f64::NAN, |s| s.value));
+            v.push(
+                c.get(&b.model, &b.score, b.height)
+                    .map_or(f64::NAN, |s| s.value),
+            );
         }
     }
     let n = seeds.len() as f64;
@@ -72,7 +75,13 @@ pub fn table(rows: &[BandSeeds], false_failure: f64) -> String {
     let _ = writeln!(
         text,
         "{:<8} {:<24} {:>6} {:>10} {:>10} {:>24} {:>22}",
-        "model", "score", "height", "mean", "sd", format!("interval ({false_failure:e})"), "band now"
+        "model",
+        "score",
+        "height",
+        "mean",
+        "sd",
+        format!("interval ({false_failure:e})"),
+        "band now"
     );
     for r in rows {
         let bound = |b: Option<f64>| b.map_or("-".to_string(), |v| format!("{v}"));

@@ -62,6 +62,18 @@ pub struct DiffusionSpec {
     /// The fit starts at this drop (d), past the super-diffusive start (Choi et al. 2004).
     #[serde(default = "default_fit_from")]
     pub fit_from: f64,
+    /// The fit ends at this drop (d); no end by default.
+    pub fit_to: Option<f64>,
+    /// Start cells whose mean drift is removed: width in x and height in z (d).
+    #[serde(default = "default_start_cell")]
+    pub cell: [f64; 2],
+    /// Only particles now at or above this height (d) count.
+    #[serde(default)]
+    pub above: f64,
+}
+
+fn default_start_cell() -> [f64; 2] {
+    [1.0, 2.0]
 }
 
 /// `[compare.packing]`: when and how finely the packing's structure is measured.
@@ -206,10 +218,41 @@ impl CompareSpec {
                     ),
                 ));
             }
-            if d.fit_from.is_nan() || d.fit_from < 0.0 {
+            if !(d.fit_from.is_finite() && d.fit_from >= 0.0) {
                 return Err(bad(
                     "compare.diffusion.fit_from",
                     format!("must be a non-negative drop in d (got {})", d.fit_from),
+                ));
+            }
+            if let Some(to) = d.fit_to
+                && !(to.is_finite() && to > d.fit_from)
+            {
+                return Err(bad(
+                    "compare.diffusion.fit_to",
+                    format!(
+                        "must be a finite drop in d above fit_from = {} (got {to})",
+                        d.fit_from
+                    ),
+                ));
+            }
+            // Cells under 0.1 d hold one particle each: nothing to take a drift from.
+            if !d.cell.iter().all(|c| c.is_finite() && *c >= 0.1) {
+                return Err(bad(
+                    "compare.diffusion.cell",
+                    format!(
+                        "must be [width, height] of at least 0.1 d each (got {:?})",
+                        d.cell
+                    ),
+                ));
+            }
+            if !(d.above.is_finite() && (0.0..silo.height()).contains(&d.above)) {
+                return Err(bad(
+                    "compare.diffusion.above",
+                    format!(
+                        "must be a height in d from 0 to the silo's {} (got {})",
+                        silo.height(),
+                        d.above
+                    ),
                 ));
             }
         }

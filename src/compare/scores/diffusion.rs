@@ -246,8 +246,14 @@ fn model(
         jackknife_ci(&leave_one_out)
     });
     let window = format!(
-        "d; particles from x in {:?}, z in {:?} d, all replicas pooled; drift removed per {} x {} d start cell (linear in start x and drop); fit of var x = 2 b_p drop + c from a drop of {} d; 95 % jackknife interval (Student t)",
-        d.x, d.z, removal.cell[0], removal.cell[1], d.fit_from
+        "d; particles from x in {:?}, z in {:?} d, all replicas pooled; drift removed per {} x {} d start cell (linear in start x and drop), particles above z = {} d; fit of var x = 2 b_p drop + c for drops from {} d{}; 95 % jackknife interval (Student t)",
+        d.x,
+        d.z,
+        removal.cell[0],
+        removal.cell[1],
+        removal.above,
+        removal.fit[0],
+        d.fit_to.map_or(String::new(), |to| format!(" to {to} d"))
     );
     out.push_value(name, "b_p", None, b_p, ci, &window);
     // b from the mean flow where it can be fitted; in plug flow (no profile to fit) the
@@ -275,9 +281,9 @@ fn model(
 /// The drift removal a scene's `[compare.diffusion]` asks for.
 pub fn drift_removal(d: &DiffusionSpec) -> DriftRemoval {
     DriftRemoval {
-        cell: [1.0, 2.0],
-        above: 0.0,
-        fit: [d.fit_from, f64::INFINITY],
+        cell: d.cell,
+        above: d.above,
+        fit: [d.fit_from, d.fit_to.unwrap_or(f64::INFINITY)],
     }
 }
 
