@@ -1,0 +1,155 @@
+//! The spot model's configuration: the spot (radius, influence, walk, walls), the packing, the
+//! shift's timing and the relaxation.
+
+use super::walk::Walk;
+use crate::models::void::Regime;
+use crate::models::void::lattice::LatticeKind;
+
+/// How a spot's weight falls off with distance `r` from its centre.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Influence {
+    /// `w = 1` for `r <= r_s` (thesis). Edges are compared with a relative tolerance of 1e-9
+    /// so that particles exactly at `r_s` (the void-model limit) count robustly as inside.
+    Step,
+    /// `w = (1 - (r / cutoff)^2)^2` for `r < cutoff` (d): smooth, compact.
+    Bump {
+        /// Range beyond which `w = 0` (d).
+        cutoff: f64,
+    },
+}
+
+/// When the particle shift of a spot move is applied.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Timing {
+    /// Particles around the spot's position are shifted by its previous step's move (thesis).
+    Late,
+    /// Particles around the midpoint of this step's move are shifted by it (Rycroft et al.).
+    Midpoint,
+}
+
+/// How spots meet side walls.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum WallRule {
+    /// The spot centre stays `buffer` (d) from the walls; a move past it is truncated (Rycroft).
+    Truncate {
+        /// Wall buffer `d_w` (d).
+        buffer: f64,
+    },
+    /// Spots are incompressible: the centre stays a full radius from the walls (thesis).
+    Incompressible,
+}
+
+/// The spot's walk: a calibrated continuous walk, or hops on the packing lattice.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SpotWalk {
+    /// A random walk with constant rise.
+    Free(Walk),
+    /// Hops to an up-neighbour site of the packing lattice that holds a particle (the void
+    /// model's exclusion rule); none holds one: the spot leaves.
+    Lattice,
+}
+
+/// The packing the particles start in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Packing {
+    /// Particles on the sites of a lattice (the lattice walk needs one).
+    Lattice(LatticeKind),
+    /// A random packing: a loose fill compacted by gravity-like relaxation
+    /// ([`random_fill`](super::relax::random_fill)).
+    Random,
+}
+
+impl Packing {
+    /// The name used in scenes.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Packing::Lattice(kind) => kind.name(),
+            Packing::Random => "random",
+        }
+    }
+}
+
+/// Which spot moves are followed by a relaxation of the packing around them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Relaxation {
+    /// None (the thesis).
+    Off,
+    /// Every move (Rycroft et al. 2006).
+    Every,
+    /// Each move with probability `1 / one_in`, drawn independently (Rycroft's "1 in k").
+    OneIn(u32),
+}
+
+/// How the packing is relaxed after spot moves (Rycroft et al. 2006).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RelaxConfig {
+    /// Which moves.
+    pub when: Relaxation,
+    /// Fraction of an overlap removed per pass (dimensionless; Rycroft: 0.8).
+    pub push: f64,
+}
+
+impl RelaxConfig {
+    /// No relaxation.
+    pub const OFF: RelaxConfig = RelaxConfig {
+        when: Relaxation::Off,
+        push: 0.8,
+    };
+}
+
+/// A spot model's configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpotConfig {
+    /// Name in the scene.
+    pub name: String,
+    /// Field path for errors, e.g. `model[2]`.
+    pub field_path: String,
+    /// The initial packing.
+    pub packing: Packing,
+    /// Spot radius `r_s` (d).
+    pub radius: f64,
+    /// Excess volume per spot in particle volumes; `1/alpha` spots enter per drained particle.
+    pub alpha: f64,
+    /// Spots enter every `kappa` steps.
+    pub kappa: u64,
+    /// The walk.
+    pub walk: SpotWalk,
+    /// Influence function.
+    pub influence: Influence,
+    /// `Some(n)`: the thesis's constant number of particles in a spot instead of the exact count.
+    pub constant_occupancy: Option<f64>,
+    /// Shift timing.
+    pub timing: Timing,
+    /// Walls.
+    pub walls: WallRule,
+    /// Draining or steady.
+    pub regime: Regime,
+    /// Particles stay put; their would-be displacements feed the velocity probes (thesis 5.5).
+    pub frozen: bool,
+    /// 2D mode in a 3D slab: spots keep to the mid-plane and never move in y.
+    pub planar: bool,
+    /// Relaxation of the packing after spot moves.
+    pub relax: RelaxConfig,
+    /// In a velocity-only run, spots retire above the highest height looked at plus their
+    /// range (nothing lower depends on them); `false` keeps them to the top of the packing.
+    pub retire_early: bool,
+}
+
+/// Distance (d) a spot's centre keeps from the side walls: the wall buffer, or a full radius
+/// for incompressible spots.
+pub(super) fn wall_margin(config: &SpotConfig) -> f64 {
+    match config.walls {
+        WallRule::Truncate { buffer } => buffer,
+        WallRule::Incompressible => config.radius,
+    }
+}
+
+/// Distance (d) within which a spot moves particles: its radius (with a relative 1e-9 so that
+/// particles exactly at `r_s` count as inside, see [`Influence::Step`]), or the bump's cutoff.
+#[inline]
+pub(super) fn influence_range(config: &SpotConfig) -> f64 {
+    match config.influence {
+        Influence::Step => config.radius * (1.0 + 1e-9),
+        Influence::Bump { cutoff } => cutoff,
+    }
+}

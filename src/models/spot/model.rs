@@ -1,0 +1,226 @@
+//! [`SpotModel`]: the spot model behind the [`Model`] trait (setup, stepping, jam and stall
+//! detection, the view the probes see, work counters and the manifest's description).
+
+use super::config::{Relaxation, SpotConfig, SpotWalk};
+use super::state::SpotState;
+use crate::error::{Error, Result};
+use crate::model::{
+    Model, Move, Needs, ParticleSet, Request, StepInfo, StopReason, Tracer, View, WorkCounters,
+};
+use crate::rng::SimRng;
+use crate::silo::Silo;
+use nalgebra::Point3;
+
+/// The spot model behind the [`Model`] trait.
+pub struct SpotModel {
+    config: SpotConfig,
+    state: Option<SpotState>,
+    needs: Needs,
+    tracer_ids: Vec<u32>,
+    tracers: Vec<Tracer>,
+    moves: Vec<Move>,
+    /// Step at which a particle last drained, and the count then (jam detection).
+    last_drain_step: u64,
+    drained_at_last_check: u64,
+    /// Steps a spot takes to rise through the packing.
+    transit_steps: u64,
+}
+
+impl SpotModel {
+    /// A model with `config`; the packing is built in `setup`.
+    pub fn new(config: SpotConfig) -> Self {
+        Self {
+            config,
+            state: None,
+            needs: Needs::NONE,
+            tracer_ids: Vec::new(),
+            tracers: Vec::new(),
+            moves: Vec::new(),
+            last_drain_step: 0,
+            drained_at_last_check: 0,
+            transit_steps: 1,
+        }
+    }
+
+    /// The state, once set up.
+    pub fn state(&self) -> Option<&SpotState> {
+        self.state.as_ref()
+    }
+}
+
+impl Model for SpotModel {
+    fn name(&self) -> &str {
+        &self.config.name
+    }
+
+    fn kind(&self) -> &'static str {
+        "spot"
+    }
+
+    fn provides(&self) -> Needs {
+        Needs::PARTICLE_MODEL
+    }
+
+    fn setup(&mut self, silo: &Silo, request: &Request, rng: &mut SimRng) -> Result<()> {
+        // A velocity-only scene lets spots retire above the highest height it looks at.
+        let velocity_only = self.config.retire_early
+            && !request.needs.is_empty()
+            && request.needs == Needs::VELOCITY;
+        let top =
+            (velocity_only && request.top_of_interest > 0.0).then_some(request.top_of_interest);
+        let state = SpotState::new(self.config.clone(), silo, top, rng).map_err(Error::Invalid)?;
+        self.tracer_ids = request
+            .tracer_seeds
+            .iter()
+            .map(|seed| {
+                crate::model::nearest(
+                    state.origins.len(),
+                    |id| Point3::from(state.origins[id]),
+                    seed,
+                )
+                .expect("a packing has particles") as u32
+            })
+            .collect();
+        self.tracers = self
+            .tracer_ids
+            .iter()
+            .enumerate()
+            .map(|(seed, &id)| Tracer {
+                seed,
+                position: Point3::from(state.origins[id as usize]),
+                drained: false,
+            })
+            .collect();
+        self.needs = request.needs;
+        self.transit_steps = match self.config.walk {
+            SpotWalk::Free(w) => (silo.height() / w.dz).ceil() as u64,
+            SpotWalk::Lattice => state.sites().layer_start.len() as u64,
+        }
+        .max(1);
+        self.state = Some(state);
+        Ok(())
+    }
+
+    fn step(&mut self, rng: &mut SimRng) -> Result<StepInfo> {
+        let state = self.state.as_mut().ok_or_else(|| Error::Model {
+            model: self.config.name.clone(),
+            message: "step called before setup".into(),
+        })?;
+        self.moves.clear();
+        if self.needs.contains(Needs::VELOCITY) {
+            let moves = &mut self.moves;
+            state.step(rng, |_, from, to| {
+                moves.push(Move {
+                    from: Point3::from(from),
+                    to: Point3::from(to),
+                })
+            });
+        } else {
+            state.step(rng, |_, _, _| {});
+        }
+        for (tracer, &id) in self.tracers.iter_mut().zip(&self.tracer_ids) {
+            match state.position(id) {
+                Some(p) if state.returns[id as usize] == 0 => tracer.position = Point3::from(p),
+                _ => tracer.drained = true,
+            }
+        }
+        let drained = if self.config.frozen {
+            self.config.alpha * state.spots_inserted as f64
+        } else {
+            state.drained as f64
+        };
+        let stalled = state.spots.is_empty()
+            && state.steps > self.config.kappa
+            && matches!(self.config.walk, SpotWalk::Lattice)
+            && state
+                .sites()
+                .orifice_sites
+                .iter()
+                .all(|&s| state.occupant_of_site(s).is_none());
+        // Nothing drained for ten transits of a spot through the silo: the packing has jammed
+        // (without relaxation it can compact until no particle is left over the orifice).
+        if state.drained > self.drained_at_last_check {
+            self.drained_at_last_check = state.drained;
+            self.last_drain_step = state.steps;
+        }
+        let jammed = !self.config.frozen
+            && state.steps - self.last_drain_step > 10 * self.transit_steps * self.config.kappa;
+        let stop = if stalled {
+            Some(StopReason::Drained)
+        } else if jammed {
+            Some(StopReason::Jammed)
+        } else {
+            None
+        };
+        Ok(StepInfo { drained, stop })
+    }
+
+    fn view(&self) -> View<'_> {
+        let drained = self.state.as_ref().map_or(0.0, |s| {
+            if self.config.frozen {
+                self.config.alpha * s.spots_inserted as f64
+            } else {
+                s.drained as f64
+            }
+        });
+        View {
+            drained,
+            field: None,
+            tracers: &self.tracers,
+            moves: &self.moves,
+            particles: self.state.as_ref().map(|s| s as &dyn ParticleSet),
+        }
+    }
+
+    fn work(&self) -> WorkCounters {
+        let s = self.state.as_ref();
+        WorkCounters {
+            steps: s.map_or(0, |s| s.steps),
+            spot_moves: s.map_or(0, |s| s.spot_moves),
+            particle_updates: s.map_or(0, |s| s.particle_updates),
+            relaxations: s.map_or(0, |s| s.relaxations),
+            ..WorkCounters::default()
+        }
+    }
+
+    fn describe(&self) -> String {
+        let c = &self.config;
+        let walk = match c.walk {
+            SpotWalk::Free(w) => format!(
+                "{:?} walk (sigma {:.4} d, rho {:.4} d, dz {} d, long-run b {:.4} d)",
+                w.kind,
+                w.sigma,
+                w.rho,
+                w.dz,
+                w.b_long_run()
+            ),
+            SpotWalk::Lattice => "lattice walk".into(),
+        };
+        format!(
+            "{} particles on {}, r_s = {} d, alpha = {}, kappa = {}, {walk}, {:?} influence, {}, {:?} timing, {:?}, {:?}, {}{}{}",
+            self.state.as_ref().map_or(0, |s| s.origins.len()),
+            c.packing.name(),
+            c.radius,
+            c.alpha,
+            c.kappa,
+            c.influence,
+            c.constant_occupancy
+                .map_or("exact occupancy".into(), |n| format!(
+                    "constant occupancy {n}"
+                )),
+            c.timing,
+            c.walls,
+            c.regime,
+            match c.relax.when {
+                Relaxation::Off => "no relaxation".to_string(),
+                Relaxation::Every => format!("relaxed after every move (push {})", c.relax.push),
+                Relaxation::OneIn(k) => format!(
+                    "relaxed after 1 in {k} moves at random (push {})",
+                    c.relax.push
+                ),
+            },
+            if c.frozen { ", frozen" } else { "" },
+            if c.planar { ", 2D mode" } else { "" },
+        )
+    }
+}

@@ -1,0 +1,208 @@
+//! The particle shift of a spot move and the relaxation after it: the hot loop of the spot
+//! model.
+
+use super::SpotState;
+use super::cells::Found;
+use super::config::{Influence, Relaxation, influence_range};
+use super::relax;
+use super::state::{R_P, ShiftStats};
+use crate::models::void::Regime;
+use crate::rng::SimRng;
+use rand::RngExt;
+
+impl SpotState {
+    /// The influence range (d).
+    pub fn range(&self) -> f64 {
+        influence_range(&self.config)
+    }
+
+    /// A spot's weight for a particle at squared distance `r2` (d^2) from its centre.
+    fn weight(&self, r2: f64) -> f64 {
+        match self.config.influence {
+            Influence::Step => 1.0,
+            Influence::Bump { cutoff } => {
+                let s = 1.0 - r2 / (cutoff * cutoff);
+                s * s
+            }
+        }
+    }
+
+    /// Shifts the particles around `centre` (d) by `-alpha w_i d_s / sum w` for a spot move
+    /// `d_s` (d); `on_shift(id, from, to)` sees every shift. Frozen: computed, not applied.
+    pub fn shift(
+        &mut self,
+        centre: [f64; 3],
+        d_s: [f64; 3],
+        mut on_shift: impl FnMut(u32, [f64; 3], [f64; 3]),
+    ) -> ShiftStats {
+        let mut scratch = std::mem::take(&mut self.found);
+        let count = self.cells.query(centre, self.range(), &mut scratch);
+        let found = &scratch[..count];
+        let mut stats = ShiftStats {
+            particles: count,
+            ..ShiftStats::default()
+        };
+        if count == 0 {
+            self.found = scratch;
+            return stats;
+        }
+        let step = matches!(self.config.influence, Influence::Step);
+        // Weights are cheap: computed again in the loop rather than stored.
+        let total = match self.config.constant_occupancy {
+            Some(n) => n,
+            None if step => count as f64,
+            None => found.iter().map(|f| self.weight(f.r2)).sum(),
+        };
+        let scale = -self.config.alpha / total;
+        let frozen = self.config.frozen;
+        for f in found.iter() {
+            let w = if step { 1.0 } else { self.weight(f.r2) };
+            let entry = self.cells.entry(f);
+            let from = entry.position;
+            let d = [scale * w * d_s[0], scale * w * d_s[1], scale * w * d_s[2]];
+            for (total, part) in stats.sum.iter_mut().zip(d) {
+                *total += part;
+            }
+            let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
+            on_shift(entry.id, from, to);
+            if !frozen {
+                self.place(f, entry.id, to, d);
+            }
+        }
+        self.particle_updates += count as u64;
+        self.found = scratch;
+        self.settle_moved();
+        stats
+    }
+
+    /// Moves the found entry of particle `id` by `d` to `to` (d), confined; a particle that
+    /// leaves through the orifice or outgrows its cell is queued for [`Self::settle_moved`].
+    #[inline(always)]
+    fn place(&mut self, f: &Found, id: u32, to: [f64; 3], d: [f64; 3]) {
+        let (to, leaves) = self.confine(to);
+        if leaves {
+            self.leaving.push(id);
+        }
+        let step = d[0].abs().max(d[1].abs()).max(d[2].abs());
+        if self.cells.set_position(f, to, step) {
+            self.rebin.push(id);
+        }
+    }
+
+    /// Re-bins and drains the particles [`Self::place`] queued: entries move only once a
+    /// query's slots are no longer needed.
+    fn settle_moved(&mut self) {
+        for id in std::mem::take(&mut self.rebin) {
+            self.cells.rebin(id);
+        }
+        let leaving = std::mem::take(&mut self.leaving);
+        for &id in &leaving {
+            self.cells.remove(id);
+            self.drained += 1;
+            if self.config.regime == Regime::Steady {
+                self.waiting.push_back(id);
+            }
+        }
+        self.leaving = leaving;
+        self.leaving.clear();
+    }
+
+    /// Relaxes the packing around `centre` (d), Rycroft et al. 2006: the particles within
+    /// `r_s + d` are mobile, those in the next 1 d shell fixed; one Jacobi pass pushes every
+    /// overlapping pair apart by `push` times its overlap (half each between mobile particles)
+    /// and particles off the walls. `on_shift(id, from, to)` sees every move.
+    pub fn relax(&mut self, centre: [f64; 3], mut on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
+        // Mobile: everything the move shifted (r_s, or the bump's cutoff) plus one diameter.
+        let shifted = match self.config.influence {
+            Influence::Step => self.config.radius,
+            Influence::Bump { cutoff } => cutoff,
+        };
+        let mobile_range = shifted + 1.0;
+        let mut found = std::mem::take(&mut self.relax_found);
+        let count = self.cells.query(centre, mobile_range + 1.0, &mut found);
+        found.truncate(count);
+        // Mobile particles first: the pass moves the first `mobile` points.
+        let mut mobile = 0;
+        for k in 0..found.len() {
+            if found[k].r2 <= mobile_range * mobile_range {
+                found.swap(k, mobile);
+                mobile += 1;
+            }
+        }
+        let mut points = std::mem::take(&mut self.relax_points);
+        points.clear();
+        points.extend(found.iter().map(|f| self.cells.entry(f).position));
+        let [w, t] = self.walls;
+        let push = self.config.relax.push;
+        let silo = &self.silo;
+        let mut moves = std::mem::take(&mut self.relax_moves);
+        self.relaxer.pass(
+            &points,
+            mobile,
+            push,
+            |p| relax::wall_push(p, w, t, push, |x, y| silo.orifice_contains(x, y)),
+            &mut moves,
+        );
+        for (k, &d) in moves.iter().enumerate() {
+            if d == [0.0; 3] {
+                continue;
+            }
+            let from = points[k];
+            let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
+            let id = self.cells.entry(&found[k]).id;
+            on_shift(id, from, to);
+            self.place(&found[k], id, to, d);
+        }
+        self.relaxations += 1;
+        self.relaxed_particles += mobile as u64;
+        self.relax_found = found;
+        self.relax_points = points;
+        self.relax_moves = moves;
+        self.settle_moved();
+    }
+
+    /// Shifts the particles for a spot move `d_s` (d) about `centre` (d), then relaxes the
+    /// packing there if this move is one the configuration relaxes after.
+    pub(super) fn move_particles(
+        &mut self,
+        centre: [f64; 3],
+        d_s: [f64; 3],
+        rng: &mut SimRng,
+        on_shift: &mut impl FnMut(u32, [f64; 3], [f64; 3]),
+    ) {
+        self.shift(centre, d_s, &mut *on_shift);
+        if d_s == [0.0; 3] {
+            // Nothing moved (a late shift's first step): nothing to relax.
+            return;
+        }
+        let relax = match self.config.relax.when {
+            Relaxation::Off => false,
+            Relaxation::Every => true,
+            Relaxation::OneIn(k) => rng.random_range(0..k) == 0,
+        };
+        if relax {
+            self.relax(centre, &mut *on_shift);
+        }
+    }
+
+    /// Confines a shifted centre to the box; returns it and whether it left through the
+    /// orifice (its centre crossed the floor over the opening).
+    #[inline(always)]
+    fn confine(&self, mut p: [f64; 3]) -> ([f64; 3], bool) {
+        let [w, t] = self.walls;
+        p[0] = p[0].clamp(R_P, w - R_P);
+        if t > 0.0 {
+            p[1] = p[1].clamp(R_P, t - R_P);
+        }
+        if p[2] < R_P {
+            let open = self.silo.orifice_contains(p[0], p[1]);
+            if p[2] < 0.0 && open {
+                return (p, true);
+            }
+            if !open {
+                p[2] = R_P;
+            }
+        }
+        (p, false)
+    }
+}

@@ -1,0 +1,332 @@
+//! The spot model's state ([`SpotState`]): particles, spots and counters, and how it is built
+//! (the configuration checked, the packing filled, the cell list prepared).
+
+use super::cells::{CellList, Found};
+use super::config::{
+    Packing, Relaxation, SpotConfig, SpotWalk, Timing, WallRule, influence_range, wall_margin,
+};
+use super::relax::{self, Relaxer};
+use crate::error::InvalidField;
+use crate::model::ParticleSet;
+use crate::models::void::lattice::Lattice;
+use crate::rng::SimRng;
+use crate::silo::{Orifice, Silo};
+use nalgebra::Point3;
+
+/// Particle radius (d).
+pub(super) const R_P: f64 = 0.5;
+
+/// A spot in flight.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spot {
+    /// Centre (d).
+    pub position: [f64; 3],
+    /// Its last horizontal walk step (d), for correlated walks.
+    pub last_step: [f64; 2],
+    /// Its last full move (d), for late timing.
+    pub last_move: [f64; 3],
+    /// Lattice site (lattice walk only).
+    pub site: u32,
+}
+
+/// Counters of the particle shift of one spot move.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ShiftStats {
+    /// Particles shifted.
+    pub particles: usize,
+    /// Sum of their shifts before confinement (d); `-alpha d_s` exactly in exact arithmetic.
+    pub sum: [f64; 3],
+}
+
+/// The spot model's state, usable without the `Model` wrapper.
+#[derive(Debug, Clone)]
+pub struct SpotState {
+    /// Configuration.
+    pub config: SpotConfig,
+    /// Where each particle started (d).
+    pub origins: Vec<[f64; 3]>,
+    /// Times each particle was put back on top (steady regime).
+    pub returns: Vec<u32>,
+    /// Spots in flight.
+    pub spots: Vec<Spot>,
+    /// Drained particles waiting to return on top (steady regime), first out first back.
+    pub waiting: std::collections::VecDeque<u32>,
+    /// The packing lattice (sites, up-edges, orifice sites), for lattice packings.
+    pub lattice: Option<Lattice>,
+    // The fields below are `pub(super)` for the step (`step.rs`) and the shift (`shift.rs`),
+    // which are separate files of this one model, not for other models.
+    /// The particles in the packing, cell by cell (positions in d).
+    pub(super) cells: CellList,
+    /// The silo the packing fills.
+    pub(super) silo: Silo,
+    /// Height (d) above which spots retire.
+    pub(super) retire_above: f64,
+    /// Fill height (d): where returning particles are put.
+    pub(super) fill_top: f64,
+    /// Width and thickness (d; thickness 0 in 2D), for confinement in the hot loop.
+    pub(super) walls: [f64; 2],
+    /// Steps taken.
+    pub steps: u64,
+    /// Spots inserted.
+    pub spots_inserted: u64,
+    /// Particles that left through the orifice.
+    pub drained: u64,
+    /// Spot moves.
+    pub spot_moves: u64,
+    /// Particle shifts applied (or, frozen, computed).
+    pub particle_updates: u64,
+    /// Relaxation passes run.
+    pub relaxations: u64,
+    /// Mobile particles the relaxation passes moved (or examined).
+    pub relaxed_particles: u64,
+    /// The relaxation pass and its local grid, reused between moves.
+    pub(super) relaxer: Relaxer,
+    /// Scratch of a relaxation: the particles found around the move, mobile ones first.
+    pub(super) relax_found: Vec<Found>,
+    /// Scratch of a relaxation: their positions (d).
+    pub(super) relax_points: Vec<[f64; 3]>,
+    /// Scratch of a relaxation: the moves (d) the pass gives them.
+    pub(super) relax_moves: Vec<[f64; 3]>,
+    /// Scratch of a shift: the particles within the spot's range.
+    pub(super) found: Vec<Found>,
+    /// Particles a shift moved out of their cells, to re-bin once the query is done.
+    pub(super) rebin: Vec<u32>,
+    /// Particles a shift moved out through the orifice, to drain once the query is done.
+    pub(super) leaving: Vec<u32>,
+}
+
+/// Whether the orifice keeps an area (a length in 2D mode) at least `margin` (d) from the walls,
+/// where spots can be inserted.
+fn entry_has_room(silo: &Silo, margin: f64, planar: bool) -> bool {
+    let (w, t) = (silo.width(), silo.thickness().unwrap_or(0.0));
+    let (cx, cy) = silo.orifice().center();
+    let x =
+        (cx - silo.orifice().half_x()).max(margin)..(cx + silo.orifice().half_x()).min(w - margin);
+    if x.is_empty() {
+        return false;
+    }
+    if !silo.is_3d() || planar {
+        // Spots keep to y = cy (the mid-plane of the orifice), where the orifice spans x.
+        return true;
+    }
+    let (ylo, yhi) = (margin, t - margin);
+    match silo.orifice() {
+        Orifice::Slot { .. } => ylo < yhi,
+        Orifice::Rect { half_y, .. } => (cy - half_y).max(ylo) < (cy + half_y).min(yhi),
+        Orifice::Disc { radius, .. } => {
+            // Nearest point of the admissible box to the disc's centre.
+            let nx = cx.clamp(margin, w - margin);
+            let ny = cy.clamp(ylo, yhi);
+            ylo < yhi && (nx - cx).powi(2) + (ny - cy).powi(2) < radius * radius
+        }
+    }
+}
+
+/// The scene path of the configuration's `name` field, e.g. `model[2].packing`, for errors.
+fn config_field(config: &SpotConfig, name: &str) -> String {
+    format!("{}.{name}", config.field_path)
+}
+
+/// Refuses settings that cannot go together: the lattice walk without a lattice packing, with
+/// relaxation or with late timing, and relaxation of a frozen packing.
+fn check_combinations(config: &SpotConfig) -> Result<(), InvalidField> {
+    let field = |f: &str| config_field(config, f);
+    if config.packing == Packing::Random && config.walk == SpotWalk::Lattice {
+        return Err(InvalidField::new(
+            field("packing"),
+            "the lattice walk hops between lattice sites: it needs a lattice packing",
+        ));
+    }
+    if config.relax.when != Relaxation::Off && config.frozen {
+        return Err(InvalidField::new(
+            field("relaxation"),
+            "a frozen packing does not move, so there is nothing to relax",
+        ));
+    }
+    if config.relax.when != Relaxation::Off && config.walk == SpotWalk::Lattice {
+        return Err(InvalidField::new(
+            field("relaxation"),
+            "the lattice walk needs its particles on lattice sites, which relaxation moves them off",
+        ));
+    }
+    if config.timing == Timing::Late && config.walk == SpotWalk::Lattice {
+        return Err(InvalidField::new(
+            field("timing"),
+            "the lattice walk needs midpoint timing",
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses spots that have no room: kept [`wall_margin`] from the walls they must fit across
+/// the silo and, walking freely, enter through some part of the orifice.
+fn check_room(config: &SpotConfig, silo: &Silo) -> Result<(), InvalidField> {
+    let (w, t) = (silo.width(), silo.thickness().unwrap_or(0.0));
+    let margin = wall_margin(config);
+    // The margin is the spot radius for incompressible spots, else the wall buffer.
+    let margin_field = config_field(
+        config,
+        if matches!(config.walls, WallRule::Incompressible) {
+            "radius"
+        } else {
+            "wall_buffer"
+        },
+    );
+    if 2.0 * margin >= w || (silo.is_3d() && !config.planar && 2.0 * margin >= t) {
+        return Err(InvalidField::new(
+            margin_field,
+            format!(
+                "spots must stay {margin} d from the walls, which leaves no room in a silo {w} d wide{}",
+                if silo.is_3d() {
+                    format!(" and {t} d thick")
+                } else {
+                    String::new()
+                }
+            ),
+        ));
+    }
+    if !matches!(config.walk, SpotWalk::Lattice) && !entry_has_room(silo, margin, config.planar) {
+        return Err(InvalidField::new(
+            margin_field,
+            format!(
+                "spots cannot enter: no part of the orifice lies {margin} d or more from the walls"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The initial packing: the lattice and its sites, or no lattice and a random fill drawn from
+/// `rng`; positions in d.
+fn fill(
+    config: &SpotConfig,
+    silo: &Silo,
+    rng: &mut SimRng,
+) -> Result<(Option<Lattice>, Vec<[f64; 3]>), InvalidField> {
+    let (w, t) = (silo.width(), silo.thickness().unwrap_or(0.0));
+    match config.packing {
+        Packing::Lattice(kind) => {
+            let lattice = Lattice::build(kind, silo, &config.field_path)?;
+            let positions = lattice.positions.clone();
+            Ok((Some(lattice), positions))
+        }
+        Packing::Random => {
+            let thin = w < 1.0 || silo.height() < 1.0 || (silo.is_3d() && t < 1.0);
+            if thin {
+                return Err(InvalidField::new(
+                    config_field(config, "packing"),
+                    "a random packing needs a silo at least 1 d wide, thick and high",
+                ));
+            }
+            let fill = relax::random_fill(silo, rng);
+            // Random sequential addition gives up on a particle after 1,000 misses; a silo too
+            // thin for the loose fill's density would be silently short.
+            if fill.positions.is_empty() || (fill.positions.len() as f64) < 0.9 * fill.target as f64
+            {
+                return Err(InvalidField::new(
+                    config_field(config, "packing"),
+                    format!(
+                        "the silo is too thin for a random packing: {} of {} particles fitted",
+                        fill.positions.len(),
+                        fill.target
+                    ),
+                ));
+            }
+            Ok((None, fill.positions))
+        }
+    }
+}
+
+impl SpotState {
+    /// Fills `silo` with the packing (a random one draws from `rng`) and prepares the cell
+    /// list. Spots retire above `top_of_interest + range` when that is below the packing
+    /// (nothing lower depends on them).
+    pub fn new(
+        config: SpotConfig,
+        silo: &Silo,
+        top_of_interest: Option<f64>,
+        rng: &mut SimRng,
+    ) -> Result<Self, InvalidField> {
+        check_combinations(&config)?;
+        check_room(&config, silo)?;
+        // The packing last: a random fill takes seconds, and a bad scene should not wait for it.
+        let (lattice, positions) = fill(&config, silo, rng)?;
+        let (w, t) = (silo.width(), silo.thickness().unwrap_or(0.0));
+        let range = influence_range(&config);
+        let extent = [w, t.max(1.0), silo.height() + 1.0];
+        let mut cells = CellList::new(extent, range, positions.len());
+        for (id, p) in positions.iter().enumerate() {
+            cells.insert(id as u32, *p);
+        }
+        let fill_top = positions.iter().map(|p| p[2]).fold(0.0, f64::max);
+        let retire_above =
+            top_of_interest.map_or(fill_top + range, |top| (top + range).min(fill_top + range));
+        let n = positions.len();
+        Ok(Self {
+            origins: positions,
+            returns: vec![0; n],
+            spots: Vec::new(),
+            waiting: std::collections::VecDeque::new(),
+            lattice,
+            cells,
+            silo: silo.clone(),
+            retire_above,
+            fill_top,
+            walls: [silo.width(), silo.thickness().unwrap_or(0.0)],
+            steps: 0,
+            spots_inserted: 0,
+            drained: 0,
+            spot_moves: 0,
+            particle_updates: 0,
+            relaxations: 0,
+            relaxed_particles: 0,
+            relaxer: Relaxer::default(),
+            relax_found: Vec::new(),
+            relax_points: Vec::new(),
+            relax_moves: Vec::new(),
+            found: Vec::with_capacity(512),
+            rebin: Vec::new(),
+            leaving: Vec::new(),
+            config,
+        })
+    }
+
+    /// The packing's lattice. Panics for a random packing: only the lattice walk calls it,
+    /// and [`SpotState::new`] refuses the lattice walk without a lattice packing.
+    pub fn sites(&self) -> &Lattice {
+        self.lattice
+            .as_ref()
+            .expect("the lattice walk has a lattice packing (checked in SpotState::new)")
+    }
+
+    /// Particle at lattice `site`, if one sits within `r_p / 2` of it.
+    pub fn occupant_of_site(&self, site: u32) -> Option<u32> {
+        self.cells
+            .first_within(self.sites().positions[site as usize], 0.25)
+    }
+
+    /// Where particle `id` is (d), if it is in the packing.
+    pub fn position(&self, id: u32) -> Option<[f64; 3]> {
+        self.cells.position(id)
+    }
+
+    /// Whether particle `id` is in the packing.
+    pub fn present(&self, id: u32) -> bool {
+        self.cells.position(id).is_some()
+    }
+}
+
+impl ParticleSet for SpotState {
+    fn count(&self) -> usize {
+        self.origins.len()
+    }
+    fn position(&self, id: usize) -> Option<Point3<f64>> {
+        self.cells.position(id as u32).map(Point3::from)
+    }
+    fn origin(&self, id: usize) -> Point3<f64> {
+        Point3::from(self.origins[id])
+    }
+    fn returns(&self, id: usize) -> u32 {
+        self.returns[id]
+    }
+}
