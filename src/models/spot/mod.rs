@@ -12,6 +12,10 @@
 //! order, drawing its walk step, and displaces the particles around it. With `alpha = 1`,
 //! `r_s = r_p`, step influence, a lattice walk and particles on that lattice this is exactly
 //! the void model (the `vm-limit` check).
+//!
+//! The configuration is in `config.rs`, the state and its construction in `state.rs`, the step
+//! (insertion, spot moves) in `step.rs`, the particle shift and relaxation in `shift.rs` and
+//! the [`Model`](crate::model::Model) in `model.rs`; their items are re-exported here.
 
 pub mod cells;
 mod config;
