@@ -139,10 +139,38 @@ pub struct CkmFigures {
 pub fn run(quick: bool) -> (CheckReport, CkmFigures) {
     let mut out = String::new();
     let mut fig = CkmFigures::default();
+    space_order(&mut out, &mut fig);
+    z_orders(&mut out, &mut fig);
+    flux_drift_2d(&mut out, &mut fig);
+    flux_drift_3d(&mut out, &mut fig);
+    top_hats(&mut out, &mut fig);
+    explicit_refusal(&mut out, &mut fig);
+    adi_3d(&mut out, &mut fig, quick);
+    if !quick {
+        timing_table(&mut out);
+    }
+    let passed = verdict(&mut out, &fig);
+    (CheckReport { text: out, passed }, fig)
+}
+
+/// The 2D benchmark's slot silo (100 d high), centred, `half_width` (d) each side.
+fn slot_silo(half_width: f64) -> Silo {
+    Silo::new(
+        WIDTH,
+        None,
+        100.0,
+        Orifice::Slot {
+            center_x: 20.0,
+            half_width,
+        },
+    )
+    .expect("valid")
+}
+
+/// Space order: the grid's time-exact solution against the exact one.
+fn space_order(out: &mut String, fig: &mut CkmFigures) {
     let profile = case_profile(false);
     let reference_2d = |n: usize| exact_on(case_grid(n, false), &profile, Z_END);
-
-    // Space order: the grid's time-exact solution against the exact one.
     let _ = writeln!(
         out,
         "space order (semi-discrete, exact in z) at z = {Z_END} d, 2D W = {WIDTH} d, b = {B} d, orifice {ORIFICE} d, from the exact solution at z = {Z_START} d"
@@ -159,8 +187,12 @@ pub fn run(quick: bool) -> (CheckReport, CkmFigures) {
         let _ = writeln!(out, "{n:>8} {e:>12.3e} {o:>8.3}");
         prev = Some(e);
     }
+}
 
-    // z orders against the semi-discrete solution on one grid.
+/// z orders of backward Euler and Crank-Nicolson against the semi-discrete solution on
+/// one grid.
+fn z_orders(out: &mut String, fig: &mut CkmFigures) {
+    let profile = case_profile(false);
     let n = 400;
     let grid = case_grid(n, false);
     let mut semi = exact_on(grid, &profile, Z_START);
@@ -188,18 +220,11 @@ pub fn run(quick: bool) -> (CheckReport, CkmFigures) {
             prev = Some(e);
         }
     }
+}
 
-    // Flux over 10^4 steps from the discontinuous orifice data.
-    let silo = Silo::new(
-        WIDTH,
-        None,
-        100.0,
-        Orifice::Slot {
-            center_x: 20.0,
-            half_width: 3.0,
-        },
-    )
-    .expect("valid");
+/// Flux over 10^4 steps from the discontinuous orifice data, 2D methods.
+fn flux_drift_2d(out: &mut String, fig: &mut CkmFigures) {
+    let silo = slot_silo(3.0);
     let grid = case_grid(400, false);
     let _ = writeln!(
         out,
@@ -235,6 +260,10 @@ pub fn run(quick: bool) -> (CheckReport, CkmFigures) {
             method.name()
         );
     }
+}
+
+/// Flux over 10^4 steps from the discontinuous orifice data, 3D methods.
+fn flux_drift_3d(out: &mut String, fig: &mut CkmFigures) {
     let grid3 = case_grid(40, true);
     let silo3 = Silo::new(
         WIDTH,
@@ -270,9 +299,11 @@ pub fn run(quick: bool) -> (CheckReport, CkmFigures) {
             method.name()
         );
     }
+}
 
-    // Positivity and ringing on top-hats with large steps: a 6 d orifice on 100 cells and a
-    // 0.2 d one (two cells) on 400, at r = b dz / dx^2 of 2, 10 and 100, 20 steps each.
+/// Positivity and ringing on top-hats with large steps: a 6 d orifice on 100 cells and a
+/// 0.2 d one (two cells) on 400, at r = b dz / dx^2 of 2, 10 and 100, 20 steps each.
+fn top_hats(out: &mut String, fig: &mut CkmFigures) {
     let _ = writeln!(
         out,
         "\ntop-hat orifice, 20 steps: smallest v (negative = undershoot), in units of v0"
@@ -285,16 +316,7 @@ pub fn run(quick: bool) -> (CheckReport, CkmFigures) {
     fig.be_min = f64::INFINITY;
     for (cells, orifice) in [(100usize, 6.0), (400, 0.2)] {
         let grid = case_grid(cells, false);
-        let slot = Silo::new(
-            WIDTH,
-            None,
-            100.0,
-            Orifice::Slot {
-                center_x: 20.0,
-                half_width: 0.5 * orifice,
-            },
-        )
-        .expect("valid");
+        let slot = slot_silo(0.5 * orifice);
         let top_hat = orifice_cell_averages(&slot, grid);
         for r in [2.0, 10.0, 100.0] {
             let dz = r * grid.dx * grid.dx / B;
@@ -333,6 +355,11 @@ pub fn run(quick: bool) -> (CheckReport, CkmFigures) {
         "  worst undershoot: {:.3e} v0 without the start-up, {:.3e} v0 with it (2 steps of 2 BE half-steps)",
         fig.cn_undershoot[0], fig.cn_undershoot[1]
     );
+}
+
+/// The explicit method asked for a step past its stability limit must refuse it.
+fn explicit_refusal(out: &mut String, fig: &mut CkmFigures) {
+    let silo = slot_silo(3.0);
     let grid = case_grid(400, false);
     let top_hat = orifice_cell_averages(&silo, grid);
 
@@ -357,8 +384,10 @@ pub fn run(quick: bool) -> (CheckReport, CkmFigures) {
             e.problem
         ))
     );
+}
 
-    // 3D ADI against the exact rectangular-orifice solution.
+/// 3D ADI against the exact rectangular-orifice solution; `quick` skips its timings.
+fn adi_3d(out: &mut String, fig: &mut CkmFigures, quick: bool) {
     let profile3 = case_profile(true);
     let _ = writeln!(
         out,
@@ -392,11 +421,10 @@ pub fn run(quick: bool) -> (CheckReport, CkmFigures) {
         );
         prev = Some(e);
     }
+}
 
-    if !quick {
-        timing_table(&mut out);
-    }
-
+/// Writes the verdict line and returns whether every criterion held.
+fn verdict(out: &mut String, fig: &CkmFigures) -> bool {
     let checks = [
         ("space order 2", (fig.space_order - 2.0).abs() < 0.1),
         ("backward Euler z order 1", (fig.be_order - 1.0).abs() < 0.1),
@@ -427,7 +455,7 @@ pub fn run(quick: bool) -> (CheckReport, CkmFigures) {
             format!("; failed: {}", failed.join(", "))
         }
     );
-    (CheckReport { text: out, passed }, fig)
+    passed
 }
 
 /// Run time against error for each method on the 2D case, and the Thomas-sweep floor.
