@@ -143,23 +143,36 @@ fn marker(out: &mut String, x: f64, y: f64, style: Style) {
     };
 }
 
-impl Chart {
-    /// The chart as an SVG document.
-    pub fn to_svg(&self) -> String {
-        let axis = |log: bool| move |v: f64| if log { v.max(1e-300).log10() } else { v };
-        let (tx, ty) = (axis(self.log_x), axis(self.log_y));
-        let shown = |p: &(f64, f64)| {
-            p.0.is_finite()
-                && p.1.is_finite()
-                && (!self.log_x || p.0 > 0.0)
-                && (!self.log_y || p.1 > 0.0)
-        };
-        let pts: Vec<(f64, f64)> = self
+/// Where the plot's axes reach, on their own scales (decimal exponents on a log axis), and how
+/// data and tick values map to pixels.
+struct Axes {
+    /// Logarithmic x axis.
+    log_x: bool,
+    /// Logarithmic y axis.
+    log_y: bool,
+    /// Lowest and highest x on the axis scale.
+    x: (f64, f64),
+    /// Lowest and highest y on the axis scale.
+    y: (f64, f64),
+}
+
+/// `v` on an axis's scale: its decimal logarithm on a log axis (non-positive values clamped
+/// to 1e-300), else itself.
+fn on_scale(log: bool, v: f64) -> f64 {
+    if log { v.max(1e-300).log10() } else { v }
+}
+
+impl Axes {
+    /// The ranges of `chart`'s shown points: x as they span (a degenerate span widened to 1),
+    /// y from 0 on a linear axis, padded by 5 % at the top (and, log, at the bottom); the
+    /// unit square when nothing is shown.
+    fn of(chart: &Chart) -> Self {
+        let pts: Vec<(f64, f64)> = chart
             .series
             .iter()
             .flat_map(|s| s.points.iter().copied())
-            .filter(shown)
-            .map(|(x, y)| (tx(x), ty(y)))
+            .filter(|p| chart.shows(p))
+            .map(|(x, y)| (on_scale(chart.log_x, x), on_scale(chart.log_y, y)))
             .collect();
         let (mut x0, mut x1, mut y0, mut y1) = pts.iter().fold(
             (
@@ -176,29 +189,99 @@ impl Chart {
         if x1 - x0 < 1e-12 {
             x1 = x0 + 1.0;
         }
-        if !self.log_y {
+        if !chart.log_y {
             y0 = y0.min(0.0);
         }
         let pad = 0.05 * (y1 - y0).max(1e-12);
         y1 += pad;
-        if self.log_y {
+        if chart.log_y {
             y0 -= pad;
         }
-        let sx = |x: f64| LEFT + (tx(x) - x0) / (x1 - x0) * (W - LEFT - RIGHT);
-        let sy = |y: f64| H - BOTTOM - (ty(y) - y0) / (y1 - y0) * (H - TOP - BOTTOM);
-        // Decades only on a log axis (nice ticks of the exponent can fall between them).
-        let ticks = |lo: f64, hi: f64, log: bool| -> Vec<f64> {
-            let t = nice_ticks(lo, hi);
-            if log {
-                let decades: Vec<f64> = (lo.ceil() as i64..=hi.floor() as i64)
-                    .map(|e| e as f64)
-                    .collect();
-                if decades.len() >= 2 { decades } else { t }
-            } else {
-                t
-            }
-        };
+        Self {
+            log_x: chart.log_x,
+            log_y: chart.log_y,
+            x: (x0, x1),
+            y: (y0, y1),
+        }
+    }
+
+    /// Pixel column of `t` on the x axis's scale.
+    fn column(&self, t: f64) -> f64 {
+        let (x0, x1) = self.x;
+        LEFT + (t - x0) / (x1 - x0) * (W - LEFT - RIGHT)
+    }
+
+    /// Pixel row of `t` on the y axis's scale.
+    fn row(&self, t: f64) -> f64 {
+        let (y0, y1) = self.y;
+        H - BOTTOM - (t - y0) / (y1 - y0) * (H - TOP - BOTTOM)
+    }
+
+    /// Pixel column of data value `x`.
+    fn sx(&self, x: f64) -> f64 {
+        self.column(on_scale(self.log_x, x))
+    }
+
+    /// Pixel row of data value `y`.
+    fn sy(&self, y: f64) -> f64 {
+        self.row(on_scale(self.log_y, y))
+    }
+}
+
+/// Tick values between `lo` and `hi` on an axis's scale: nice ticks, or on a log axis the
+/// decades when there are at least two (nice ticks of the exponent can fall between them).
+fn axis_ticks(lo: f64, hi: f64, log: bool) -> Vec<f64> {
+    let t = nice_ticks(lo, hi);
+    if log {
+        let decades: Vec<f64> = (lo.ceil() as i64..=hi.floor() as i64)
+            .map(|e| e as f64)
+            .collect();
+        if decades.len() >= 2 { decades } else { t }
+    } else {
+        t
+    }
+}
+
+/// The style `s` is drawn in: a marker-only series always gets a marker, even in a line style
+/// without one.
+fn drawn_style(s: &Series) -> Style {
+    if s.markers_only && s.style.marker == 0 {
+        Style {
+            marker: 2,
+            ..s.style
+        }
+    } else {
+        s.style
+    }
+}
+
+/// The plot area's edges (pixels): left, right, top, bottom.
+const PLOT: (f64, f64, f64, f64) = (LEFT, W - RIGHT, TOP, H - BOTTOM);
+
+impl Chart {
+    /// The chart as an SVG document.
+    pub fn to_svg(&self) -> String {
+        let axes = Axes::of(self);
         let mut out = String::new();
+        self.write_frame(&mut out);
+        self.write_ticks(&mut out, &axes);
+        self.write_axis_labels(&mut out);
+        self.write_series(&mut out, &axes);
+        self.write_legend(&mut out);
+        out.push_str("</svg>\n");
+        out
+    }
+
+    /// Whether point `p` can be drawn: finite, and positive on a log axis.
+    fn shows(&self, p: &(f64, f64)) -> bool {
+        p.0.is_finite()
+            && p.1.is_finite()
+            && (!self.log_x || p.0 > 0.0)
+            && (!self.log_y || p.1 > 0.0)
+    }
+
+    /// Opens the document: the white page, the title and the plot's outline.
+    fn write_frame(&self, out: &mut String) {
         let _ = write!(
             out,
             r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="DejaVu Sans, sans-serif" font-size="12">"#
@@ -210,15 +293,20 @@ impl Chart {
             W / 2.0,
             escape(&self.title)
         );
-        let (px0, px1, py0, py1) = (LEFT, W - RIGHT, TOP, H - BOTTOM);
+        let (px0, px1, py0, py1) = PLOT;
         let _ = write!(
             out,
             r#"<rect x="{px0}" y="{py0}" width="{}" height="{}" fill="none" stroke="black"/>"#,
             px1 - px0,
             py1 - py0
         );
-        for t in ticks(x0, x1, self.log_x) {
-            let x = LEFT + (t - x0) / (x1 - x0) * (W - LEFT - RIGHT);
+    }
+
+    /// Tick marks and their labels below the x axis and left of the y axis.
+    fn write_ticks(&self, out: &mut String, axes: &Axes) {
+        let (px0, _, _, py1) = PLOT;
+        for t in axis_ticks(axes.x.0, axes.x.1, self.log_x) {
+            let x = axes.column(t);
             let label = if self.log_x {
                 format!("1e{}", (t * 100.0).round() / 100.0)
             } else {
@@ -231,8 +319,8 @@ impl Chart {
                 py1 + 18.0
             );
         }
-        for t in ticks(y0, y1, self.log_y) {
-            let y = H - BOTTOM - (t - y0) / (y1 - y0) * (H - TOP - BOTTOM);
+        for t in axis_ticks(axes.y.0, axes.y.1, self.log_y) {
+            let y = axes.row(t);
             let label = if self.log_y {
                 format!("1e{}", (t * 100.0).round() / 100.0)
             } else {
@@ -246,6 +334,11 @@ impl Chart {
                 y + 4.0
             );
         }
+    }
+
+    /// The x label under the plot and the y label turned along the left edge.
+    fn write_axis_labels(&self, out: &mut String) {
+        let (px0, px1, py0, py1) = PLOT;
         let _ = write!(
             out,
             r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
@@ -260,8 +353,14 @@ impl Chart {
             (py0 + py1) / 2.0,
             escape(&self.y_label)
         );
+    }
+
+    /// Each series' line through its shown points (unless markers only) and a marker on every
+    /// point, or on every k-th so that about 25 are drawn.
+    fn write_series(&self, out: &mut String, axes: &Axes) {
         for s in &self.series {
-            let visible: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| shown(p)).collect();
+            let visible: Vec<(f64, f64)> =
+                s.points.iter().copied().filter(|p| self.shows(p)).collect();
             if !s.markers_only && visible.len() > 1 {
                 let d: Vec<String> = visible
                     .iter()
@@ -270,8 +369,8 @@ impl Chart {
                         format!(
                             "{}{:.1},{:.1}",
                             if k == 0 { "M" } else { "L" },
-                            sx(p.0),
-                            sy(p.1)
+                            axes.sx(p.0),
+                            axes.sy(p.1)
                         )
                     })
                     .collect();
@@ -284,20 +383,16 @@ impl Chart {
                 );
             }
             let every = (visible.len() / 25).max(1);
-            // A marker-only series always gets a marker, even in a line style without one.
-            let style = if s.markers_only && s.style.marker == 0 {
-                Style {
-                    marker: 2,
-                    ..s.style
-                }
-            } else {
-                s.style
-            };
+            let style = drawn_style(s);
             for p in visible.iter().step_by(every) {
-                marker(&mut out, sx(p.0), sy(p.1), style);
+                marker(out, axes.sx(p.0), axes.sy(p.1), style);
             }
         }
-        // Legend, to the right of the plot.
+    }
+
+    /// The legend, to the right of the plot: each labelled series' line sample and marker.
+    fn write_legend(&self, out: &mut String) {
+        let (_, px1, py0, _) = PLOT;
         for (k, s) in self
             .series
             .iter()
@@ -315,15 +410,7 @@ impl Chart {
                     s.style.dash
                 );
             }
-            let style = if s.markers_only && s.style.marker == 0 {
-                Style {
-                    marker: 2,
-                    ..s.style
-                }
-            } else {
-                s.style
-            };
-            marker(&mut out, x + 17.0, y, style);
+            marker(out, x + 17.0, y, drawn_style(s));
             let _ = write!(
                 out,
                 r#"<text x="{}" y="{}">{}</text>"#,
@@ -332,8 +419,6 @@ impl Chart {
                 escape(&s.label)
             );
         }
-        out.push_str("</svg>\n");
-        out
     }
 }
 
