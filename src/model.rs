@@ -265,3 +265,21 @@ pub trait Model: Send {
         String::new()
     }
 }
+
+/// Particle volumes that one drained particle of a packing counts for on the common clock.
+///
+/// The clock is drained volume at the bulk density of the close packing the CKM assumes (FCC,
+/// `sqrt 2` particles per d^3; in a silo without thickness the triangular packing's
+/// `2 / sqrt 3` discs per d^2), so that the same drained volume means the same mean drop of
+/// the free surface in every model whatever its packing holds: a packing of `count` particles
+/// filling the silo's cross-section up to `top` (d: its highest centre plus a radius) drops by
+/// `top / count` per drained particle, which the CKM's clock calls `bulk density x
+/// cross-section x top / count` particle volumes. For an ideal packing (no walls) it is 1 per
+/// particle, or a slab's column per site for a 2D lattice in a 3D slab.
+pub fn clock_volume_per_particle(silo: &Silo, count: usize, top: f64) -> f64 {
+    let (bulk_density, cross_section) = match silo.thickness() {
+        Some(t) => (2f64.sqrt(), silo.width() * t),
+        None => (2.0 / 3f64.sqrt(), silo.width()),
+    };
+    bulk_density * cross_section * top / count.max(1) as f64
+}

@@ -3,8 +3,8 @@
 
 use siloflow::Scene;
 use siloflow::compare::{self, Comparison};
+use statrs::distribution::{ContinuousCDF, StudentsT};
 use std::path::Path;
-use std::time::Instant;
 
 fn scene_text(name: &str) -> String {
     std::fs::read_to_string(
@@ -114,51 +114,137 @@ fn threads_do_not_change_the_result() {
     }
 }
 
+/// The scene without its mixing, diffusion and streamline scores (mean flow only).
+fn mean_flow_only(scene: &Scene) -> Scene {
+    let mut mean = scene.clone();
+    mean.compare.layer_thickness = None;
+    mean.compare.diffusion = None;
+    mean.compare.streamline_seeds = None;
+    mean.compare.bands.clear();
+    mean
+}
+
+/// Every score of `a` that `b` also has, with `b`'s value.
+fn shared_scores(a: &Comparison, b: &Comparison) -> Vec<(String, f64, f64)> {
+    a.scores
+        .iter()
+        .filter(|s| s.score != "cpu_seconds")
+        .filter_map(|s| {
+            b.get(&s.model, &s.score, s.height).map(|t| {
+                (
+                    format!("{} {} {:?}", s.model, s.score, s.height),
+                    s.value,
+                    t.value,
+                )
+            })
+        })
+        .collect()
+}
+
 #[test]
-fn mean_flow_only_skips_tracers_paths_and_layers() {
-    let full = small_thesis("");
-    let text = full.text.clone();
-    let keep_until = text.find("[compare]").unwrap();
-    let mean_only = Scene::parse(
-        &format!("{}\n[compare]\nreplicas = 2\n", &text[..keep_until]),
-        "mean.toml",
-        "mean",
-    )
-    .unwrap();
-    let timed = |scene: &Scene| {
-        let t = Instant::now();
-        let c = compare::compare(scene, 5, 1, false).unwrap();
-        (c, t.elapsed().as_secs_f64())
+fn skipping_never_changes_a_result() {
+    // What a mean-flow-only scene skips (tracers, paths, layers, diffusion windows; the CKM
+    // marches only to the top height) leaves every model's evolution as it was, so every
+    // score the two scenes share is the same bit for bit, on the small thesis scene and on
+    // every cheap shipped scene.
+    let mut scenes = vec![small_thesis("")];
+    for name in ["diffusion.toml", "vm-limit.toml", "ckm-far-field.toml"] {
+        scenes.push(shipped_scene(name));
+    }
+    for full in &scenes {
+        let mean_only = mean_flow_only(full);
+        let everything = compare::compare(full, 5, 1, false).unwrap();
+        let mean = compare::compare(&mean_only, 5, 1, false).unwrap();
+        let shared = shared_scores(&mean, &everything);
+        assert!(
+            shared.iter().any(|s| s.0.contains("mean_flow_l2")),
+            "{}",
+            full.name
+        );
+        for (what, skipped, kept) in &shared {
+            assert!(
+                skipped.to_bits() == kept.to_bits(),
+                "{}: {what}: {skipped} skipping vs {kept}",
+                full.name
+            );
+        }
+        let work = |c: &Comparison, kind: &str| {
+            c.runs
+                .iter()
+                .filter(|r| r.2.kind == kind)
+                .map(|r| r.2.work)
+                .fold((0, 0), |a, w| (a.0 + w.tracer_steps, a.1 + w.spot_moves))
+        };
+        // The CKM integrates no tracers when nothing follows them; a moving packing's spots
+        // all rise to the top, skipping or not.
+        assert_eq!(work(&mean, "ckm").0, 0);
+        assert_eq!(work(&mean, "spot").1, work(&everything, "spot").1);
+        assert!(
+            mean.get("void", "interface_thickness", None).is_none()
+                && mean.get("spot", "b_p", None).is_none()
+        );
+    }
+}
+
+#[test]
+fn frozen_spots_retire_early_without_changing_the_mean_flow() {
+    // In a frozen packing spots above the top height plus their range move nothing anyone
+    // looks at, so retiring them is exact in distribution (the random stream then differs):
+    // every profile bin agrees within the bound a false failure crosses once in a million
+    // runs of the whole test: the difference over its standard error (each estimated from 8
+    // replicas) is near Student t with 14 degrees of freedom, and the bound is its
+    // 1 - 1e-6 / (2 bins) point (Bonferroni over the bins).
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes/good/spot-frozen-velocity.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let with = |retire: bool| {
+        // Long enough (300 steps of 0.2 d) for spots to pass the top height in a 30 d silo.
+        let extra = format!("{text}\n[compare]\nreplicas = 8\n")
+            .replace("drained = 30.0", "drained = 300.0");
+        let extra = extra.replace(
+            "type = \"spot\"",
+            &format!("type = \"spot\"\nretire_early = {retire}"),
+        );
+        let scene = Scene::parse(&extra, "frozen.toml", "frozen").unwrap();
+        compare::compare(&scene, 3, 1, false).unwrap()
     };
-    let (everything, t_full) = timed(&full);
-    let (mean, t_mean) = timed(&mean_only);
-    let work = |c: &Comparison, name: &str| {
-        c.runs
+    let (early, kept) = (with(true), with(false));
+    let moves = |c: &Comparison| c.runs.iter().map(|r| r.2.work.spot_moves).sum::<u64>();
+    assert!(
+        moves(&early) < moves(&kept),
+        "{} vs {}",
+        moves(&early),
+        moves(&kept)
+    );
+    let profiles = |c: &Comparison| -> Vec<(f64, f64)> {
+        let t = c.tables.iter().find(|t| t.name == "profiles").unwrap();
+        t.rows
             .iter()
-            .filter(|r| r.2.name == name)
-            .map(|r| r.2.work)
-            .fold((0, 0), |a, w| (a.0 + w.tracer_steps, a.1 + w.spot_moves))
+            .map(|r| (r[3].parse().unwrap(), r[4].parse().unwrap_or(0.0)))
+            .collect()
     };
-    // The CKM integrates no tracers when nothing follows them.
-    assert!(work(&everything, "ckm").0 > 0);
-    assert_eq!(work(&mean, "ckm").0, 0);
-    // Velocity-only spots retire above the highest requested height plus their radius.
-    assert!(
-        work(&mean, "spot").1 < work(&everything, "spot").1,
-        "{:?} vs {:?}",
-        work(&mean, "spot"),
-        work(&everything, "spot")
-    );
-    assert!(
-        mean.get("void", "interface_thickness", None).is_none()
-            && mean.get("spot", "b_p", None).is_none()
-    );
-    eprintln!(
-        "mean flow only: {t_mean:.2} s, everything: {t_full:.2} s, ratio {:.2}; spot moves {} vs {}",
-        t_full / t_mean,
-        work(&mean, "spot").1,
-        work(&everything, "spot").1
-    );
+    let (a, b) = (profiles(&early), profiles(&kept));
+    assert_eq!(a.len(), b.len());
+    // ci95 / t(7, 0.975) is each bin's standard error.
+    let t = |dof: f64, p: f64| StudentsT::new(0.0, 1.0, dof).unwrap().inverse_cdf(p);
+    let t95 = t(7.0, 0.975);
+    let bound = t(14.0, 1.0 - 1e-6 / (2.0 * a.len() as f64));
+    for (k, (p, q)) in a.iter().zip(&b).enumerate() {
+        let se = ((p.1 / t95).powi(2) + (q.1 / t95).powi(2)).sqrt();
+        assert!(
+            (p.0 - q.0).abs() <= bound * se + 1e-12,
+            "bin {k}: {} vs {} (se {se})",
+            p.0,
+            q.0
+        );
+    }
+}
+
+fn shipped_scene(name: &str) -> Scene {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("comparisons")
+        .join(name);
+    Scene::load(&path).unwrap()
 }
 
 fn shipped(name: &str) -> (Scene, Comparison) {

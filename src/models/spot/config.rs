@@ -130,8 +130,9 @@ pub struct SpotConfig {
     pub planar: bool,
     /// Relaxation of the packing after spot moves.
     pub relax: RelaxConfig,
-    /// In a velocity-only run, spots retire above the highest height looked at plus their
-    /// range (nothing lower depends on them); `false` keeps them to the top of the packing.
+    /// In a velocity-only run of a frozen packing, spots retire above the highest height
+    /// looked at plus their range (exact there: nothing lower depends on them); `false` keeps
+    /// them to the top of the packing. A moving packing keeps them always.
     pub retire_early: bool,
 }
 

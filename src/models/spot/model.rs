@@ -62,8 +62,11 @@ impl Model for SpotModel {
     }
 
     fn setup(&mut self, silo: &Silo, request: &Request, rng: &mut SimRng) -> Result<()> {
-        // A velocity-only scene lets spots retire above the highest height it looks at.
+        // A velocity-only scene lets spots retire above the highest height it looks at, but
+        // only in a frozen packing, where that is exact: in a moving one the particles above
+        // come down through the heights looked at, and without the spots above they would not.
         let velocity_only = self.config.retire_early
+            && self.config.frozen
             && !request.needs.is_empty()
             && request.needs == Needs::VELOCITY;
         let top =
@@ -124,11 +127,12 @@ impl Model for SpotModel {
                 _ => tracer.drained = true,
             }
         }
-        let drained = if self.config.frozen {
-            self.config.alpha * state.spots_inserted as f64
-        } else {
-            state.drained as f64
-        };
+        let drained = state.clock_volume
+            * if self.config.frozen {
+                self.config.alpha * state.spots_inserted as f64
+            } else {
+                state.drained as f64
+            };
         let stalled = state.spots.is_empty()
             && state.steps > self.config.kappa
             && matches!(self.config.walk, SpotWalk::Lattice)
@@ -157,11 +161,12 @@ impl Model for SpotModel {
 
     fn view(&self) -> View<'_> {
         let drained = self.state.as_ref().map_or(0.0, |s| {
-            if self.config.frozen {
-                self.config.alpha * s.spots_inserted as f64
-            } else {
-                s.drained as f64
-            }
+            s.clock_volume
+                * if self.config.frozen {
+                    self.config.alpha * s.spots_inserted as f64
+                } else {
+                    s.drained as f64
+                }
         });
         View {
             drained,
@@ -197,7 +202,7 @@ impl Model for SpotModel {
             SpotWalk::Lattice => "lattice walk".into(),
         };
         format!(
-            "{} particles on {}, r_s = {} d, alpha = {}, kappa = {}, {walk}, {:?} influence, {}, {:?} timing, {:?}, {:?}, {}{}{}",
+            "{} particles on {}, r_s = {} d, alpha = {}, kappa = {}, {walk}, {:?} influence, {}, {:?} timing, {:?}, {:?}, {}{}{}{}",
             self.state.as_ref().map_or(0, |s| s.origins.len()),
             c.packing.name(),
             c.radius,
@@ -221,6 +226,10 @@ impl Model for SpotModel {
             },
             if c.frozen { ", frozen" } else { "" },
             if c.planar { ", 2D mode" } else { "" },
+            self.state.as_ref().map_or(String::new(), |s| format!(
+                ", a drained particle is {:.4} bulk particle volumes on the clock",
+                s.clock_volume
+            )),
         )
     }
 }

@@ -85,8 +85,9 @@ pub struct SpotSpec {
     /// Fraction of each overlap a relaxation pass removes (dimensionless; Rycroft: 0.8).
     #[serde(default = "default_relax_push")]
     pub relax_push: f64,
-    /// In a scene that asks only for mean flow, spots retire above the highest profile height
-    /// plus their range, since nothing below depends on them (default); `false` keeps them.
+    /// In a scene that asks only for mean flow of a frozen packing, spots retire above the
+    /// highest profile height plus their range, since nothing below depends on them there
+    /// (default); `false` keeps them. A moving packing keeps them always.
     #[serde(default = "default_true")]
     pub retire_early: bool,
 }

@@ -59,6 +59,9 @@ pub struct SpotState {
     pub(super) cells: CellList,
     /// The silo the packing fills.
     pub(super) silo: Silo,
+    /// Particle volumes one drained particle counts for on the common clock
+    /// ([`crate::model::clock_volume_per_particle`]).
+    pub clock_volume: f64,
     /// Height (d) above which spots retire.
     pub(super) retire_above: f64,
     /// Fill height (d): where returning particles are put.
@@ -272,6 +275,7 @@ impl SpotState {
             silo: silo.clone(),
             retire_above,
             fill_top,
+            clock_volume: crate::model::clock_volume_per_particle(silo, n, fill_top + 0.5),
             walls: [silo.width(), silo.thickness().unwrap_or(0.0)],
             steps: 0,
             spots_inserted: 0,

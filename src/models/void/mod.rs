@@ -228,9 +228,10 @@ pub struct VoidModel {
     moves: Vec<Move>,
     /// This step's drops as (from site, to site), reused between steps.
     events: Vec<(u32, u32)>,
-    /// Particle volumes one site stands for: 1, or for a 2D lattice in a 3D slab the slab's
-    /// column behind it, `T (sqrt 3 / 2) sqrt 2` (an FCC packing's number density `sqrt 2`
-    /// per d^3), so that the drained-volume clock means the same bulk drop for every model.
+    /// Particle volumes one site stands for on the common clock
+    /// ([`crate::model::clock_volume_per_particle`]): about 1, or for a 2D lattice in a 3D
+    /// slab about the slab's column behind it, `T (sqrt 3 / 2) sqrt 2`, so that the same
+    /// drained volume means the same mean drop for every model.
     volume_per_site: f64,
 }
 
@@ -294,10 +295,15 @@ impl Model for VoidModel {
             })
             .collect();
         self.needs = request.needs;
-        self.volume_per_site = match (self.config.lattice.is_3d(), silo.thickness()) {
-            (false, Some(t)) => t * self.config.lattice.layer_spacing() * 2f64.sqrt(),
-            _ => 1.0,
-        };
+        let top = state
+            .lattice
+            .positions
+            .iter()
+            .map(|p| p[2])
+            .fold(0.0, f64::max)
+            + 0.5;
+        self.volume_per_site =
+            crate::model::clock_volume_per_particle(silo, state.lattice.len(), top);
         self.state = Some(state);
         Ok(())
     }
@@ -362,11 +368,12 @@ impl Model for VoidModel {
     fn describe(&self) -> String {
         let s = self.state.as_ref();
         format!(
-            "{} lattice, {} sites, {:?}, kappa = {}",
+            "{} lattice, {} sites, {:?}, kappa = {}, a drained particle is {:.4} bulk particle volumes on the clock",
             self.config.lattice.name(),
             s.map_or(0, |s| s.lattice.len()),
             self.config.regime,
-            self.config.kappa
+            self.config.kappa,
+            self.volume_per_site
         )
     }
 }
