@@ -69,14 +69,28 @@ fn every_shift_sums_to_minus_alpha_d_s() {
                 0.3 * (rng.random::<f64>() - 0.5),
                 0.1,
             ];
+            // Measured from the positions themselves, not from the shift's own bookkeeping:
+            // every particle's displacement, summed.
+            let n = state.origins.len() as u32;
+            let before: Vec<[f64; 3]> = (0..n).map(|id| state.position(id).unwrap()).collect();
             let stats = state.shift(centre, d_s, |_, _, _| {});
-            assert!(stats.particles > 40, "{} particles", stats.particles);
-            for (sum, d) in stats.sum.iter().zip(d_s) {
+            let mut moved = 0;
+            let mut sum = [0.0; 3];
+            for (id, b) in before.iter().enumerate() {
+                let now = state.position(id as u32).unwrap();
+                if now != *b {
+                    moved += 1;
+                }
+                for k in 0..3 {
+                    sum[k] += now[k] - b[k];
+                }
+            }
+            assert!(moved > 40, "{moved} particles moved");
+            assert_eq!(moved, stats.particles, "particles moved vs counted");
+            for (total, d) in sum.iter().zip(d_s) {
                 let expected = -0.18 * d;
-                assert!(
-                    (sum - expected).abs() <= 1e-12 * 0.18 * 0.3,
-                    "{sum} vs {expected}"
-                );
+                // Round-off: each of ~10^4 positions near 10 d loses ~1e-15 d when shifted.
+                assert!((total - expected).abs() <= 1e-11, "{total} vs {expected}");
             }
         }
     }
