@@ -9,6 +9,7 @@ pub mod bench;
 pub mod check;
 pub mod compare;
 pub mod driver;
+pub mod dump;
 pub mod error;
 pub mod model;
 pub mod models;
