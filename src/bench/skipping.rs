@@ -9,27 +9,18 @@ use std::path::Path;
 const SKIPPING_SCENE: &str = include_str!("../../comparisons/thesis-2d.toml");
 
 /// `siloflow bench skipping`: the thesis-2d comparison as shipped (mean flow, streamlines,
-/// mixing, diffusivity) against the same scene asking for mean flow only, and, for the spot
-/// model, mean flow only with spots kept to the top instead of retired above the highest
-/// profile height. Writes `skipping.csv` into `out` and returns a table of CPU seconds per
-/// model (all replicas) and their ratio to the full scene.
+/// mixing, diffusivity) against the same scene asking for mean flow only. Only skips that
+/// change no result are made (`tests/compare.rs`, `skipping_never_changes_a_result`, holds
+/// every shared score bit for bit; the spot model's early retirement, exact only in frozen
+/// packings, does not apply to this moving one). Writes `skipping.csv` into `out` and returns
+/// a table of CPU seconds per model (all replicas) and their ratio to the full scene.
 pub fn skipping(out: &Path) -> Result<String> {
     let full = crate::scene::Scene::parse(SKIPPING_SCENE, "thesis-2d.toml", "thesis-2d")?;
     let mut mean_flow = full.clone();
     mean_flow.compare.layer_thickness = None;
     mean_flow.compare.diffusion = None;
     mean_flow.compare.streamline_seeds = None;
-    let mut kept = mean_flow.clone();
-    for m in &mut kept.models {
-        if let crate::scene::ModelConfig::Spot(c) = m {
-            c.retire_early = false;
-        }
-    }
-    let variants = [
-        ("everything", &full),
-        ("mean flow only", &mean_flow),
-        ("mean flow only, spots kept to the top", &kept),
-    ];
+    let variants = [("everything", &full), ("mean flow only", &mean_flow)];
     let mut seconds = Vec::new();
     for (name, scene) in variants {
         let c = crate::compare::compare(scene, scene.seed, 2, false)?;
@@ -62,10 +53,6 @@ pub fn skipping(out: &Path) -> Result<String> {
     for (m, (model, everything)) in seconds[0].1.iter().enumerate() {
         for (variant, per_model) in &seconds {
             let cpu = per_model[m].1;
-            let is_spot = matches!(full.models[m], crate::scene::ModelConfig::Spot(_));
-            if variant.contains("kept") && !is_spot {
-                continue;
-            }
             let _ = writeln!(
                 text,
                 "{model:>8} {variant:>40} {cpu:>10.3} {:>9.2}x",
