@@ -366,3 +366,159 @@ fn probes_see_positions_and_origins_through_the_view() {
         particles.count()
     );
 }
+
+/// Voids that left this turn from below the top layer, for a steady-state lattice (full but
+/// for its voids, so the free surface is the top layer): every exit is counted by the change
+/// in the void count, and the legitimate ones are exactly the voids that started their turn
+/// in the top layer (no up-neighbour, so they always leave; a void hopping in waits a step).
+fn inside_exits_of_one_turn(state: &mut VoidState, rng: &mut rng::SimRng) -> usize {
+    let top = state.lattice.layer_start.len() - 2;
+    let before = state.voids.len();
+    let at_top = state
+        .voids
+        .iter()
+        .filter(|&&s| state.lattice.layer_of(s) == top)
+        .count();
+    state.move_voids(rng, |_, _, _| {});
+    before - state.voids.len() - at_top
+}
+
+/// A 2D triangular silo of 10 lattice rows (the top row is odd, x = 1, 2, ..., 9) and the
+/// wall site at x = 1/2 of row `row` (even rows), which has a single up-neighbour.
+fn wall_case(row: usize) -> (Lattice, u32, u32) {
+    let silo = Silo::new(
+        10.0,
+        None,
+        9.5,
+        Orifice::Slot {
+            center_x: 5.0,
+            half_width: 1.0,
+        },
+    )
+    .unwrap();
+    let lattice = Lattice::build(LatticeKind::Triangular, &silo, "model[0]").unwrap();
+    assert_eq!(lattice.layer_start.len() - 1, 10);
+    let wall = lattice.layer_start[row];
+    assert_eq!(lattice.positions[wall as usize][0], 0.5);
+    let ups = lattice.up(wall);
+    assert_eq!(
+        ups.len(),
+        1,
+        "a wall site of an even row has one up-neighbour"
+    );
+    let above = ups[0];
+    (lattice, wall, above)
+}
+
+#[test]
+fn a_void_behind_a_void_at_a_wall_waits_and_surface_voids_still_leave() {
+    // Issue 17: a void whose only up-neighbour holds a void that has not moved yet this step
+    // used to take that for the free surface and leave, deep inside the packing (here
+    // z = 4 d): in about half the orders, since the two voids' order is a fair coin.
+    let (lattice, wall, above) = wall_case(4);
+    assert!((lattice.positions[wall as usize][2] - 3.96).abs() < 0.01);
+    let orders = 200;
+    let (mut lost, mut waited, mut wrong) = (0, 0, Vec::new());
+    for seed in 0..orders {
+        let mut state = VoidState::full(lattice.clone(), Regime::Steady);
+        assert!(state.open(above) && state.open(wall));
+        let mut rng = rng::stream(seed, 0, 0);
+        let inside = inside_exits_of_one_turn(&mut state, &mut rng);
+        lost += inside;
+        waited += state.waits;
+        // Either order keeps both voids: the upper one hops, the lower one follows it into the
+        // site it freed (upper first) or waits at the wall (lower first).
+        let kept = state.voids.len() == 2
+            && (state.voids.contains(&above) || state.voids.contains(&wall))
+            && state.particles_in_packing() + 2 == lattice.len();
+        if !kept {
+            wrong.push(seed);
+        }
+    }
+    eprintln!(
+        "wall case: {lost} of {orders} orders lost the void inside the packing, {waited} waited"
+    );
+    assert_eq!(lost, 0, "of {orders} orders");
+    assert!(wrong.is_empty(), "voids not kept with seeds {wrong:?}");
+    // The blocked branch was taken (each order is a fair coin: none in 200 has p = 2^-200).
+    assert!(waited > 0);
+
+    // The real free surface. Steady: a void in the top layer leaves at once and a drained
+    // particle takes its site.
+    let (lattice, wall, above) = wall_case(8);
+    assert_eq!(lattice.layer_of(above), 9, "the top layer");
+    let mut state = VoidState::full(lattice.clone(), Regime::Steady);
+    assert!(state.open(above));
+    state.move_voids(&mut rng::stream(0, 0, 0), |_, _, _| {});
+    assert!(state.voids.is_empty() && state.waiting.is_empty());
+    assert_eq!(state.particles_in_packing(), lattice.len());
+    // Draining, a void under a top-layer void: in every order both have left after two turns
+    // (the lower one at once if the upper left first, its up-neighbour then being empty space;
+    // else it waits one turn), and the packing has lost exactly their two particles.
+    for seed in 0..orders {
+        let mut state = VoidState::full(lattice.clone(), Regime::Draining);
+        assert!(state.open(above) && state.open(wall));
+        let mut rng = rng::stream(seed, 0, 0);
+        state.move_voids(&mut rng, |_, _, _| {});
+        state.move_voids(&mut rng, |_, _, _| {});
+        assert!(state.voids.is_empty(), "seed {seed}");
+        assert!(!state.is_void(wall) && !state.is_void(above));
+        assert_eq!(state.particles_in_packing() + 2, lattice.len());
+    }
+}
+
+#[test]
+fn in_dense_steady_flow_voids_leave_from_the_top_layer_only() {
+    // One void per step (kappa = 1, the presets' rate), steady: the packing is full but for
+    // its voids, so a void may leave only from the top layer. Queues of voids behind voids
+    // form all the time at this rate; the old rule let their tails leave from inside.
+    // Narrow silos, so that voids often reach the walls where a site has one up-neighbour.
+    let cases = [
+        (
+            LatticeKind::Triangular,
+            Silo::new(
+                4.0,
+                None,
+                20.0,
+                Orifice::Slot {
+                    center_x: 2.0,
+                    half_width: 2.0,
+                },
+            )
+            .unwrap(),
+        ),
+        (
+            LatticeKind::Fcc111,
+            Silo::new(
+                3.0,
+                Some(3.0),
+                10.0,
+                Orifice::Disc {
+                    center_x: 1.5,
+                    center_y: 1.5,
+                    radius: 1.5,
+                },
+            )
+            .unwrap(),
+        ),
+    ];
+    for (kind, silo) in cases {
+        let lattice = Lattice::build(kind, &silo, "model[0]").unwrap();
+        let mut state = VoidState::full(lattice, Regime::Steady);
+        let mut rng = rng::stream(17, 0, 0);
+        let mut inside = 0;
+        for _ in 0..20_000 {
+            state.insert(&mut rng);
+            inside += inside_exits_of_one_turn(&mut state, &mut rng);
+        }
+        eprintln!(
+            "{}: {inside} voids left from inside the packing, {} waits, {} moves",
+            kind.name(),
+            state.waits,
+            state.void_moves
+        );
+        assert_eq!(inside, 0, "{}", kind.name());
+        assert!(state.waits > 0, "{}: no void was ever blocked", kind.name());
+        assert_eq!(state.waiting.len(), state.voids.len());
+    }
+}

@@ -4,17 +4,30 @@
 //! Rules, all stated here because results depend on them:
 //! - Insertion: every `kappa` steps one void enters at a bottom-row orifice site chosen
 //!   uniformly among the occupied ones; the particle there drains.
-//! - Motion: each step every void moves once, in a random order drawn afresh each step
+//! - Motion: each step every void has one turn, in a random order drawn afresh each step
 //!   (Fisher-Yates). At its turn a void looks at its up-neighbours as they are then, so a
 //!   particle taken by an earlier void this step is not available to a later one (the rule for
 //!   voids competing for one particle). It takes one of the occupied up-neighbours with equal
-//!   probability (no draw when only one is occupied); with none occupied it has reached the
-//!   free surface and leaves.
+//!   probability (no draw when only one is occupied).
+//! - Blocking: with no up-neighbour occupied and every up-neighbour holding a void (one still
+//!   to move this step, or one that has just moved in), the void is inside the packing behind
+//!   other voids: it stays where it is this step and tries again next step (no draw). An empty
+//!   site is thus either a void or empty space above the free surface, and the model tells
+//!   them apart with a per-site void marker.
+//! - Free surface: with no up-neighbour occupied and at least one that is empty space, or no
+//!   up-neighbour at all (the lattice's top layer), the void has reached the free surface and
+//!   leaves.
 //! - Regimes: `draining` lets the packing empty (the run stops with `Drained` once nothing can
 //!   enter or move); `steady` puts each drained particle back at the site where a void leaves
-//!   the free surface, so the silo stays full.
+//!   the free surface, so the silo stays full and voids leave from the top layer only.
 //! - Order of random draws each step: insertion site, then the shuffle, then one draw per void
-//!   with two or more choices. The spot model's void-model limit reproduces exactly this order.
+//!   with two or more choices (a blocked void or one leaving draws nothing). The spot model's
+//!   void-model limit reproduces exactly this order.
+//!
+//! Until issue 17 a void with no occupied up-neighbour always left, also inside the packing
+//! when its up-neighbours held voids that had not moved yet (a wall site with one
+//! up-neighbour loses its void that way in about half the orders); runs differ from those of
+//! earlier versions only from the first step where that happened.
 
 pub mod lattice;
 pub mod settings;
@@ -77,10 +90,16 @@ pub struct VoidState {
     pub steps: u64,
     /// Particles drained so far.
     pub drained: u64,
-    /// Void moves so far (hops plus exits at the surface).
+    /// Void moves so far (hops plus exits at the surface; waits are not moves).
     pub void_moves: u64,
     /// Times each particle was put back on the surface (steady regime).
     pub returns: Vec<u32>,
+    /// Turns a void spent blocked, every up-neighbour holding a void (see the module docs).
+    pub waits: u64,
+    /// Whether each site holds a void: an empty site is a void or empty space above the free
+    /// surface, and only the latter lets a void leave. Kept by [`Self::open`],
+    /// [`Self::move_voids`] and nothing else, so `voids` must not be edited by hand.
+    is_void: Vec<bool>,
     scratch: Vec<u32>,
 }
 
@@ -99,6 +118,8 @@ impl VoidState {
             drained: 0,
             void_moves: 0,
             returns: vec![0; n as usize],
+            waits: 0,
+            is_void: vec![false; n as usize],
             scratch: Vec::with_capacity(8),
         }
     }
@@ -117,7 +138,17 @@ impl VoidState {
             return false;
         }
         let site = self.scratch[rng.random_range(0..self.scratch.len())];
+        self.open(site)
+    }
+
+    /// Opens a void at `site`: its particle drains as at the orifice (steady: it waits to
+    /// return). Insertion uses it; checks and tests use it to build a state by hand (a void
+    /// anywhere). Returns false, doing nothing, if `site` holds no particle.
+    pub fn open(&mut self, site: u32) -> bool {
         let particle = self.occupant[site as usize];
+        if particle == EMPTY {
+            return false;
+        }
         self.occupant[site as usize] = EMPTY;
         self.site_of[particle as usize] = EMPTY;
         if self.regime == Regime::Steady {
@@ -125,7 +156,13 @@ impl VoidState {
         }
         self.drained += 1;
         self.voids.push(site);
+        self.is_void[site as usize] = true;
         true
+    }
+
+    /// Whether `site` holds a void.
+    pub fn is_void(&self, site: u32) -> bool {
+        self.is_void[site as usize]
     }
 
     /// Moves every void once in a random order; `on_move(particle, from_site, to_site)` is told
@@ -149,9 +186,19 @@ impl VoidState {
                     count += 1;
                 }
             }
-            self.void_moves += 1;
             if count == 0 {
-                // Free surface: the void leaves; in steady flow a drained particle fills it.
+                // Nothing to take. Up-neighbours that are all voids (moved this step or not
+                // yet) mean the void is inside the packing, queued behind them: it waits.
+                // Only rare here, so the marker lookups stay off the hop path.
+                if !ups.is_empty() && ups.iter().all(|&q| self.is_void[q as usize]) {
+                    self.waits += 1;
+                    k += 1;
+                    continue;
+                }
+                // Top of the lattice, or empty space above: the free surface. The void
+                // leaves; in steady flow a drained particle fills its site.
+                self.void_moves += 1;
+                self.is_void[site as usize] = false;
                 if let Some(p) = self.waiting.pop_front() {
                     self.occupant[site as usize] = p;
                     self.site_of[p as usize] = site;
@@ -169,6 +216,9 @@ impl VoidState {
             self.occupant[site as usize] = particle;
             self.site_of[particle as usize] = site;
             self.occupant[above as usize] = EMPTY;
+            self.is_void[site as usize] = false;
+            self.is_void[above as usize] = true;
+            self.void_moves += 1;
             self.voids[k] = above;
             on_move(particle, above, site);
             k += 1;
