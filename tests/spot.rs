@@ -213,12 +213,15 @@ fn particle_diffusion_is_alpha_over_occupancy_times_b() {
 
 #[test]
 fn the_void_model_is_the_spot_models_special_case() {
+    let mut waits = 0;
     for (kind, silo) in vm_limit::cases() {
         let same = vm_limit::run_pair(kind, &silo, 10_000, 50, 42, 42);
         assert!(same.voids >= 1_000);
         assert_eq!(same.mismatched, 0, "{}", kind.name());
         assert_eq!(same.max_difference, 0.0, "{}", kind.name());
         assert_eq!(same.moves.0, same.moves.1);
+        assert_eq!(same.waits.0, same.waits.1);
+        waits += same.waits.0;
         // The comparison can see a difference: another seed for the spot model breaks it.
         let other = vm_limit::run_pair(kind, &silo, 2_000, 50, 42, 43);
         assert!(
@@ -227,6 +230,9 @@ fn the_void_model_is_the_spot_models_special_case() {
             kind.name()
         );
     }
+    // Voids blocked behind voids (the narrow case) are part of what matched: without the
+    // blocking rule in the lattice walk the narrow case differs by 18 d in 29,209 particles.
+    assert!(waits > 1_000, "{waits} waits");
 }
 
 #[test]

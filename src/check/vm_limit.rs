@@ -47,6 +47,9 @@ pub struct LimitRun {
     pub mismatched: u64,
     /// Void moves of the void model and spot moves of the spot model (must agree).
     pub moves: (u64, u64),
+    /// Turns voids and spots spent blocked behind others (must agree; the narrow case has
+    /// many, so the limit covers the blocking rule too).
+    pub waits: (u64, u64),
     /// Particles the spot model moved that ended away from a lattice site (never, in the limit).
     pub particle_updates: u64,
 }
@@ -74,6 +77,7 @@ pub fn run_pair(
         max_difference: 0.0,
         mismatched: 0,
         moves: (0, 0),
+        waits: (0, 0),
         particle_updates: 0,
     };
     for step in 1..=steps {
@@ -96,12 +100,15 @@ pub fn run_pair(
     }
     run.voids = void.drained;
     run.moves = (void.void_moves, spot.spot_moves);
+    run.waits = (void.waits, spot.waits);
     run.particle_updates = spot.particle_updates;
     run
 }
 
-/// The two silos of the check: 2D triangular and 3D FCC [111].
-pub fn cases() -> [(LatticeKind, Silo); 2] {
+/// The silos of the check: 2D triangular and 3D FCC [111], and a narrow triangular silo
+/// with a floor-wide orifice, where voids reach the walls and queue behind each other (the
+/// wide ones almost never block a void).
+pub fn cases() -> [(LatticeKind, Silo); 3] {
     [
         (
             LatticeKind::Triangular,
@@ -130,10 +137,24 @@ pub fn cases() -> [(LatticeKind, Silo); 2] {
             )
             .expect("valid"),
         ),
+        (
+            LatticeKind::Triangular,
+            Silo::new(
+                4.0,
+                None,
+                20.0,
+                Orifice::Slot {
+                    center_x: 2.0,
+                    half_width: 2.0,
+                },
+            )
+            .expect("valid"),
+        ),
     ]
 }
 
-/// Runs the check: 10^4 steps (10^4 voids) per lattice, compared every 10 steps.
+/// Runs the check: 10^4 steps (10^4 voids) per silo, compared every 10 steps; it also fails
+/// if no void was ever blocked (then the blocking rule would go unchecked).
 pub fn run() -> CheckReport {
     let mut out = String::new();
     let _ = writeln!(
@@ -142,40 +163,49 @@ pub fn run() -> CheckReport {
     );
     let _ = writeln!(
         out,
-        "{:>11} {:>7} {:>7} {:>10} {:>10} {:>22} {:>12}",
+        "{:>11} {:>7} {:>7} {:>10} {:>10} {:>10} {:>10} {:>22} {:>12}",
         "lattice",
         "steps",
         "voids",
         "void moves",
         "spot moves",
+        "void waits",
+        "spot waits",
         "max position diff [d]",
         "in/out diff"
     );
     let mut passed = true;
     let mut worst: f64 = 0.0;
+    let mut waits = 0;
     for (kind, silo) in cases() {
         let r = run_pair(kind, &silo, 10_000, 10, 42, 42);
         let ok = r.max_difference == 0.0
             && r.mismatched == 0
             && r.voids >= 1_000
-            && r.moves.0 == r.moves.1;
+            && r.moves.0 == r.moves.1
+            && r.waits.0 == r.waits.1;
         passed &= ok;
         worst = worst.max(r.max_difference);
+        waits += r.waits.0;
         let _ = writeln!(
             out,
-            "{:>11} {:>7} {:>7} {:>10} {:>10} {:>22.3e} {:>12}",
+            "{:>11} {:>7} {:>7} {:>10} {:>10} {:>10} {:>10} {:>22.3e} {:>12}",
             kind.name(),
             r.steps,
             r.voids,
             r.moves.0,
             r.moves.1,
+            r.waits.0,
+            r.waits.1,
             r.max_difference,
             r.mismatched
         );
     }
+    // The blocking rule must have been exercised for the match to cover it.
+    passed &= waits > 0;
     let _ = writeln!(
         out,
-        "\n{} vm-limit: 2 lattices, 1e4 steps each, largest position difference {worst:e} d",
+        "\n{} vm-limit: 3 silos, 1e4 steps each, largest position difference {worst:e} d",
         if passed { "PASS" } else { "FAIL" }
     );
     CheckReport { text: out, passed }

@@ -45,7 +45,9 @@ pub enum SpotWalk {
     /// A random walk with constant rise.
     Free(Walk),
     /// Hops to an up-neighbour site of the packing lattice that holds a particle (the void
-    /// model's exclusion rule); none holds one: the spot leaves.
+    /// model's exclusion rule). None holds one: if every up-neighbour holds a spot the spot is
+    /// blocked and waits this step, else (no up-neighbour, or one that is empty space above
+    /// the free surface) it leaves. These are the void model's rules, so the limit is exact.
     Lattice,
 }
 

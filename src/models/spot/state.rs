@@ -71,8 +71,10 @@ pub struct SpotState {
     pub spots_inserted: u64,
     /// Particles that left through the orifice.
     pub drained: u64,
-    /// Spot moves.
+    /// Spot moves (waits are not moves).
     pub spot_moves: u64,
+    /// Turns lattice-walk spots spent blocked, every up-neighbour holding a spot.
+    pub waits: u64,
     /// Particle shifts applied (or, frozen, computed).
     pub particle_updates: u64,
     /// Relaxation passes run.
@@ -93,6 +95,10 @@ pub struct SpotState {
     pub(super) rebin: Vec<u32>,
     /// Particles a shift moved out through the orifice, to drain once the query is done.
     pub(super) leaving: Vec<u32>,
+    /// Spots at each lattice site (lattice walk; empty otherwise): a site with no particle
+    /// is a spot's or empty space above the free surface, and only the latter lets a spot
+    /// leave. Kept by the insertion and the step, which alone add and remove spots.
+    pub(super) spots_at: Vec<u32>,
 }
 
 /// Whether the orifice keeps an area (a length in 2D mode) at least `margin` (d) from the walls,
@@ -262,6 +268,10 @@ impl SpotState {
         let retire_above =
             top_of_interest.map_or(fill_top + range, |top| (top + range).min(fill_top + range));
         let n = positions.len();
+        let spots_at = match (&lattice, config.walk) {
+            (Some(sites), SpotWalk::Lattice) => vec![0; sites.len()],
+            _ => Vec::new(),
+        };
         Ok(Self {
             origins: positions,
             returns: vec![0; n],
@@ -277,6 +287,7 @@ impl SpotState {
             spots_inserted: 0,
             drained: 0,
             spot_moves: 0,
+            waits: 0,
             particle_updates: 0,
             relaxations: 0,
             relaxed_particles: 0,
@@ -287,6 +298,7 @@ impl SpotState {
             found: Vec::with_capacity(512),
             rebin: Vec::new(),
             leaving: Vec::new(),
+            spots_at,
             config,
         })
     }
