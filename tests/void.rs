@@ -522,3 +522,89 @@ fn in_dense_steady_flow_voids_leave_from_the_top_layer_only() {
         assert_eq!(state.waiting.len(), state.voids.len());
     }
 }
+
+#[test]
+fn at_one_void_per_step_the_flow_spreads_with_the_dense_b_of_check_lattices() {
+    // The presets run one void per step (kappa = 1), where the dilute test above does not
+    // hold: voids queue behind voids and compete for particles, and the flow spreads faster
+    // than a lone void's walk (the CKM with the lattice's b misses the kappa = 1 profiles by
+    // chi2/dof ~ 900 over rows 10..40 of that test's silo). What holds: the flux profile's
+    // variance grows linearly with height, at the dense b that `check lattices` reports (about
+    // 1.19 b_lattice in 2D in its silo; it depends on the void density, so on the geometry,
+    // and this test uses the check's). The profile is not the CKM with that b from the orifice
+    // sites either (it starts from a narrower virtual source: chi2/dof 170-3,000), so the
+    // claim tested is the slope: the model is the CKM with b_dense far enough up.
+    use siloflow::check::lattices::{DENSE_SEED, PROFILE_VOIDS, b_from_profiles_at, profile_silo};
+    let kind = LatticeKind::Triangular;
+    assert_eq!(
+        LatticeKind::ALL[0],
+        kind,
+        "the check's seed for this lattice"
+    );
+    let lattice = Lattice::build(kind, &profile_silo(kind), "check").unwrap();
+    let layers = 8..=28usize;
+    let (layer_start, positions) = (lattice.layer_start.clone(), lattice.positions.clone());
+    let mut state = VoidState::full(lattice, Regime::Steady);
+    let mut rng = rng::stream(23, 0, 0);
+    for _ in 0..2_000 {
+        state.step(&mut rng, 1, |_, _, _| {});
+    }
+    let (batches, voids_per_batch) = (40usize, 20_000u64);
+    let mut b = Vec::with_capacity(batches);
+    for _ in 0..batches {
+        // Per layer: drops landing in it, sum x, sum x^2 (the landing-site distribution).
+        let mut acc = vec![[0.0f64; 3]; layer_start.len() - 1];
+        for _ in 0..voids_per_batch {
+            state.step(&mut rng, 1, |_, _, to| {
+                let k = layer_start.partition_point(|&s| s <= to) - 1;
+                let x = positions[to as usize][0];
+                acc[k][0] += 1.0;
+                acc[k][1] += x;
+                acc[k][2] += x * x;
+            });
+        }
+        let points: Vec<(f64, f64)> = layers
+            .clone()
+            .map(|k| {
+                let a = acc[k];
+                let var = a[2] / a[0] - (a[1] / a[0]).powi(2);
+                (k as f64 * kind.layer_spacing(), var)
+            })
+            .collect();
+        let n = points.len() as f64;
+        let mz = points.iter().map(|p| p.0).sum::<f64>() / n;
+        let mv = points.iter().map(|p| p.1).sum::<f64>() / n;
+        let slope = points.iter().map(|p| (p.0 - mz) * (p.1 - mv)).sum::<f64>()
+            / points.iter().map(|p| (p.0 - mz).powi(2)).sum::<f64>();
+        b.push(slope / 2.0);
+    }
+    let n = batches as f64;
+    let mean = b.iter().sum::<f64>() / n;
+    let sd = (b.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    let se = sd / n.sqrt();
+    let dense = b_from_profiles_at(kind, PROFILE_VOIDS, DENSE_SEED, 1);
+    // The check's single run of PROFILE_VOIDS voids has the batch spread scaled by
+    // sqrt(voids_per_batch / PROFILE_VOIDS) (an estimator's variance falls as 1/voids).
+    let se_check = sd * (voids_per_batch as f64 / PROFILE_VOIDS as f64).sqrt();
+    // Two-sided Student t at 1e-6 with 39 degrees of freedom (40 batch estimates; their
+    // spread sets both errors): 5.79. A true agreement fails either bound less than once in
+    // a million; the seeds are fixed besides.
+    let t = 5.79;
+    let geometric = kind.b_geometric();
+    eprintln!(
+        "kappa = 1: b = {mean:.5} +- {se:.5} d from {batches} batches ({:.3} b_lattice); check lattices' dense fit {dense:.5} +- {se_check:.5} d",
+        mean / geometric
+    );
+    assert!(
+        (mean - dense).abs() < t * (se * se + se_check * se_check).sqrt(),
+        "b = {mean:.5} +- {se:.5} against the check's {dense:.5} +- {se_check:.5}"
+    );
+    // The dense-void excess is real: dilute voids give 1.00 b_lattice (the check's dilute fit
+    // and the test above), and 1.10 lies halfway to the dense value, far outside the noise.
+    assert!(
+        mean - 1.10 * geometric > t * se,
+        "b / b_lattice = {:.3} +- {:.3}",
+        mean / geometric,
+        se / geometric
+    );
+}

@@ -1,6 +1,9 @@
 //! `siloflow check lattices`: for every lattice, the diffusion length b from the geometry, from
 //! 10^5 void walks (with a 95 % confidence interval; target within 2 %), and fitted from the
-//! steady velocity profiles of the void model far from walls and orifice.
+//! steady velocity profiles of the void model far from walls and orifice, with dilute voids
+//! (one every 20 steps: the single-void limit, checked) and with dense ones (one per step, as
+//! the shipped presets run: reported, since voids queueing behind voids and competing for
+//! particles widen the flow, on the 2D lattice by about a fifth in this geometry).
 
 use super::CheckReport;
 use crate::models::void::lattice::{Lattice, LatticeKind};
@@ -60,20 +63,38 @@ pub fn b_from_walks(kind: LatticeKind, walks: usize, seed: u64) -> (f64, f64) {
     (mean * scale, 1.96 * sd / n.sqrt() * scale)
 }
 
+/// The silo of the profile fits: 33 layers (layers 8..=28 fitted), 40 d wide in 2D and
+/// 24 x 24 d in 3D, an orifice of half-width 1.5 d in the middle of the floor.
+pub fn profile_silo(kind: LatticeKind) -> Silo {
+    let height = 1.0 + 32.5 * kind.layer_spacing();
+    let width = if kind.is_3d() { 24.0 } else { 40.0 };
+    box_for(kind, width, height, 1.5)
+}
+
 /// b (d) fitted from the steady void model's flux profiles: the per-axis variance of the
 /// landing-site distribution in layers 8..=28, least squares `sigma^2 = 2 b z + c`.
 /// `voids` enter one every 20 steps (dilute, so the single-void limit applies).
 pub fn b_from_profiles(kind: LatticeKind, voids: u64, seed: u64) -> f64 {
-    let height = 1.0 + 32.5 * kind.layer_spacing();
-    let width = if kind.is_3d() { 24.0 } else { 40.0 };
-    let lattice =
-        Lattice::build(kind, &box_for(kind, width, height, 1.5), "check").expect("check lattice");
+    b_from_profiles_at(kind, voids, seed, DILUTE_KAPPA)
+}
+
+/// Steps between voids in the dilute profile fit.
+pub const DILUTE_KAPPA: u64 = 20;
+/// Seed of the dense (kappa = 1) profile fit of the first lattice; lattice `k` of
+/// [`LatticeKind::ALL`] uses `DENSE_SEED + k` (tests compare against the same number).
+pub const DENSE_SEED: u64 = 300;
+/// Voids in each profile fit.
+pub const PROFILE_VOIDS: u64 = 200_000;
+
+/// [`b_from_profiles`] with a void entering every `kappa` steps (`kappa = 1`: dense voids,
+/// as the shipped presets run).
+pub fn b_from_profiles_at(kind: LatticeKind, voids: u64, seed: u64, kappa: u64) -> f64 {
+    let lattice = Lattice::build(kind, &profile_silo(kind), "check").expect("check lattice");
     let layers: Vec<usize> = (8..=28).collect();
     let layer_start = lattice.layer_start.clone();
     let positions = lattice.positions.clone();
     let mut state = VoidState::full(lattice, Regime::Steady);
     let mut rng = rng::stream(seed, 0, 0);
-    let kappa = 20;
     // Per layer: count, sum x, sum y, sum x^2, sum y^2.
     let mut acc = vec![[0.0f64; 5]; layers.len()];
     for step in 0..voids * kappa {
@@ -119,12 +140,12 @@ pub fn run() -> CheckReport {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "diffusion length b of each lattice (d): geometry, {WALKS} void walks of {WALK_LAYERS} layers (95 % CI), steady-profile fit (layers 8..28, dilute voids)"
+        "diffusion length b of each lattice (d): geometry, {WALKS} void walks of {WALK_LAYERS} layers (95 % CI), steady-profile fit (layers 8..28) with dilute voids (kappa = {DILUTE_KAPPA}) and dense ones (kappa = 1, not a pass criterion)"
     );
     let _ = writeln!(
         out,
-        "{:>11} {:>10} {:>10} {:>20} {:>8} {:>12} {:>8}",
-        "lattice", "geometry", "graph", "walks", "dev", "profile fit", "dev"
+        "{:>11} {:>10} {:>10} {:>20} {:>8} {:>12} {:>8} {:>12} {:>8}",
+        "lattice", "geometry", "graph", "walks", "dev", "profile fit", "dev", "dense fit", "dev"
     );
     let mut passed = true;
     let mut worst: f64 = 0.0;
@@ -134,7 +155,8 @@ pub fn run() -> CheckReport {
             Lattice::build(kind, &box_for(kind, 12.0, 8.0, 1.5), "check").expect("check lattice");
         let graph = lattice.b_from_graph();
         let (walk, ci) = b_from_walks(kind, WALKS, 100 + k as u64);
-        let fit = b_from_profiles(kind, 200_000, 200 + k as u64);
+        let fit = b_from_profiles(kind, PROFILE_VOIDS, 200 + k as u64);
+        let dense = b_from_profiles_at(kind, PROFILE_VOIDS, DENSE_SEED + k as u64, 1);
         let dev = (walk - target) / target;
         let fit_dev = (fit - target) / target;
         // Within 2 % including the confidence interval, and the profile fit within 5 %.
@@ -145,10 +167,11 @@ pub fn run() -> CheckReport {
         worst = worst.max(dev.abs());
         let _ = writeln!(
             out,
-            "{:>11} {target:>10.5} {graph:>10.5} {walk:>11.5} +- {ci:.5} {:>7.2}% {fit:>12.5} {:>7.2}%{}",
+            "{:>11} {target:>10.5} {graph:>10.5} {walk:>11.5} +- {ci:.5} {:>7.2}% {fit:>12.5} {:>7.2}% {dense:>12.5} {:>7.2}%{}",
             kind.name(),
             100.0 * dev,
             100.0 * fit_dev,
+            100.0 * (dense - target) / target,
             if ok { "" } else { "  <- off" }
         );
     }
