@@ -366,3 +366,245 @@ fn probes_see_positions_and_origins_through_the_view() {
         particles.count()
     );
 }
+
+/// Voids that left this turn from below the top layer, for a steady-state lattice (full but
+/// for its voids, so the free surface is the top layer): every exit is counted by the change
+/// in the void count, and the legitimate ones are exactly the voids that started their turn
+/// in the top layer (no up-neighbour, so they always leave; a void hopping in waits a step).
+fn inside_exits_of_one_turn(state: &mut VoidState, rng: &mut rng::SimRng) -> usize {
+    let top = state.lattice.layer_start.len() - 2;
+    let before = state.voids.len();
+    let at_top = state
+        .voids
+        .iter()
+        .filter(|&&s| state.lattice.layer_of(s) == top)
+        .count();
+    state.move_voids(rng, |_, _, _| {});
+    before - state.voids.len() - at_top
+}
+
+/// A 2D triangular silo of 10 lattice rows (the top row is odd, x = 1, 2, ..., 9) and the
+/// wall site at x = 1/2 of row `row` (even rows), which has a single up-neighbour.
+fn wall_case(row: usize) -> (Lattice, u32, u32) {
+    let silo = Silo::new(
+        10.0,
+        None,
+        9.5,
+        Orifice::Slot {
+            center_x: 5.0,
+            half_width: 1.0,
+        },
+    )
+    .unwrap();
+    let lattice = Lattice::build(LatticeKind::Triangular, &silo, "model[0]").unwrap();
+    assert_eq!(lattice.layer_start.len() - 1, 10);
+    let wall = lattice.layer_start[row];
+    assert_eq!(lattice.positions[wall as usize][0], 0.5);
+    let ups = lattice.up(wall);
+    assert_eq!(
+        ups.len(),
+        1,
+        "a wall site of an even row has one up-neighbour"
+    );
+    let above = ups[0];
+    (lattice, wall, above)
+}
+
+#[test]
+fn a_void_behind_a_void_at_a_wall_waits_and_surface_voids_still_leave() {
+    // Issue 17: a void whose only up-neighbour holds a void that has not moved yet this step
+    // used to take that for the free surface and leave, deep inside the packing (here
+    // z = 4 d): in about half the orders, since the two voids' order is a fair coin.
+    let (lattice, wall, above) = wall_case(4);
+    assert!((lattice.positions[wall as usize][2] - 3.96).abs() < 0.01);
+    let orders = 200;
+    let (mut lost, mut waited, mut wrong) = (0, 0, Vec::new());
+    for seed in 0..orders {
+        let mut state = VoidState::full(lattice.clone(), Regime::Steady);
+        assert!(state.open(above) && state.open(wall));
+        let mut rng = rng::stream(seed, 0, 0);
+        let inside = inside_exits_of_one_turn(&mut state, &mut rng);
+        lost += inside;
+        waited += state.waits;
+        // Either order keeps both voids: the upper one hops, the lower one follows it into the
+        // site it freed (upper first) or waits at the wall (lower first).
+        let kept = state.voids.len() == 2
+            && (state.voids.contains(&above) || state.voids.contains(&wall))
+            && state.particles_in_packing() + 2 == lattice.len();
+        if !kept {
+            wrong.push(seed);
+        }
+    }
+    eprintln!(
+        "wall case: {lost} of {orders} orders lost the void inside the packing, {waited} waited"
+    );
+    assert_eq!(lost, 0, "of {orders} orders");
+    assert!(wrong.is_empty(), "voids not kept with seeds {wrong:?}");
+    // The blocked branch was taken (each order is a fair coin: none in 200 has p = 2^-200).
+    assert!(waited > 0);
+
+    // The real free surface. Steady: a void in the top layer leaves at once and a drained
+    // particle takes its site.
+    let (lattice, wall, above) = wall_case(8);
+    assert_eq!(lattice.layer_of(above), 9, "the top layer");
+    let mut state = VoidState::full(lattice.clone(), Regime::Steady);
+    assert!(state.open(above));
+    state.move_voids(&mut rng::stream(0, 0, 0), |_, _, _| {});
+    assert!(state.voids.is_empty() && state.waiting.is_empty());
+    assert_eq!(state.particles_in_packing(), lattice.len());
+    // Draining, a void under a top-layer void: in every order both have left after two turns
+    // (the lower one at once if the upper left first, its up-neighbour then being empty space;
+    // else it waits one turn), and the packing has lost exactly their two particles.
+    for seed in 0..orders {
+        let mut state = VoidState::full(lattice.clone(), Regime::Draining);
+        assert!(state.open(above) && state.open(wall));
+        let mut rng = rng::stream(seed, 0, 0);
+        state.move_voids(&mut rng, |_, _, _| {});
+        state.move_voids(&mut rng, |_, _, _| {});
+        assert!(state.voids.is_empty(), "seed {seed}");
+        assert!(!state.is_void(wall) && !state.is_void(above));
+        assert_eq!(state.particles_in_packing() + 2, lattice.len());
+    }
+}
+
+#[test]
+fn in_dense_steady_flow_voids_leave_from_the_top_layer_only() {
+    // One void per step (kappa = 1, the presets' rate), steady: the packing is full but for
+    // its voids, so a void may leave only from the top layer. Queues of voids behind voids
+    // form all the time at this rate; the old rule let their tails leave from inside.
+    // Narrow silos, so that voids often reach the walls where a site has one up-neighbour.
+    let cases = [
+        (
+            LatticeKind::Triangular,
+            Silo::new(
+                4.0,
+                None,
+                20.0,
+                Orifice::Slot {
+                    center_x: 2.0,
+                    half_width: 2.0,
+                },
+            )
+            .unwrap(),
+        ),
+        (
+            LatticeKind::Fcc111,
+            Silo::new(
+                3.0,
+                Some(3.0),
+                10.0,
+                Orifice::Disc {
+                    center_x: 1.5,
+                    center_y: 1.5,
+                    radius: 1.5,
+                },
+            )
+            .unwrap(),
+        ),
+    ];
+    for (kind, silo) in cases {
+        let lattice = Lattice::build(kind, &silo, "model[0]").unwrap();
+        let mut state = VoidState::full(lattice, Regime::Steady);
+        let mut rng = rng::stream(17, 0, 0);
+        let mut inside = 0;
+        for _ in 0..20_000 {
+            state.insert(&mut rng);
+            inside += inside_exits_of_one_turn(&mut state, &mut rng);
+        }
+        eprintln!(
+            "{}: {inside} voids left from inside the packing, {} waits, {} moves",
+            kind.name(),
+            state.waits,
+            state.void_moves
+        );
+        assert_eq!(inside, 0, "{}", kind.name());
+        assert!(state.waits > 0, "{}: no void was ever blocked", kind.name());
+        assert_eq!(state.waiting.len(), state.voids.len());
+    }
+}
+
+#[test]
+fn at_one_void_per_step_the_flow_spreads_with_the_dense_b_of_check_lattices() {
+    // The presets run one void per step (kappa = 1), where the dilute test above does not
+    // hold: voids queue behind voids and compete for particles, and the flow spreads faster
+    // than a lone void's walk (the CKM with the lattice's b misses the kappa = 1 profiles by
+    // chi2/dof ~ 900 over rows 10..40 of that test's silo). What holds: the flux profile's
+    // variance grows linearly with height, at the dense b that `check lattices` reports (about
+    // 1.19 b_lattice in 2D in its silo; it depends on the void density, so on the geometry,
+    // and this test uses the check's). The profile is not the CKM with that b from the orifice
+    // sites either (it starts from a narrower virtual source: chi2/dof 170-3,000), so the
+    // claim tested is the slope: the model is the CKM with b_dense far enough up.
+    use siloflow::check::lattices::{DENSE_SEED, PROFILE_VOIDS, b_from_profiles_at, profile_silo};
+    let kind = LatticeKind::Triangular;
+    assert_eq!(
+        LatticeKind::ALL[0],
+        kind,
+        "the check's seed for this lattice"
+    );
+    let lattice = Lattice::build(kind, &profile_silo(kind), "check").unwrap();
+    let layers = 8..=28usize;
+    let (layer_start, positions) = (lattice.layer_start.clone(), lattice.positions.clone());
+    let mut state = VoidState::full(lattice, Regime::Steady);
+    let mut rng = rng::stream(23, 0, 0);
+    for _ in 0..2_000 {
+        state.step(&mut rng, 1, |_, _, _| {});
+    }
+    let (batches, voids_per_batch) = (40usize, 20_000u64);
+    let mut b = Vec::with_capacity(batches);
+    for _ in 0..batches {
+        // Per layer: drops landing in it, sum x, sum x^2 (the landing-site distribution).
+        let mut acc = vec![[0.0f64; 3]; layer_start.len() - 1];
+        for _ in 0..voids_per_batch {
+            state.step(&mut rng, 1, |_, _, to| {
+                let k = layer_start.partition_point(|&s| s <= to) - 1;
+                let x = positions[to as usize][0];
+                acc[k][0] += 1.0;
+                acc[k][1] += x;
+                acc[k][2] += x * x;
+            });
+        }
+        let points: Vec<(f64, f64)> = layers
+            .clone()
+            .map(|k| {
+                let a = acc[k];
+                let var = a[2] / a[0] - (a[1] / a[0]).powi(2);
+                (k as f64 * kind.layer_spacing(), var)
+            })
+            .collect();
+        let n = points.len() as f64;
+        let mz = points.iter().map(|p| p.0).sum::<f64>() / n;
+        let mv = points.iter().map(|p| p.1).sum::<f64>() / n;
+        let slope = points.iter().map(|p| (p.0 - mz) * (p.1 - mv)).sum::<f64>()
+            / points.iter().map(|p| (p.0 - mz).powi(2)).sum::<f64>();
+        b.push(slope / 2.0);
+    }
+    let n = batches as f64;
+    let mean = b.iter().sum::<f64>() / n;
+    let sd = (b.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    let se = sd / n.sqrt();
+    let dense = b_from_profiles_at(kind, PROFILE_VOIDS, DENSE_SEED, 1);
+    // The check's single run of PROFILE_VOIDS voids has the batch spread scaled by
+    // sqrt(voids_per_batch / PROFILE_VOIDS) (an estimator's variance falls as 1/voids).
+    let se_check = sd * (voids_per_batch as f64 / PROFILE_VOIDS as f64).sqrt();
+    // Two-sided Student t at 1e-6 with 39 degrees of freedom (40 batch estimates; their
+    // spread sets both errors): 5.79. A true agreement fails either bound less than once in
+    // a million; the seeds are fixed besides.
+    let t = 5.79;
+    let geometric = kind.b_geometric();
+    eprintln!(
+        "kappa = 1: b = {mean:.5} +- {se:.5} d from {batches} batches ({:.3} b_lattice); check lattices' dense fit {dense:.5} +- {se_check:.5} d",
+        mean / geometric
+    );
+    assert!(
+        (mean - dense).abs() < t * (se * se + se_check * se_check).sqrt(),
+        "b = {mean:.5} +- {se:.5} against the check's {dense:.5} +- {se_check:.5}"
+    );
+    // The dense-void excess is real: dilute voids give 1.00 b_lattice (the check's dilute fit
+    // and the test above), and 1.10 lies halfway to the dense value, far outside the noise.
+    assert!(
+        mean - 1.10 * geometric > t * se,
+        "b / b_lattice = {:.3} +- {:.3}",
+        mean / geometric,
+        se / geometric
+    );
+}
