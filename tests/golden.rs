@@ -48,7 +48,7 @@ const TIMING_KEYS: [&str; 4] = [
 ];
 
 /// One line with its timing replaced by `T`: manifest keys, the `cpu_seconds` score in
-/// `scores.csv` and `report.md`, and the report's per-run "N CPU s".
+/// `scores.csv`, `report.md` and `report.html`, and the report's per-model "N CPU s".
 fn mask_line(line: &str) -> String {
     if let Some(key) = TIMING_KEYS.iter().find(|k| line.starts_with(**k)) {
         return format!("{key}T");
@@ -56,6 +56,14 @@ fn mask_line(line: &str) -> String {
     let fields: Vec<&str> = line.splitn(5, ',').collect();
     if fields.len() == 5 && fields[1] == "cpu_seconds" {
         return format!("{},{},{},T,{}", fields[0], fields[1], fields[2], fields[4]);
+    }
+    // report.html's score rows: `<tr><td>model</td><td>cpu_seconds</td><td></td><td>T</td>...`.
+    if line.starts_with("<tr>") && line.contains("<td>cpu_seconds</td>") {
+        let mut cells: Vec<String> = line.split("<td>").map(String::from).collect();
+        if cells.len() > 4 {
+            cells[4] = "T</td>".into();
+        }
+        return cells.join("<td>");
     }
     if line.starts_with("| ") && line.contains("| cpu_seconds |") {
         let mut cells: Vec<&str> = line.split('|').collect();
@@ -171,6 +179,10 @@ fn masking_replaces_timing_only() {
     assert_eq!(
         mask_line("- void (replica 0): lattice; drained 500 V_p, 0.25 CPU s"),
         "- void (replica 0): lattice; drained 500 V_p, T CPU s"
+    );
+    assert_eq!(
+        mask_line("<tr><td>ckm</td><td>cpu_seconds</td><td></td><td>0.0476 s</td><td></td></tr>"),
+        "<tr><td>ckm</td><td>cpu_seconds</td><td></td><td>T</td><td></td></tr>"
     );
     // Everything else is left alone, numbers included.
     for line in [

@@ -123,7 +123,7 @@ fn push_series(series: &mut Vec<Series>, m: &str, of: &[Rung], front: &[bool]) {
         style: crate::report::svg::Style {
             colour: "#000000",
             dash: "1,1",
-            marker: 4,
+            marker: 6,
         },
         markers_only: true,
     });

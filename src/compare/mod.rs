@@ -26,6 +26,7 @@ pub use stats::{b_from_variances, fit_line, mean_ci, profile_distance, profile_v
 use crate::driver::{self, ModelRun};
 use crate::error::{Error, Result};
 use crate::probe::Table;
+use crate::report::number;
 use crate::scene::Scene;
 use std::path::{Path, PathBuf};
 
@@ -59,8 +60,12 @@ pub struct Comparison {
     pub tables: Vec<Table>,
     /// Charts: file name and SVG text.
     pub charts: Vec<(String, String)>,
+    /// Figure captions: chart file name and caption text.
+    pub captions: Vec<(String, String)>,
     /// The Markdown report.
     pub report: String,
+    /// The same report as one self-contained HTML page (figures inline, no network).
+    pub html: String,
     /// Per job: model index, replica, run summary.
     pub runs: Vec<(usize, usize, ModelRun)>,
 }
@@ -79,26 +84,100 @@ impl Comparison {
         })
     }
 
-    /// Bands of the scene that the scores break, one message each.
-    pub fn band_violations(&self, scene: &Scene) -> Vec<String> {
+    /// Every band of the scene checked against the scores, in the scene's order.
+    pub fn band_checks(&self, scene: &Scene) -> Vec<BandCheck> {
         scene
             .compare
             .bands
             .iter()
-            .filter_map(|b| {
-                let found = self.get(&b.model, &b.score, b.height);
-                let value = found.map_or(f64::NAN, |s| s.value);
-                let ok = value.is_finite()
-                    && b.min.is_none_or(|m| value >= m)
-                    && b.max.is_none_or(|m| value <= m);
-                (!ok).then(|| {
-                    format!(
-                        "{} {} at {:?}: {value} outside [{:?}, {:?}]",
-                        b.model, b.score, b.height, b.min, b.max
-                    )
-                })
+            .map(|b| {
+                let value = self
+                    .get(&b.model, &b.score, b.height)
+                    .map(|s| s.value)
+                    .filter(|v| v.is_finite());
+                let held = value
+                    .is_some_and(|v| b.min.is_none_or(|m| v >= m) && b.max.is_none_or(|m| v <= m));
+                BandCheck {
+                    model: b.model.clone(),
+                    score: b.score.clone(),
+                    height: b.height,
+                    min: b.min,
+                    max: b.max,
+                    value,
+                    held,
+                }
             })
             .collect()
+    }
+
+    /// Bands of the scene that the scores break, one plain sentence each.
+    pub fn band_violations(&self, scene: &Scene) -> Vec<String> {
+        self.band_checks(scene)
+            .iter()
+            .filter(|b| !b.held)
+            .map(BandCheck::describe)
+            .collect()
+    }
+}
+
+/// One band of a scene (`[[compare.band]]`) checked against the comparison's score.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandCheck {
+    /// Model name.
+    pub model: String,
+    /// Score name.
+    pub score: String,
+    /// Height (d) for per-height scores.
+    pub height: Option<f64>,
+    /// Lowest value allowed, in the score's unit.
+    pub min: Option<f64>,
+    /// Highest value allowed, in the score's unit.
+    pub max: Option<f64>,
+    /// The score's value; none when it was not scored or is not a number.
+    pub value: Option<f64>,
+    /// Whether the value lies within the bounds.
+    pub held: bool,
+}
+
+impl BandCheck {
+    /// The bounds in words: "from 0.7 to 1.05", "at most 0.3", "at least 0.99".
+    pub fn bounds(&self) -> String {
+        let n = number::plain;
+        match (self.min, self.max) {
+            (Some(lo), Some(hi)) => format!("from {} to {}", n(lo), n(hi)),
+            (Some(lo), None) => format!("at least {}", n(lo)),
+            (None, Some(hi)) => format!("at most {}", n(hi)),
+            (None, None) => "any value".into(),
+        }
+    }
+
+    /// The value in words: four significant digits, or "not scored".
+    pub fn value_text(&self) -> String {
+        self.value
+            .map_or("not scored".into(), |v| number::sig(v, 4))
+    }
+
+    /// One sentence: "void mean_flow_l2 at z = 20 d is 0.8156, outside from 0.7 to 1.05".
+    pub fn describe(&self) -> String {
+        let at = self.height.map_or(String::new(), |h| {
+            format!(" at z = {} d", number::sig(h, 4))
+        });
+        match self.value {
+            Some(v) => format!(
+                "{} {}{at} is {}, {} the band {}",
+                self.model,
+                self.score,
+                number::sig(v, 4),
+                if self.held { "inside" } else { "outside" },
+                self.bounds()
+            ),
+            None => format!(
+                "{} {}{at} was not scored (no value), so the band {} cannot hold",
+                self.model,
+                self.score,
+                self.bounds()
+            ),
+        }
     }
 }
 
@@ -116,13 +195,17 @@ pub fn compare(scene: &Scene, seed: u64, threads: usize, progress: bool) -> Resu
         scores: scored.scores,
         tables,
         charts: scored.charts,
+        captions: scored.captions,
         report: String::new(),
+        html: String::new(),
         runs: outcomes
             .into_iter()
             .map(|o| (o.model, o.replica, o.run))
             .collect(),
     };
-    comparison.report = report::report(scene, &comparison);
+    let document = report::document(scene, &comparison);
+    comparison.report = document.markdown();
+    comparison.html = document.html(&comparison.charts);
     Ok(comparison)
 }
 
@@ -164,6 +247,7 @@ pub fn write(scene: &Scene, seed: u64, c: &Comparison, base: &Path) -> Result<Pa
     let runs: Vec<ModelRun> = c.runs.iter().map(|(_, _, r)| r.clone()).collect();
     let mut files: Vec<(String, String)> = c.charts.clone();
     files.push(("report.md".into(), c.report.clone()));
+    files.push(("report.html".into(), c.html.clone()));
     driver::write_directory(scene, base, |dir| {
         let mut names = Vec::new();
         for t in &c.tables {

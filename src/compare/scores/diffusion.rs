@@ -8,7 +8,8 @@ use crate::compare::stats::jackknife_ci;
 use crate::model::Needs;
 use crate::probe::Table;
 use crate::probe::diffusion::DiffusionSample;
-use crate::report::svg::{Chart, STYLES, Series};
+use crate::report::number;
+use crate::report::svg::{Chart, STYLES, Series, stacked};
 use crate::scene::{DiffusionSpec, Scene};
 use std::collections::BTreeMap;
 
@@ -164,23 +165,47 @@ impl ScoreFamily for Diffusion {
                 "degrees of freedom",
             ],
         );
-        let mut series = Vec::new();
+        // One panel per particle model, each on its own axis: the models' variances differ by
+        // orders of magnitude (the thesis scene's spot reaches 0.15 d^2 where the void reaches
+        // 6), and on one axis the smaller would lie flat on it.
+        let mut panels = Vec::new();
         for m in 0..o.names.len() {
+            let mut series = Vec::new();
             model(o, m, d, &mut table, &mut series, &mut out);
+            if !series.is_empty() {
+                panels.push(Chart {
+                    title: format!("{}: lateral variance against distance dropped", o.names[m]),
+                    x_label: "drop [d]".into(),
+                    y_label: "drift-free var x [d^2]".into(),
+                    series,
+                    log_x: false,
+                    log_y: false,
+                });
+            }
         }
         out.tables.push(table);
-        out.charts.push((
-            "diffusion.svg".into(),
-            Chart {
-                title: "Lateral variance against distance dropped".into(),
-                x_label: "drop [d]".into(),
-                y_label: "var x [d^2]".into(),
-                series,
-                log_x: false,
-                log_y: false,
-            }
-            .to_svg(),
-        ));
+        if !panels.is_empty() {
+            out.charts.push((
+                "diffusion.svg".into(),
+                stacked(
+                    "Lateral diffusion: one panel per particle model, each on its own scale",
+                    &panels,
+                ),
+            ));
+            out.captions.push((
+                "diffusion.svg".into(),
+                format!(
+                    "Drift-free lateral variance of the particles that started in the window (x {} to {} d, z {} to {} d) against the distance they have dropped, all replicas of each model pooled: markers are start-cell groups, the line has the fitted slope 2 b_p (drawn through the origin, the fit's intercept left out; drops from {} d{} fitted). Each model has its own panel and y scale, so compare the slopes by their b_p values, not by how steep they look. The CKM is absent: a continuum has no particles to diffuse.",
+                    number::plain(d.x[0]),
+                    number::plain(d.x[1]),
+                    number::plain(d.z[0]),
+                    number::plain(d.z[1]),
+                    number::plain(d.fit_from),
+                    d.fit_to
+                        .map_or(String::new(), |t| format!(" to {} d", number::plain(t)))
+                ),
+            ));
+        }
         out
     }
 }
@@ -229,7 +254,7 @@ fn model(
         markers_only: true,
     });
     series.push(Series {
-        label: format!("{name} fit, b_p = {b_p:.4} d"),
+        label: format!("{name} fit, b_p = {} d", number::sig(b_p, 3)),
         points: bins
             .iter()
             .filter(|b| (removal.fit[0]..=removal.fit[1]).contains(&b.0))

@@ -35,6 +35,8 @@ impl ScoreFamily for MeanFlow {
         );
         for k in 0..o.heights.len() {
             let chart = height(o, k, &mut table, &mut out);
+            out.captions
+                .push((chart.0.clone(), caption(o, o.heights[k])));
             out.charts.push(chart);
         }
         out.tables.push(table);
@@ -109,7 +111,8 @@ fn height(o: &Outcomes, k: usize, table: &mut Table, out: &mut Scored) -> (Strin
         series.push(Series {
             label: "reference data".into(),
             points: reference,
-            style: STYLES[5],
+            // The style after the models', so the data look like none of them.
+            style: STYLES[o.names.len() % STYLES.len()],
             markers_only: true,
         });
     }
@@ -124,5 +127,29 @@ fn height(o: &Outcomes, k: usize, table: &mut Table, out: &mut Scored) -> (Strin
             log_y: false,
         }
         .to_svg(),
+    )
+}
+
+/// The caption of the profile chart at height `h` (d).
+fn caption(o: &Outcomes, h: f64) -> String {
+    let replicas: Vec<String> = (0..o.names.len())
+        .map(|m| {
+            let n = o.of(m).len();
+            format!(
+                "{} {n} {}",
+                o.names[m],
+                if n == 1 { "run" } else { "replicas" }
+            )
+        })
+        .collect();
+    format!(
+        "The downward velocity v_z across the silo at z = {} d, divided by the flux Q so every model's curve has unit area, averaged over each model's replicas ({}){}. A narrower, taller peak means a smaller b; `mean_flow_l2` is the debiased distance between these expected curves. Particle models' curves are noisy bin by bin; the noise is what the debiasing subtracts.",
+        crate::report::number::short(h),
+        replicas.join(", "),
+        if o.data.is_some() {
+            "; markers without a line are the reference data"
+        } else {
+            ""
+        }
     )
 }

@@ -164,6 +164,20 @@ impl ScoreFamily for Mixing {
             }
         }
         out.tables.push(picture);
+        let slab = o.scene.silo.thickness().is_some() && o.jobs.iter().any(|j| j.slab_columns);
+        out.captions.push((
+            "layers.svg".into(),
+            format!(
+                "Particles coloured by the {} d layer they started in (black and white alternating) after {} particle volumes drained, replica 0 of each particle model; the continuum's panel shows its advected interfaces as points.{} The interfaces of every replica, through the whole thickness, are what `interface_thickness` and `layers_distinguishable` measure.",
+                crate::report::number::short(layer),
+                crate::report::number::short(o.scene.drained),
+                if slab {
+                    " The silo is a slab, drawn as seen through its front wall: only the particles within 1 d of it. Particles at a wall need not move like those in the mid-plane (in the spot model's 2D mode they move much less), so the picture can show less deformation and mixing than the scores measure."
+                } else {
+                    ""
+                }
+            ),
+        ));
         out.charts.push((
             "layers.svg".into(),
             svg::layer_panels(

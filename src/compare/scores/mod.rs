@@ -58,6 +58,9 @@ pub struct Scored {
     pub tables: Vec<Table>,
     /// Charts: file name and SVG text.
     pub charts: Vec<(String, String)>,
+    /// Figure captions: chart file name and what a reader needs to read it (what is drawn,
+    /// from which replicas, what could be misread).
+    pub captions: Vec<(String, String)>,
 }
 
 impl Scored {
@@ -194,6 +197,7 @@ pub fn score_all(outcomes: &Outcomes) -> Scored {
         all.scores.append(&mut part.scores);
         all.tables.append(&mut part.tables);
         all.charts.append(&mut part.charts);
+        all.captions.append(&mut part.captions);
     }
     all
 }

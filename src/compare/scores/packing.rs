@@ -284,10 +284,11 @@ fn stage_structure(
         g.g_series.push(Series {
             label: format!("{name}, {stage}"),
             points: g_r.iter().map(|p| (p.0, p.2)).collect(),
+            // The start's curve in the style after the models', so it looks like none of them.
             style: if index == end {
                 svg::STYLES[m % svg::STYLES.len()]
             } else {
-                svg::STYLES[svg::STYLES.len() - 1]
+                svg::STYLES[o.names.len() % svg::STYLES.len()]
             },
             markers_only: false,
         });
@@ -342,10 +343,8 @@ fn charts(o: &Outcomes, spec: &PackingSpec, g: Gathered, out: &mut Scored) {
         badness_chart.series.push(Series {
             label: format!("Rycroft 2010: {variant}"),
             points: vec![(drained * 0.5, *value), (drained, *value)],
-            style: svg::Style {
-                marker: 0,
-                ..svg::STYLES[(k + 2) % svg::STYLES.len()]
-            },
+            // Styles after the models' and the start's, so no line looks like a model.
+            style: svg::STYLES[(o.names.len() + 1 + k) % svg::STYLES.len()],
             markers_only: false,
         });
     }
@@ -375,6 +374,28 @@ fn charts(o: &Outcomes, spec: &PackingSpec, g: Gathered, out: &mut Scored) {
             &g.panels,
             (0.3, 0.75),
             "solid fraction",
+        ),
+    ));
+    let n = |v: f64| crate::report::number::plain(v);
+    out.captions.push((
+        "badness.svg".into(),
+        format!(
+            "Packing badness B (overlaps' squared depth per particle) against drained volume, replica means, on a logarithmic axis: each labelled decade is ten times the one below, and B = 0 cannot be drawn (values below 1e-12 are drawn at 1e-12). The horizontal lines are Rycroft et al. 2010's values (spot model unrelaxed, relaxed after 1 in 10 moves and after every move, and DEM), drawn over the second half of the run only to be labelled: they are levels, not runs. A curve decades below them is a packing with far fewer overlaps than any of theirs, not one off the scale of the physics; DEM's {} is the physical mark.",
+            n(PACKING_LITERATURE[3].1)
+        ),
+    ));
+    out.captions.push((
+        "g_r.svg".into(),
+        "Radial distribution function g(r) at the end of each model's run (replica means), and the first model's at the start. g below r = 0.99 d counts overlapping pairs, which a physical packing has almost none of; `g_max_below_0.99` is its largest bin there.".into(),
+    ));
+    out.captions.push((
+        "solid_fraction.svg".into(),
+        format!(
+            "Solid fraction on {} d cells, averaged through the thickness and over replicas (a cell a replica lacks counts as empty), for the first model at the start and every model after {} particle volumes drained. The colour bar runs from {} (white) to {} (near black), in lightness as in colour.",
+            n(spec.bin),
+            n(drained),
+            0.3,
+            0.75
         ),
     ));
     out.tables.push(g.series_table);

@@ -40,6 +40,8 @@ impl ScoreFamily for StreamlineScores {
             model(o, m, &seed_heights, &mut table, &mut series, &mut out);
         }
         series.retain(|s| !s.points.is_empty());
+        out.captions
+            .push(("streamlines.svg".into(), caption(o, &seed_heights)));
         out.tables.push(table);
         out.charts.push((
             "streamlines.svg".into(),
@@ -165,4 +167,41 @@ fn model(
             ),
         );
     }
+}
+
+/// The streamline chart's caption: what is drawn and how far each model's paths reach.
+fn caption(o: &Outcomes, seed_heights: &[f64]) -> String {
+    let reach: Vec<String> = (0..o.names.len())
+        .filter_map(|m| {
+            let drops: Vec<f64> = mean_paths(o, m, seed_heights)
+                .iter()
+                .zip(seed_heights)
+                .filter_map(|(p, z0)| p.last().map(|l| z0 - l.0))
+                .collect();
+            if drops.is_empty() {
+                return None;
+            }
+            let lo = drops.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = drops.iter().copied().fold(0.0, f64::max);
+            let n = o.of(m).len();
+            Some(format!(
+                "{} ({n} {}) {} d",
+                o.names[m],
+                if n == 1 { "run" } else { "replicas" },
+                if (hi - lo).abs() < 0.5 {
+                    crate::report::number::short(hi)
+                } else {
+                    format!(
+                        "{} to {}",
+                        crate::report::number::short(lo),
+                        crate::report::number::short(hi)
+                    )
+                }
+            ))
+        })
+        .collect();
+    format!(
+        "Mean tracer paths from the common seeds: for each whole height below a seed, the mean x at which the model's tracers (all replicas) cross it. A path ends at the lowest height its tracers reached by the end of the run, so path lengths differ between models without any error; the drops reached below the seeds are: {}. `streamline_distance` compares two models only over the heights both reach.",
+        reach.join(", ")
+    )
 }

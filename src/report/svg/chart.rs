@@ -101,6 +101,22 @@ fn marker(out: &mut String, x: f64, y: f64, style: Style) {
             x + 4.0,
             y - 4.0
         ),
+        5 => write!(
+            out,
+            r#"<path d="M{x:.1},{:.1} L{:.1},{y:.1} L{x:.1},{:.1} L{:.1},{y:.1} Z" fill="{c}"/>"#,
+            y - 4.5,
+            x + 4.5,
+            y + 4.5,
+            x - 4.5
+        ),
+        6 => write!(
+            out,
+            r#"<path d="M{:.1},{y:.1} L{:.1},{y:.1} M{x:.1},{:.1} L{x:.1},{:.1}" stroke="{c}" stroke-width="2"/>"#,
+            x - 5.0,
+            x + 5.0,
+            y - 5.0,
+            y + 5.0
+        ),
         _ => Ok(()),
     };
 }
@@ -223,15 +239,24 @@ const PLOT: (f64, f64, f64, f64) = (LEFT, W - RIGHT, TOP, H - BOTTOM);
 impl Chart {
     /// The chart as an SVG document.
     pub fn to_svg(&self) -> String {
-        let axes = Axes::of(self);
         let mut out = String::new();
-        self.write_frame(&mut out);
-        self.write_ticks(&mut out, &axes);
-        self.write_axis_labels(&mut out);
-        self.write_series(&mut out, &axes);
-        self.write_legend(&mut out);
+        let _ = write!(
+            out,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="DejaVu Sans, sans-serif" font-size="12">"#
+        );
+        self.write_body(&mut out);
         out.push_str("</svg>\n");
         out
+    }
+
+    /// Everything inside the document: page, title, axes, series and legend.
+    fn write_body(&self, out: &mut String) {
+        let axes = Axes::of(self);
+        self.write_frame(out);
+        self.write_ticks(out, &axes);
+        self.write_axis_labels(out);
+        self.write_series(out, &axes);
+        self.write_legend(out);
     }
 
     /// Whether point `p` can be drawn: finite, and positive on a log axis.
@@ -242,12 +267,8 @@ impl Chart {
             && (!self.log_y || p.1 > 0.0)
     }
 
-    /// Opens the document: the white page, the title and the plot's outline.
+    /// The white page, the title and the plot's outline.
     fn write_frame(&self, out: &mut String) {
-        let _ = write!(
-            out,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="DejaVu Sans, sans-serif" font-size="12">"#
-        );
         let _ = write!(out, r#"<rect width="{W}" height="{H}" fill="white"/>"#);
         let _ = write!(
             out,
@@ -352,16 +373,19 @@ impl Chart {
         }
     }
 
-    /// The legend, to the right of the plot: each labelled series' line sample and marker.
+    /// The legend, in the margin right of the plot (so it never covers data): each labelled
+    /// series' line sample and marker, closer together when there are many.
     fn write_legend(&self, out: &mut String) {
-        let (_, px1, py0, _) = PLOT;
+        let (_, px1, py0, py1) = PLOT;
+        let labelled = self.series.iter().filter(|s| !s.label.is_empty()).count();
+        let spacing = ((py1 - py0 - 16.0) / labelled.max(1) as f64).min(18.0);
         for (k, s) in self
             .series
             .iter()
             .filter(|s| !s.label.is_empty())
             .enumerate()
         {
-            let y = py0 + 16.0 + 18.0 * k as f64;
+            let y = py0 + 16.0 + spacing * k as f64;
             let x = px1 + 12.0;
             if !s.markers_only {
                 let _ = write!(
@@ -382,4 +406,29 @@ impl Chart {
             );
         }
     }
+}
+
+/// `charts` one above the other in one document under `title`: small multiples, for series
+/// that differ by orders of magnitude and would be squashed on one axis.
+pub fn stacked(title: &str, charts: &[Chart]) -> String {
+    let head = 30.0;
+    let height = head + H * charts.len() as f64;
+    let mut out = String::new();
+    let _ = write!(
+        out,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{height}" viewBox="0 0 {W} {height}" font-family="DejaVu Sans, sans-serif" font-size="12"><rect width="{W}" height="{height}" fill="white"/><text x="{:.1}" y="20" text-anchor="middle" font-size="15">{}</text>"#,
+        W / 2.0,
+        escape(title)
+    );
+    for (k, chart) in charts.iter().enumerate() {
+        let _ = write!(
+            out,
+            r#"<g transform="translate(0,{:.1})">"#,
+            head + H * k as f64
+        );
+        chart.write_body(&mut out);
+        out.push_str("</g>");
+    }
+    out.push_str("</svg>\n");
+    out
 }
