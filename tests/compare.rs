@@ -369,17 +369,34 @@ fn relaxation_leaves_the_mean_flow_and_the_order_of_b_p_over_b() {
     for (h, x, t) in &tests {
         assert!(t.abs() < critical, "height {h} d, x = {x} d: t = {t}");
     }
-    // That bound is lenient (|t| up to 10 passes), and the sum of t^2 (208 at this seed, where
-    // about 23 is expected if the flows were equal) shows that relaxation does change the flow
-    // a little: it sharpens the profile. How much, directly: the largest relative difference of
-    // the mean profiles far from the walls (measured: see the line printed above), held below
-    // 15 %, which a real change of the mean flow would break and the replica noise (2-4 % a
-    // bin) cannot reach at this fixed seed.
-    eprintln!("largest relative difference far from the walls: {largest_relative:.3}");
-    assert!(
-        largest_relative < 0.15,
-        "relaxation changed the mean flow by {largest_relative}"
-    );
+    // That bound is lenient (|t| up to 10 passes), and the sum of t^2 (81 at this seed, where
+    // about 20 is expected if the flows were equal) shows that relaxation does change
+    // the flow a little: it sharpens the profile. How much, as a distance: the debiased
+    // relative L2 of the relaxed model's expected profile from the unrelaxed one's
+    // (`mean_flow_l2`, the scene's reference), bounded above by its one-in-a-million upper
+    // point: its 95 % interval gives the squared distance's standard error, and the bound is
+    // the squared distance plus t(15, 1 - 5e-7) of them. Rycroft et al. 2006 found relaxation
+    // to leave the mean flow close to the unrelaxed one; this holds it within 15 % (measured:
+    // 0.051 and 0.076 at 6 and 10 d, upper bounds 0.082 and 0.104).
+    let t15 = |p: f64| StudentsT::new(0.0, 1.0, 15.0).unwrap().inverse_cdf(p);
+    for h in [6.0, 10.0] {
+        let d = c.get("relaxed", "mean_flow_l2", Some(h)).unwrap();
+        let (low, high) = d.interval.expect("16 replicas give an interval");
+        // high^2 = D^2 + t95 se exactly when the estimate D^2 >= 0; when it is negative the
+        // value is 0 and this se is an overestimate (so the bound is conservative).
+        let squared = d.value * d.value;
+        let se = (high * high - squared) / t15(0.975);
+        let upper = (squared + t15(1.0 - 5e-7) * se).sqrt();
+        eprintln!(
+            "relaxed from unrelaxed at {h} d: {} in [{low}, {high}]; one-in-a-million upper bound {upper:.3}",
+            d.value
+        );
+        assert!(
+            upper < 0.15,
+            "relaxation changed the mean flow at {h} d by up to {upper}"
+        );
+    }
+    eprintln!("largest relative bin difference far from the walls: {largest_relative:.3}");
     // b_p / b: the same order of magnitude with and without relaxation.
     let (unrelaxed, _) = value(&c, "unrelaxed", "b_p_ratio");
     let (relaxed, _) = value(&c, "relaxed", "b_p_ratio");
