@@ -93,13 +93,13 @@ impl Columns {
 /// Reads one dump file's snapshots in order.
 pub struct DumpReader {
     path: PathBuf,
-    lines: Box<dyn BufRead>,
+    lines: Box<dyn BufRead + Send>,
     line: usize,
     buffer: String,
 }
 
 /// Opens `path`, plain or gzipped.
-fn open(path: &Path) -> Result<Box<dyn BufRead>> {
+fn open(path: &Path) -> Result<Box<dyn BufRead + Send>> {
     let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
     let mut magic = [0u8; 2];
     let n = file.read(&mut magic).map_err(|e| Error::io(path, e))?;

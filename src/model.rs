@@ -152,6 +152,8 @@ pub enum StopReason {
     Jammed,
     /// The run's drained-volume target is reached.
     Target,
+    /// The data a replayed model steps through (a DEM dump) has ended before the target.
+    EndOfData,
 }
 
 /// The outcome of one step.

@@ -167,6 +167,8 @@ model_registry! {
     Void = "void": VoidSpec => VoidConfig,
     /// Bazant's spot model.
     Spot = "spot": SpotSpec => SpotConfig,
+    /// A DEM dump replayed snapshot by snapshot.
+    Dem = "dem": crate::models::dem::settings::DemSpec => crate::models::dem::DemConfig,
 }
 
 impl ModelConfig {
@@ -342,7 +344,14 @@ impl Scene {
         }
         let name = scene_name(raw.name.clone().unwrap_or_else(|| stem.to_string()))?;
         let silo = raw.silo.to_silo()?;
-        let models = models_of(&raw.models, &silo)?;
+        let mut models = models_of(&raw.models, &silo)?;
+        // A DEM dump is named relative to the scene file, as reference data is.
+        let dir = Path::new(file).parent().unwrap_or(Path::new(""));
+        for m in &mut models {
+            if let ModelConfig::Dem(c) = m {
+                c.resolve(dir)?;
+            }
+        }
         for (k, probe) in raw.probes.iter().enumerate() {
             probe.validate(&format!("probe[{k}]"), &silo)?;
         }

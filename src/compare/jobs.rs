@@ -83,7 +83,7 @@ pub fn job_list(scene: &Scene) -> Vec<(usize, usize)> {
     (0..scene.models.len())
         .flat_map(|m| {
             let n = match scene.models[m].kind() {
-                "ckm" => 1,
+                "ckm" | "dem" => 1,
                 _ => scene
                     .compare
                     .model_replicas
@@ -178,7 +178,7 @@ fn packs_discs(config: &ModelConfig) -> bool {
     match config {
         ModelConfig::Spot(c) => matches!(c.packing, Packing::Lattice(k) if !k.is_3d()),
         ModelConfig::Void(c) => !c.lattice.is_3d(),
-        ModelConfig::Ckm(_) => false,
+        ModelConfig::Ckm(_) | ModelConfig::Dem(_) => false,
     }
 }
 
@@ -191,6 +191,7 @@ fn fills_slab(scene: &Scene, config: &ModelConfig) -> bool {
         },
         ModelConfig::Void(c) => c.lattice.is_3d(),
         ModelConfig::Ckm(_) => false,
+        ModelConfig::Dem(_) => scene.silo.is_3d(),
     }
 }
 

@@ -1,0 +1,174 @@
+//! The DEM model's scene settings: the `[[model]] type = "dem"` table, its validation into a
+//! [`DemConfig`], and the pass that resolves the dump against the scene file's directory and
+//! reads its first snapshot (for the default diameter and whether radii are there), which the
+//! scene runs after the models are validated because only it knows the file.
+
+use super::{DemConfig, DemModel, DumpInfo, Window};
+use crate::dump;
+use crate::error::InvalidField;
+use crate::model::Model;
+use crate::settings::{ModelSettings, ModelTable, bad, field, positive_as};
+use crate::silo::Silo;
+use serde::Deserialize;
+use std::path::Path;
+
+/// `[[model]] type = "dem"`: a DEM dump replayed as a model.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DemSpec {
+    /// Name in outputs; defaults to the type, numbered if repeated.
+    pub name: Option<String>,
+    /// The dump file, or a glob of files (`*`, `?` in the file name), relative to the scene
+    /// file.
+    pub dump: String,
+    /// The particle diameter d in dump length units; twice the mean radius of the dump's
+    /// first snapshot by default.
+    pub diameter: Option<f64>,
+    /// Dump coordinates (dump length units) of the silo's corner at x = y = z = 0.
+    #[serde(default)]
+    pub origin: [f64; 3],
+    /// The steady window: `{ skip = N }` snapshots or `{ from_step = T }` timesteps; the
+    /// whole dump by default.
+    #[serde(default)]
+    pub window: WindowSpec,
+    /// Particles of diameter d (so particle volumes) drained per snapshot, for dumps whose
+    /// ids cannot be followed out through the floor; counted from the ids by default.
+    pub flow_rate: Option<f64>,
+}
+
+/// `window = { skip = N }` or `window = { from_step = T }`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WindowSpec {
+    /// Snapshots to skip before the window starts.
+    pub skip: Option<usize>,
+    /// The first timestep (integration steps) of the window.
+    pub from_step: Option<u64>,
+}
+
+impl ModelTable for DemSpec {
+    type Config = DemConfig;
+
+    fn validate(
+        &self,
+        path: &str,
+        _silo: &Silo,
+        default_name: String,
+    ) -> Result<DemConfig, InvalidField> {
+        // The dump is read by `DemConfig::resolve`, once the scene file's directory is known,
+        // and checked against the silo when the model is set up.
+        if self.dump.trim().is_empty() {
+            return Err(bad(field(path, "dump"), "must name a dump file or glob"));
+        }
+        if let Some(d) = self.diameter {
+            positive_as(
+                field(path, "diameter"),
+                d,
+                "a positive length in dump units",
+            )?;
+        }
+        if let Some(q) = self.flow_rate {
+            positive_as(
+                field(path, "flow_rate"),
+                q,
+                "a positive number of particles per snapshot",
+            )?;
+        }
+        if self.origin.iter().any(|v| !v.is_finite()) {
+            return Err(bad(
+                field(path, "origin"),
+                format!("must be three finite numbers (got {:?})", self.origin),
+            ));
+        }
+        let window = match (self.window.skip, self.window.from_step) {
+            (Some(_), Some(_)) => {
+                return Err(bad(
+                    field(path, "window"),
+                    "give skip (snapshots) or from_step (a timestep), not both",
+                ));
+            }
+            (Some(n), None) => Window::Skip(n),
+            (None, Some(t)) => Window::FromStep(t),
+            (None, None) => Window::Skip(0),
+        };
+        Ok(DemConfig {
+            name: self.name.clone().unwrap_or(default_name),
+            field_path: path.to_string(),
+            dump: self.dump.clone(),
+            diameter: self.diameter,
+            origin: self.origin,
+            window,
+            flow_rate: self.flow_rate,
+            data: None,
+        })
+    }
+}
+
+impl DemConfig {
+    /// Finds the dump's files relative to `scene_dir` (the scene file's directory) and reads
+    /// the first snapshot: the diameter when none is given, and whether radii are dumped.
+    /// Errors name the dump as written in the scene, so they read the same wherever the scene
+    /// is run from.
+    pub fn resolve(&mut self, scene_dir: &Path) -> Result<(), InvalidField> {
+        let dump_field = field(&self.field_path, "dump");
+        let files = dump::files(&scene_dir.join(&self.dump), &dump_field).map_err(|_| {
+            let problem = if self.dump.contains(['*', '?']) {
+                format!(
+                    "no file matches {:?} (relative to the scene file)",
+                    self.dump
+                )
+            } else {
+                format!("{:?} is not a file (relative to the scene file)", self.dump)
+            };
+            bad(&dump_field, problem)
+        })?;
+        let first = match dump::Snapshots::new(files.clone()).next() {
+            None => {
+                return Err(bad(
+                    &dump_field,
+                    format!("{:?} holds no snapshot", self.dump),
+                ));
+            }
+            Some(Err(e)) => return Err(bad(&dump_field, e.to_string())),
+            Some(Ok(s)) => s,
+        };
+        let radii = first.radius.as_ref().filter(|r| !r.is_empty());
+        let diameter = match (self.diameter, radii) {
+            (Some(d), _) => d,
+            (None, Some(r)) => 2.0 * r.iter().sum::<f64>() / r.len() as f64,
+            (None, None) => {
+                return Err(bad(
+                    field(&self.field_path, "diameter"),
+                    "the dump has no radius or diameter column: give diameter (d in dump length units)",
+                ));
+            }
+        };
+        if !(diameter.is_finite() && diameter > 0.0) {
+            return Err(bad(
+                field(&self.field_path, "diameter"),
+                format!("the dump's mean radius gives no positive diameter (got {diameter})"),
+            ));
+        }
+        self.data = Some(DumpInfo {
+            files,
+            diameter,
+            radii: radii.is_some(),
+        });
+        Ok(())
+    }
+}
+
+impl ModelSettings for DemConfig {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// None: a DEM has no diffusion-length parameter (NaN, so that no ratio pretends to one).
+    fn nominal_b(&self) -> f64 {
+        f64::NAN
+    }
+
+    fn build(&self) -> Box<dyn Model> {
+        Box::new(DemModel::new(self.clone()))
+    }
+}

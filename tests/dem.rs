@@ -1,0 +1,427 @@
+//! The DEM model on dumps written here with known motion: a lattice of particles sliding
+//! down in columns, each column at its own known speed, refilled on top in the three ways DEM
+//! runs refill (moved up with the same id, deleted and inserted with a new id, left below the
+//! floor for a snapshot first). From it: the flux-normalised profile (each column's speed over
+//! the sum), the drained count step by step, zero drift-free diffusion and sharp layers, the
+//! same `compare` from a plain file, a gzipped one and a glob of files, and the shipped sample
+//! (`tests/data/dem-small/`) as the generator writes it (`SILOFLOW_BLESS=1` rewrites it).
+
+use flate2::Compression;
+use flate2::read::MultiGzDecoder;
+use flate2::write::GzEncoder;
+use siloflow::compare::{self, Comparison};
+use siloflow::model::{Request, StopReason};
+use siloflow::{Needs, Scene, rng};
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("siloflow-dem-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Columns of particles sliding down, in dump units `D` per d, the silo's corner at `ORIGIN`.
+struct Lattice {
+    nx: usize,
+    ny: usize,
+    nz: usize,
+    /// Downward speed of column i (d per snapshot).
+    speed: Vec<f64>,
+    snapshots: usize,
+    radii: bool,
+}
+
+/// d in dump length units, and the dump coordinates of the silo's corner.
+const D: f64 = 2.0;
+const ORIGIN: [f64; 3] = [-8.0, 1.0, 0.5];
+
+/// One particle of the generator: id, column (i, j), height (d), and whether it sits below
+/// the floor waiting to be deleted.
+struct P {
+    id: u64,
+    i: usize,
+    j: usize,
+    z: f64,
+    below: bool,
+}
+
+impl Lattice {
+    fn small() -> Self {
+        Lattice {
+            nx: 8,
+            ny: 3,
+            nz: 12,
+            speed: (0..8).map(|i| 0.11 + 0.03 * i as f64).collect(),
+            snapshots: 14,
+            radii: true,
+        }
+    }
+
+    /// The dump's snapshots as text, and per snapshot how many particles crossed z = 0.
+    fn write(&self) -> (Vec<String>, Vec<u64>) {
+        let mut particles = Vec::new();
+        for i in 0..self.nx {
+            for j in 0..self.ny {
+                for k in 0..self.nz {
+                    // Irregular phases keep every midpoint off the probe bands' edges.
+                    let phase = (0.137 * (i + 1) as f64 + 0.071 * j as f64) % 0.49;
+                    particles.push(P {
+                        id: (particles.len() + 1) as u64,
+                        i,
+                        j,
+                        z: 0.5 + k as f64 + phase,
+                        below: false,
+                    });
+                }
+            }
+        }
+        let mut next_id = particles.len() as u64 + 1;
+        let (mut texts, mut crossings) = (Vec::new(), Vec::new());
+        let nz = self.nz as f64;
+        for t in 0..self.snapshots {
+            let mut crossed = 0;
+            if t > 0 {
+                for p in &mut particles {
+                    let v = self.speed[p.i];
+                    if p.below {
+                        // Deleted after a snapshot below the floor, inserted again on top.
+                        p.z = p.z - v + nz;
+                        (p.id, next_id, p.below) = (next_id, next_id + 1, false);
+                        continue;
+                    }
+                    p.z -= v;
+                    if p.z < 0.0 {
+                        crossed += 1;
+                        match p.i % 3 {
+                            0 => p.z += nz,
+                            1 => {
+                                p.z += nz;
+                                (p.id, next_id) = (next_id, next_id + 1);
+                            }
+                            _ => p.below = true,
+                        }
+                    }
+                }
+            }
+            crossings.push(crossed);
+            texts.push(self.snapshot(t, &particles));
+        }
+        (texts, crossings)
+    }
+
+    fn snapshot(&self, t: usize, particles: &[P]) -> String {
+        let mut s = format!(
+            "ITEM: TIMESTEP\n{}\nITEM: NUMBER OF ATOMS\n{}\nITEM: BOX BOUNDS ff pp ff\n{} {}\n{} {}\n{} {}\n",
+            1000 * t,
+            particles.len(),
+            ORIGIN[0],
+            ORIGIN[0] + D * self.nx as f64,
+            ORIGIN[1],
+            ORIGIN[1] + D * self.ny as f64,
+            ORIGIN[2] - 2.0 * D,
+            ORIGIN[2] + D * (self.nz + 1) as f64,
+        );
+        s += if self.radii {
+            "ITEM: ATOMS id type x y z vx vy vz radius\n"
+        } else {
+            "ITEM: ATOMS id type x y z vx vy vz\n"
+        };
+        // Every other snapshot in reverse order: the model must follow ids, not lines.
+        let order: Vec<&P> = if t.is_multiple_of(2) {
+            particles.iter().collect()
+        } else {
+            particles.iter().rev().collect()
+        };
+        for p in order {
+            let x = ORIGIN[0] + D * (p.i as f64 + 0.5);
+            let y = ORIGIN[1] + D * (p.j as f64 + 0.5);
+            let z = ORIGIN[2] + D * p.z;
+            // Velocity in dump units per time unit, 1000 timesteps of 1e-4 per snapshot.
+            let vz = -self.speed[p.i] * D / 0.1;
+            s += &format!("{} 1 {x:.6} {y:.6} {z:.6} 0 0 {vz:.6}", p.id);
+            s += if self.radii { " 1.0\n" } else { "\n" };
+        }
+        s
+    }
+}
+
+fn gzip(text: &str) -> Vec<u8> {
+    let mut e = GzEncoder::new(Vec::new(), Compression::best());
+    e.write_all(text.as_bytes()).unwrap();
+    e.finish().unwrap()
+}
+
+fn gunzip(bytes: &[u8]) -> String {
+    let mut text = String::new();
+    MultiGzDecoder::new(bytes)
+        .read_to_string(&mut text)
+        .unwrap();
+    text
+}
+
+/// A scene on the lattice's silo replaying `dump` from the third snapshot, with profiles at
+/// two heights, layers, the diffusion window, and `extra` appended.
+fn scene_text(dump: &str, drained: f64, extra: &str) -> String {
+    format!(
+        r#"version = 1
+seed = 1
+[silo]
+width = 8.0
+thickness = 3.0
+height = 12.0
+orifice = {{ type = "slot", width = 4.0 }}
+
+[[model]]
+type = "dem"
+dump = "{dump}"
+origin = [{}, {}, {}]
+window = {{ skip = 2 }}
+{extra}
+[[probe]]
+type = "velocity_profile"
+heights = [4.0371, 7.0371]
+bin = 1.0
+
+[run]
+drained = {drained}
+
+[compare]
+layer_thickness = 3.0
+diffusion = {{ x = [0.0, 8.0], z = [2.0, 10.0], fit_from = 0.0 }}
+"#,
+        ORIGIN[0], ORIGIN[1], ORIGIN[2]
+    )
+}
+
+fn load(dir: &Path, text: &str) -> Scene {
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, text).unwrap();
+    Scene::load(&path).unwrap()
+}
+
+/// Particle volumes one drained particle is on the clock: the CKM's FCC bulk density times
+/// the cross-section and the top of the window's first snapshot, over its particle count.
+fn volume_per_particle(lattice: &Lattice, first: &str) -> f64 {
+    let zs: Vec<f64> = first
+        .lines()
+        .skip(9)
+        .map(|l| {
+            let z: f64 = l.split_whitespace().nth(4).unwrap().parse().unwrap();
+            (z - ORIGIN[2]) / D
+        })
+        .filter(|z| *z >= 0.0)
+        .collect();
+    let top = zs.iter().copied().fold(0.0, f64::max) + 0.5;
+    2f64.sqrt() * (lattice.nx * lattice.ny) as f64 * top / zs.len() as f64
+}
+
+#[test]
+fn the_lattice_replays_to_its_clock_particles_and_tracers_step_by_step() {
+    let lattice = Lattice::small();
+    let (texts, crossings) = lattice.write();
+    let dir = scratch("steps");
+    std::fs::write(dir.join("dump.txt"), texts.concat()).unwrap();
+    let scene = load(&dir, &scene_text("dump.txt", 1e6, ""));
+    let mut model = scene.models[0].build();
+    assert_eq!(model.kind(), "dem");
+    let request = Request {
+        needs: Needs::VELOCITY | Needs::TRACERS | Needs::LAYERS,
+        tracer_seeds: vec![nalgebra::Point3::new(2.4, 1.6, 6.1)],
+        ..Request::default()
+    };
+    let mut r = rng::stream(1, 0, 0);
+    model.setup(&scene.silo, &request, &mut r).unwrap();
+    let per_particle = volume_per_particle(&lattice, &texts[2]);
+    let view = model.view();
+    assert_eq!(view.drained, 0.0);
+    assert_eq!(view.particles.unwrap().count(), 288);
+    // The tracer is the particle of column 2, row y 1 nearest z = 6.1.
+    let t0 = view.tracers[0].position;
+    assert_eq!((t0.x, t0.y), (2.5, 1.5));
+    assert!((t0.z - 6.1).abs() <= 0.5, "{t0}");
+    let mut expected = 0u64;
+    for (t, &crossed) in crossings.iter().enumerate().skip(3) {
+        let info = model.step(&mut r).unwrap();
+        expected += crossed;
+        assert!(info.stop.is_none());
+        let drained = expected as f64 * per_particle;
+        assert!(
+            (info.drained - drained).abs() < 1e-9 * drained.max(1.0),
+            "snapshot {t}: drained {} against {drained}",
+            info.drained
+        );
+        let view = model.view();
+        // Every move is one column's displacement over one snapshot, straight down.
+        assert!(!view.moves.is_empty());
+        for m in view.moves {
+            let column = m.from.x.floor() as usize;
+            assert!((m.from.z - m.to.z - lattice.speed[column]).abs() < 1e-5);
+            assert_eq!(m.from.x, m.to.x);
+        }
+        // Particles never put back on top are where their column's speed takes them.
+        let steps = (t - 2) as f64;
+        let p = view.particles.unwrap();
+        let mut followed = 0;
+        for k in 0..p.count() {
+            if let (0, Some(now)) = (p.returns(k), p.position(k)) {
+                let o = p.origin(k);
+                let column = o.x.floor() as usize;
+                assert!((o.z - now.z - steps * lattice.speed[column]).abs() < 1e-5);
+                assert_eq!((o.x, o.y), (now.x, now.y));
+                followed += 1;
+            }
+        }
+        assert!(followed > 200, "{followed}");
+        let tracer = view.tracers[0];
+        assert!((t0.z - tracer.position.z - steps * lattice.speed[2]).abs() < 1e-5);
+    }
+    let end = model.step(&mut r).unwrap();
+    assert_eq!(end.stop, Some(StopReason::EndOfData));
+    assert!(end.drained > 0.0 && model.view().moves.is_empty());
+    // Refilled particles: 2 of every 3 refills come back as new ids, each holding a return.
+    let p = model.view().particles.unwrap();
+    assert!(p.count() > 288);
+    assert!((288..p.count()).all(|k| p.returns(k) == 1));
+    assert!((0..288).any(|k| p.returns(k) == 1 && p.position(k).is_some()));
+}
+
+/// The profile table's rows `(height, x, v_z / Q, u_x / Q)`.
+fn profile_rows(c: &Comparison) -> Vec<[f64; 4]> {
+    let run = &c.runs.iter().find(|r| r.2.kind == "dem").unwrap().2;
+    let table = run.tables.iter().find(|t| t.name == "profiles").unwrap();
+    table
+        .rows
+        .iter()
+        .map(|r| std::array::from_fn(|k| r[k].parse().unwrap()))
+        .collect()
+}
+
+/// The scores bit for bit (NaN included), timing apart (it differs from run to run).
+fn scores(c: &Comparison) -> Vec<(String, String, Option<f64>, u64)> {
+    c.scores
+        .iter()
+        .filter(|s| !s.score.contains("seconds"))
+        .map(|s| {
+            (
+                s.model.clone(),
+                s.score.clone(),
+                s.height,
+                s.value.to_bits(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn compare_scores_the_dem_as_a_reference_alike_from_plain_gzipped_and_glob_dumps() {
+    let lattice = Lattice::small();
+    let (texts, crossings) = lattice.write();
+    let dir = scratch("compare");
+    std::fs::write(dir.join("dump.txt"), texts.concat()).unwrap();
+    std::fs::write(dir.join("dump.txt.gz"), gzip(&texts.concat())).unwrap();
+    for (t, text) in texts.iter().enumerate() {
+        std::fs::write(dir.join(format!("dump.{}.part", 1000 * t)), text).unwrap();
+    }
+    // The drained volume of the whole window, less a little, so the run ends at its target.
+    let total: u64 = crossings[3..].iter().sum();
+    let drained = 0.999 * total as f64 * volume_per_particle(&lattice, &texts[2]);
+    let ckm = "\n[[model]]\ntype = \"ckm\"\nb = 1.0\nmethod = \"exact\"\n";
+    let run = |dump: &str| {
+        let text =
+            scene_text(dump, drained, ckm).replace("[compare]", "[compare]\nreference = \"dem\"");
+        let scene = load(&dir, &text);
+        compare::compare(&scene, scene.seed, 1, false).unwrap()
+    };
+    let plain = run("dump.txt");
+    let (gz, glob) = (run("dump.txt.gz"), run("dump.*.part"));
+    assert_eq!(scores(&plain), scores(&gz));
+    assert_eq!(scores(&plain), scores(&glob));
+    let dem = &plain.runs.iter().find(|r| r.2.kind == "dem").unwrap().2;
+    assert_eq!(dem.stop, StopReason::Target);
+    assert_eq!(plain.runs.len(), 2, "one DEM job, one CKM job");
+    // The profile: each column's speed over the sum of speeds, no lateral flow.
+    let sum: f64 = lattice.speed.iter().sum();
+    let rows = profile_rows(&plain);
+    assert_eq!(rows.len(), 16);
+    for [_, x, v, u] in rows {
+        let column = x.floor() as usize;
+        assert!((v - lattice.speed[column] / sum).abs() < 1e-9, "x {x}: {v}");
+        assert!(u.abs() < 1e-12);
+    }
+    // Columns slide without spreading: no diffusion once each start cell's drift is gone,
+    // and every interface between layers stays sharp.
+    let b_p = plain.get("dem", "b_p", None).unwrap().value;
+    assert!(b_p.abs() < 1e-9, "b_p {b_p}");
+    let sharp = plain
+        .get("dem", "layers_distinguishable", None)
+        .unwrap()
+        .value;
+    assert_eq!(sharp, 1.0);
+    // The CKM is scored against the DEM.
+    let l2 = plain
+        .get("ckm", "mean_flow_l2", Some(4.0371))
+        .unwrap()
+        .value;
+    assert!(l2.is_finite() && l2 > 0.0, "{l2}");
+
+    // Past the dump's end: a short run, flagged in the report, not an error.
+    let text = scene_text("dump.txt", 1e6, "");
+    let long = compare::compare(&load(&dir, &text), 1, 1, false).unwrap();
+    assert_eq!(long.runs[0].2.stop, StopReason::EndOfData);
+    assert!(long.report.contains("stopped EndOfData"), "{}", long.report);
+}
+
+#[test]
+fn a_dem_without_radii_refuses_the_packing_measures() {
+    let lattice = Lattice {
+        radii: false,
+        ..Lattice::small()
+    };
+    let dir = scratch("no-radii");
+    std::fs::write(dir.join("dump.txt"), lattice.write().0.concat()).unwrap();
+    let text = scene_text("dump.txt", 5.0, "diameter = 2.0\n")
+        + "packing = { snapshots = 2, bin = 2.0 }\n";
+    let err = compare::compare(&load(&dir, &text), 1, 1, false).unwrap_err();
+    assert_eq!(err.to_string(), "model dem: cannot provide packing");
+    // Without diameter, the scene itself is refused.
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, scene_text("dump.txt", 5.0, "")).unwrap();
+    let err = Scene::load(&path).unwrap_err().to_string();
+    assert!(err.ends_with("model[0].diameter: the dump has no radius or diameter column: give diameter (d in dump length units)"), "{err}");
+}
+
+/// The shipped sample: the lattice's dump gzipped, and a two-snapshot dump without radii.
+fn sample_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/dem-small")
+}
+
+#[test]
+fn the_shipped_sample_is_what_the_generator_writes() {
+    let full = Lattice::small().write().0.concat();
+    let bare = Lattice {
+        nx: 2,
+        ny: 1,
+        nz: 2,
+        speed: vec![0.1, 0.2],
+        snapshots: 2,
+        radii: false,
+    }
+    .write()
+    .0
+    .concat();
+    let dir = sample_dir();
+    if std::env::var_os("SILOFLOW_BLESS").is_some() {
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("dump.gz"), gzip(&full)).unwrap();
+        std::fs::write(dir.join("no-radii.dump"), &bare).unwrap();
+    }
+    let shipped = std::fs::read(dir.join("dump.gz")).unwrap();
+    assert!(shipped.len() < 100_000);
+    assert_eq!(gunzip(&shipped), full);
+    assert_eq!(
+        std::fs::read_to_string(dir.join("no-radii.dump")).unwrap(),
+        bare
+    );
+}
