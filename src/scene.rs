@@ -16,7 +16,7 @@ mod probes;
 pub use crate::models::ckm::settings::{BTableSpec, CkmSpec};
 pub use crate::models::spot::settings::SpotSpec;
 pub use crate::models::void::settings::VoidSpec;
-pub use compare::{BandSpec, CompareSpec, DiffusionSpec, PackingSpec};
+pub use compare::{BFitSpec, BandSpec, CompareSpec, DiffusionSpec, PackingSpec};
 pub use probes::ProbeSpec;
 
 use crate::error::{Error, InvalidField, Result};

@@ -245,6 +245,46 @@ fn b_fit_recovers_b_from_exact_gaussian_profiles() {
     }
 }
 
+#[test]
+fn b_fit_fits_only_the_heights_of_its_window() {
+    // At 40 d the flow is plug (a uniform profile): fitted with the others it drags b away;
+    // the window [2, 8] leaves it out and recovers b, and scores no row at 40 d.
+    let heights = [2.0, 4.0, 8.0, 40.0];
+    let b = 1.3;
+    let jobs: Vec<JobOutcome> = (0..2)
+        .map(|m| {
+            let mut j = job(m, 0);
+            j.profiles = heights
+                .iter()
+                .map(|&h| {
+                    let profile = if h < 10.0 {
+                        gaussian(2.0 * b * h + 0.5)
+                    } else {
+                        (0..60).map(|i| (i as f64 + 0.5, 1.0 / 60.0)).collect()
+                    };
+                    (h, profile)
+                })
+                .collect();
+            j
+        })
+        .collect();
+    let all = scene(&heights, "");
+    let scored = BFit.score(&Outcomes::new(&all, &jobs, None));
+    let every = find(&scored, "a", "b_fit", None).value;
+    assert!((every - b).abs() > 0.5, "b_fit over every height {every}");
+    let window = scene(&heights, "b_fit = { z = [2.0, 8.0] }");
+    let scored = BFit.score(&Outcomes::new(&window, &jobs, None));
+    let fitted = find(&scored, "a", "b_fit", None);
+    assert!(
+        (fitted.value - b).abs() < 1e-6 * b,
+        "b_fit {}",
+        fitted.value
+    );
+    assert!(fitted.note.contains("from 2 to 8 d"), "{}", fitted.note);
+    assert!(!scored.scores.iter().any(|s| s.height == Some(40.0)));
+    assert!((find(&scored, "a", "b_fit", Some(8.0)).value - b).abs() < 1e-6 * b);
+}
+
 /// Particles on a grid in the window, each dropping `drop` with a converging drift
 /// `-0.02 (x0 - 30) drop` and lateral noise of variance `2 b_p drop`.
 fn drifting(b_p: f64, replicas: usize, seed: u64) -> Vec<JobOutcome> {

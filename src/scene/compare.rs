@@ -46,6 +46,8 @@ pub struct CompareSpec {
     pub reference_data: Option<String>,
     /// Packing structure (badness, g(r), solid-fraction maps, neighbours kept); none: not scored.
     pub packing: Option<PackingSpec>,
+    /// The heights b_fit fits; every profile height by default.
+    pub b_fit: Option<BFitSpec>,
     /// Score bands a test holds the scene to.
     #[serde(default, rename = "band")]
     pub bands: Vec<BandSpec>,
@@ -74,6 +76,22 @@ pub struct DiffusionSpec {
 
 fn default_start_cell() -> [f64; 2] {
     [1.0, 2.0]
+}
+
+/// `b_fit = { z = [lo, hi] }`: the heights whose profiles b is fitted from, so that plug-flow
+/// heights, where no kinematic fit means anything, can be left out.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BFitSpec {
+    /// Profile heights from `z[0]` to `z[1]` (d, both included) are fitted.
+    pub z: [f64; 2],
+}
+
+impl BFitSpec {
+    /// Whether profile height `h` (d) is fitted.
+    pub fn contains(&self, h: f64) -> bool {
+        (self.z[0]..=self.z[1]).contains(&h)
+    }
 }
 
 /// `[compare.packing]`: when and how finely the packing's structure is measured.
@@ -258,6 +276,14 @@ impl CompareSpec {
         }
         if let Some(seeds) = &self.streamline_seeds {
             seeds_of("compare.streamline_seeds", silo, seeds)?;
+        }
+        if let Some(BFitSpec { z }) = &self.b_fit
+            && !(z[0].is_finite() && z[1].is_finite() && 0.0 <= z[0] && z[0] < z[1])
+        {
+            return Err(bad(
+                "compare.b_fit.z",
+                format!("must be heights [lo, hi] in d with 0 <= lo < hi (got {z:?})"),
+            ));
         }
         Ok(())
     }
