@@ -354,6 +354,7 @@ fn models(scene: &Scene, c: &Comparison, doc: &mut Document) {
                     StopReason::Drained => "the packing emptied",
                     StopReason::Jammed => "nothing could move any more",
                     StopReason::Target => "the target was reached",
+                    StopReason::EndOfData => "its data (the DEM dump) ended",
                 };
                 short.push(format!(
                     "{} (replica {r}) stopped at {} V_p: {why}",
