@@ -386,7 +386,7 @@ mod random_scenes {
 
 #[test]
 fn a_jammed_packing_stops_the_run_instead_of_hanging() {
-    // Without relaxation a small silo run long compacts until nothing is left over the
+    // Without relaxation a small draining silo compacts until nothing is left over the
     // orifice; the model then says Jammed (no drainage for ten spot transits).
     let text = r#"
 version = 1
@@ -405,6 +405,7 @@ walk = "cbn"
 gamma = 0.99
 b = 0.6
 wall_buffer = 0.5
+regime = "draining"
 [run]
 drained = 1e9
 "#;
@@ -412,4 +413,33 @@ drained = 1e9
     let run = siloflow::driver::run_model(&scene, 0, scene.seed, false).unwrap();
     assert_eq!(run.stop, siloflow::StopReason::Jammed);
     assert!(run.drained > 100.0 && run.drained < 1e4, "{}", run.drained);
+}
+
+#[test]
+fn steady_flow_keeps_every_particle() {
+    // In the steady regime every drained particle returns on top at the end of its step, so
+    // after each step every particle is in the packing; particles also do drain and return.
+    let silo = Silo::new(
+        12.0,
+        Some(6.0),
+        16.0,
+        Orifice::Slot {
+            center_x: 6.0,
+            half_width: 2.0,
+        },
+    )
+    .unwrap();
+    let walk = Walk::calibrated(WalkKind::Bn, 0.6, 0.2, Calibration::LongRun, 2);
+    let mut steady = config(1.5, 0.3, walk, Influence::Step);
+    steady.regime = Regime::Steady;
+    let mut state = SpotState::new(steady, &silo, None, &mut rng::stream(0, 0, 0)).unwrap();
+    let n = state.origins.len() as u32;
+    let mut rng = rng::stream(5, 0, 0);
+    for step in 0..400 {
+        state.step(&mut rng, |_, _, _| {});
+        let missing = (0..n).filter(|&id| state.position(id).is_none()).count();
+        assert_eq!(missing, 0, "step {step}: {missing} particles lost");
+    }
+    assert!(state.drained > 50, "only {} drained", state.drained);
+    assert!(state.returns.iter().filter(|&&r| r > 0).count() > 50);
 }

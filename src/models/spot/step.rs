@@ -180,14 +180,9 @@ impl SpotState {
                             self.put_back(id, self.sites().positions[spot.site as usize]);
                         }
                     }
-                    SpotWalk::Free(_) => {
-                        // Known bug, kept bit for bit so that this change moves lattice walks
-                        // only: the code this replaces popped a waiting particle for every
-                        // retiring spot, lattice or not, so in steady flow a free walk loses
-                        // the particles drained earlier in the step (they never return).
-                        // Fixing it changes every steady free-walk result and the jam test.
-                        let _ = self.waiting.pop_front();
-                    }
+                    // Free walks return their drained particles at the end of the step
+                    // (`return_drained`), on top at random; a retiring spot takes none.
+                    SpotWalk::Free(_) => {}
                 }
                 self.spots.swap_remove(k);
                 continue;
