@@ -1,9 +1,12 @@
 //! Runs a scene: builds each model on the scene's silo with the probes' union of needs, steps
 //! it to the drained-volume target, and writes the tables and a manifest.
 //!
-//! Output goes to a temporary sibling directory renamed into place only when complete, so a
-//! failed run never leaves a partial result where a complete one is expected, and never
-//! replaces an earlier result.
+//! Output goes to `DIR/<scene name>/run/` (`compare` writes `.../compare/`, so neither
+//! replaces the other's), staged in a hidden sibling `.run.partial-<pid>` renamed into place
+//! only when complete: a failed or interrupted run never leaves a partial result where a
+//! complete one is expected, and never replaces an earlier result. Staging folders of
+//! processes that no longer exist (killed outright) are cleared by the next run into the
+//! same folder; those of an interrupted process it removes itself ([`remove_staging`]).
 
 use crate::error::{Error, Result};
 use crate::model::{Model, Needs, Request, StopReason, View, WorkCounters};
@@ -11,7 +14,10 @@ use crate::probe::{Probe, Table};
 use crate::rng;
 use crate::scene::{ModelConfig, Scene};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 /// Builds the model a configuration describes (each model's settings know how, through the
@@ -89,9 +95,78 @@ fn probe_view<'a>(
     }
 }
 
-/// A progress bar for one model's run, or a hidden one.
-pub fn progress_bar(scene: &Scene, label: &str, visible: bool) -> ProgressBar {
-    let bar = if visible {
+/// How a run reports its progress on standard error.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ProgressMode {
+    /// Nothing.
+    None,
+    /// A plain line per model every 10 % (for logs, batch jobs and CI).
+    Plain,
+    /// A redrawn bar per model (for a terminal).
+    Bar,
+}
+
+impl ProgressMode {
+    /// A bar when standard error is a terminal, else plain lines.
+    pub fn for_stderr() -> Self {
+        if std::io::stderr().is_terminal() {
+            ProgressMode::Bar
+        } else {
+            ProgressMode::Plain
+        }
+    }
+}
+
+/// `true` is a bar, `false` nothing (as the library's callers have always asked).
+impl From<bool> for ProgressMode {
+    fn from(visible: bool) -> Self {
+        if visible {
+            ProgressMode::Bar
+        } else {
+            ProgressMode::None
+        }
+    }
+}
+
+/// One model's progress: a bar, plain lines every 10 % of the target, or nothing.
+pub struct Progress {
+    bar: ProgressBar,
+    /// Plain lines: the label, the target (V_p), the step cap, and the last tenth printed.
+    plain: Option<(String, f64, Option<u64>, AtomicU64)>,
+    started: Instant,
+}
+
+impl Progress {
+    /// Reports that `drained` (V_p) is drained after `steps` steps.
+    pub fn update(&self, drained: f64, steps: u64) {
+        self.bar.set_position(drained as u64);
+        if let Some((label, target, cap, printed)) = &self.plain {
+            let mut fraction = drained / target;
+            if let Some(cap) = cap {
+                fraction = fraction.max(steps as f64 / *cap as f64);
+            }
+            let tenth = ((fraction * 10.0).floor() as u64).min(10);
+            if tenth > printed.load(Ordering::Relaxed) {
+                printed.store(tenth, Ordering::Relaxed);
+                eprintln!(
+                    "{label}: {:>3} % ({drained} of {target} V_p drained, {steps} steps, {:.1} s)",
+                    tenth * 10,
+                    self.started.elapsed().as_secs_f64()
+                );
+            }
+        }
+    }
+
+    /// Clears the bar at the end of the run.
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+/// The progress report of one model's run labelled `label`, in `mode`.
+pub fn progress(scene: &Scene, label: &str, mode: impl Into<ProgressMode>) -> Progress {
+    let mode = mode.into();
+    let bar = if mode == ProgressMode::Bar {
         ProgressBar::with_draw_target(
             Some(scene.drained.ceil() as u64),
             ProgressDrawTarget::stderr(),
@@ -105,7 +180,18 @@ pub fn progress_bar(scene: &Scene, label: &str, visible: bool) -> ProgressBar {
             .progress_chars("=> "),
     );
     bar.set_prefix(label.to_string());
-    bar
+    Progress {
+        bar,
+        plain: (mode == ProgressMode::Plain).then(|| {
+            (
+                label.to_string(),
+                scene.drained,
+                scene.max_steps,
+                AtomicU64::new(0),
+            )
+        }),
+        started: Instant::now(),
+    }
 }
 
 /// Runs model `index` of `scene` as replica `replica` of `seed`, observed by `probes`, and
@@ -116,7 +202,7 @@ pub fn run_job(
     replica: usize,
     seed: u64,
     mut probes: Vec<Box<dyn Probe>>,
-    bar: &ProgressBar,
+    bar: &Progress,
 ) -> Result<(ModelRun, Box<dyn Model>)> {
     let cpu = cpu_time::ThreadTime::now();
     let mut model = build_model(&scene.models[index]);
@@ -157,15 +243,18 @@ pub fn run_job(
                 p.observe(&probe_view(&view, offsets[k], counts[k], &mut scratch));
             }
         }
-        bar.set_position(info.drained as u64);
+        bar.update(info.drained, steps);
         if let Some(reason) = info.stop {
             break reason;
         }
-        if info.drained >= scene.drained || scene.max_steps.is_some_and(|m| steps >= m) {
+        if info.drained >= scene.drained {
             break StopReason::Target;
         }
+        if scene.max_steps.is_some_and(|m| steps >= m) {
+            break StopReason::MaxSteps;
+        }
     };
-    bar.finish_and_clear();
+    bar.finish();
     model.finish();
     let view = model.view();
     let tables = probes
@@ -188,17 +277,24 @@ pub fn run_job(
     Ok((run, model))
 }
 
-/// Runs model `index` of `scene` with `seed` and the scene's probes; `progress` shows a bar.
-pub fn run_model(scene: &Scene, index: usize, seed: u64, progress: bool) -> Result<ModelRun> {
+/// Runs model `index` of `scene` with `seed` and the scene's probes, reporting progress in
+/// `mode` (`true`: a bar, `false`: nothing).
+pub fn run_model(
+    scene: &Scene,
+    index: usize,
+    seed: u64,
+    mode: impl Into<ProgressMode>,
+) -> Result<ModelRun> {
     let name = scene.models[index].name().to_string();
-    let bar = progress_bar(scene, &name, progress);
+    let bar = progress(scene, &name, mode);
     Ok(run_job(scene, index, 0, seed, scene.probes(), &bar)?.0)
 }
 
 /// Runs every model of `scene`.
-pub fn run_scene(scene: &Scene, seed: u64, progress: bool) -> Result<Vec<ModelRun>> {
+pub fn run_scene(scene: &Scene, seed: u64, mode: impl Into<ProgressMode>) -> Result<Vec<ModelRun>> {
+    let mode = mode.into();
     (0..scene.models.len())
-        .map(|k| run_model(scene, k, seed, progress))
+        .map(|k| run_model(scene, k, seed, mode))
         .collect()
 }
 
@@ -266,9 +362,9 @@ pub fn manifest(scene: &Scene, seed: u64, runs: &[ModelRun], files: &[String]) -
     toml::to_string(&doc).expect("a table of plain values serialises")
 }
 
-/// Writes the run's tables and manifest to `base/<scene name>/`, atomically.
+/// Writes the run's tables and manifest to `base/<scene name>/run/`, atomically.
 pub fn write_outputs(scene: &Scene, seed: u64, runs: &[ModelRun], base: &Path) -> Result<PathBuf> {
-    write_directory(scene, base, |dir| {
+    write_directory(scene, base, "run", |dir| {
         let mut files = Vec::new();
         for table in merged_tables(runs) {
             let file = format!("{}.csv", table.name);
@@ -280,30 +376,174 @@ pub fn write_outputs(scene: &Scene, seed: u64, runs: &[ModelRun], base: &Path) -
     })
 }
 
-/// Creates `base/<scene name>/` atomically: `fill` writes into a temporary sibling directory,
-/// which replaces any earlier result only once `fill` has succeeded.
+/// Staging folders of this process, removed by [`remove_staging`] when it is interrupted.
+static STAGING: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// Removes the staging folders this process is writing, for a signal handler about to exit.
+/// It waits for a rename into place that has begun, so a result is either whole or absent.
+pub fn remove_staging() {
+    let staging = STAGING.lock().unwrap_or_else(|e| e.into_inner());
+    for dir in staging.iter() {
+        // The writer may still be adding files: a few tries empty the folder for good.
+        for _ in 0..10 {
+            if std::fs::remove_dir_all(dir).is_ok() || !dir.exists() {
+                break;
+            }
+        }
+    }
+    // The lock is held until the process exits, so no rename starts after this.
+    std::mem::forget(staging);
+}
+
+/// Where a run of `scene` writes: `base/<scene name>/<sub>/` (`sub` is `run` or `compare`).
+pub fn output_dir(scene: &Scene, base: &Path, sub: &str) -> PathBuf {
+    base.join(&scene.name).join(sub)
+}
+
+/// Checks, before any work starts, that `base/<scene name>/` can be created and written:
+/// its nearest existing ancestor must be a folder this process can create files in. The
+/// error names `base` as the user gave it.
+pub fn check_writable(scene: &Scene, base: &Path) -> Result<()> {
+    let refuse = |problem: String| {
+        Error::Invalid(crate::InvalidField::new(
+            format!("--out {}", base.display()),
+            problem,
+        ))
+    };
+    let target = base.join(&scene.name);
+    let mut existing = target.as_path();
+    while !existing.exists() {
+        match existing.parent() {
+            Some(p) if !p.as_os_str().is_empty() => existing = p,
+            _ => {
+                existing = Path::new(".");
+                break;
+            }
+        }
+    }
+    if !existing.is_dir() {
+        return Err(refuse(format!(
+            "{} is not a folder, so the results cannot be written there",
+            existing.display()
+        )));
+    }
+    let probe = existing.join(format!(".siloflow-write-check-{}", std::process::id()));
+    match std::fs::File::create(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => Err(refuse(format!(
+            "cannot write in {}: {}",
+            existing.display(),
+            io_problem(&e)
+        ))),
+    }
+}
+
+/// An I/O error as a short phrase without the "(os error N)" tail.
+fn io_problem(e: &std::io::Error) -> String {
+    match e.kind() {
+        std::io::ErrorKind::PermissionDenied => "permission denied".into(),
+        std::io::ErrorKind::ReadOnlyFilesystem => "read-only file system".into(),
+        std::io::ErrorKind::StorageFull => "no space left".into(),
+        _ => e.to_string(),
+    }
+}
+
+/// Whether process `pid` still exists (read from `/proc`; where there is no `/proc`, every
+/// process is taken to exist, so nothing is removed by mistake).
+fn process_exists(pid: u32) -> bool {
+    if !Path::new("/proc/self").exists() {
+        return true;
+    }
+    Path::new("/proc").join(pid.to_string()).exists()
+}
+
+/// Clears what dead processes left in `dir`: staging folders `.<x>.partial-<pid>` are
+/// removed; an earlier result moved aside as `.<x>.old-<pid>` goes back to `<x>` if nothing
+/// replaced it (the process died between the two renames), else it is removed.
+pub fn clear_stale(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(rest) = name.strip_prefix('.') else {
+            continue;
+        };
+        for marker in [".partial-", ".old-"] {
+            let Some((sub, pid)) = rest.rsplit_once(marker) else {
+                continue;
+            };
+            let Ok(pid) = pid.parse::<u32>() else {
+                continue;
+            };
+            if pid == std::process::id() || process_exists(pid) {
+                continue;
+            }
+            let path = entry.path();
+            let original = dir.join(sub);
+            if marker == ".old-" && !original.exists() {
+                let _ = std::fs::rename(&path, &original);
+            } else {
+                let _ = std::fs::remove_dir_all(&path);
+            }
+        }
+    }
+}
+
+/// Creates `base/<scene name>/<sub>/` atomically: `fill` writes into a hidden staging sibling,
+/// which replaces any earlier result only once `fill` has succeeded. Stale staging folders of
+/// dead processes are cleared first; errors name the result's folder, not the staging one.
 pub fn write_directory(
     scene: &Scene,
     base: &Path,
+    sub: &str,
     fill: impl FnOnce(&Path) -> Result<()>,
 ) -> Result<PathBuf> {
-    let final_dir = base.join(&scene.name);
-    let partial = base.join(format!(".{}.partial-{}", scene.name, std::process::id()));
+    let parent = base.join(&scene.name);
+    let final_dir = parent.join(sub);
+    let pid = std::process::id();
+    let partial = parent.join(format!(".{sub}.partial-{pid}"));
+    let old = parent.join(format!(".{sub}.old-{pid}"));
+    let named = |e: Error| match e {
+        Error::Io { source, .. } => Error::io(&final_dir, source),
+        other => other,
+    };
+    // The layout before results had subfolders staged beside the scene's folder.
+    clear_stale(base);
+    std::fs::create_dir_all(&parent).map_err(|e| Error::io(&parent, e))?;
+    clear_stale(&parent);
+    STAGING
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .push(partial.clone());
     let result = (|| {
         std::fs::create_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
         fill(&partial)?;
-        let old = base.join(format!(".{}.old-{}", scene.name, std::process::id()));
+        // Under the lock: an interrupt waits for both renames, so the result is whole.
+        let mut staging = STAGING.lock().unwrap_or_else(|e| e.into_inner());
         if final_dir.exists() {
             std::fs::rename(&final_dir, &old).map_err(|e| Error::io(&final_dir, e))?;
         }
         std::fs::rename(&partial, &final_dir).map_err(|e| Error::io(&final_dir, e))?;
+        staging.retain(|p| p != &partial);
+        drop(staging);
         if old.exists() {
             std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
         }
         Ok(final_dir.clone())
-    })();
+    })()
+    .map_err(named);
     if result.is_err() {
         let _ = std::fs::remove_dir_all(&partial);
+        STAGING
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .retain(|p| p != &partial);
+        // Leave no empty scene folder behind a first run that failed.
+        let _ = std::fs::remove_dir(&parent);
     }
     result
 }

@@ -6,6 +6,7 @@
 //! (3D), `z` up from the floor. The common clock is drained volume in particle volumes.
 
 pub mod bench;
+pub mod budget;
 pub mod check;
 pub mod compare;
 pub mod driver;

@@ -1,8 +1,11 @@
 //! The `siloflow` command line: parses arguments, calls the library, maps errors to exit
-//! codes (2 for bad input, 1 for a failed run or check).
+//! codes (2 for bad input, 1 for a failed run or check; 130 and 143 when stopped by SIGINT
+//! and SIGTERM).
 
-use clap::{Parser, Subcommand};
-use siloflow::{Error, Scene, check, compare, driver};
+use clap::{Parser, Subcommand, ValueEnum};
+use siloflow::budget::{self, Budget};
+use siloflow::driver::{self, ProgressMode};
+use siloflow::{Error, InvalidField, Scene, check, compare};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -17,38 +20,104 @@ struct Cli {
     command: Command,
 }
 
+/// `--progress`.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum ProgressArg {
+    /// A redrawn bar per model (the default on a terminal).
+    Bar,
+    /// A plain line per model every 10 % (the default when standard error is not a terminal).
+    Plain,
+    /// Nothing.
+    None,
+}
+
+/// What `run` and `compare` share: the output, the seed, progress and the resource limits.
+#[derive(clap::Args)]
+struct Common {
+    /// The scene file (TOML).
+    scene: PathBuf,
+    /// Output base directory; results go to DIR/<scene name>/run/ (run) or
+    /// DIR/<scene name>/compare/ (compare).
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    /// Override the scene's seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// No progress (the same as --progress none).
+    #[arg(long)]
+    quiet: bool,
+    /// Progress on standard error: bar, plain (a line every 10 %) or none; a bar on a
+    /// terminal, plain lines otherwise.
+    #[arg(long, value_enum)]
+    progress: Option<ProgressArg>,
+    /// Largest estimated memory of one model's run, e.g. 8G or 512M (default: half the
+    /// machine's memory).
+    #[arg(long, value_parser = budget::parse_memory)]
+    max_memory: Option<f64>,
+    /// Largest estimated number of steps of one model.
+    #[arg(long, default_value_t = budget::DEFAULT_STEPS)]
+    max_steps: f64,
+    /// Largest estimated number of elementary updates (grid points, particle and void moves)
+    /// of one model's run.
+    #[arg(long, default_value_t = budget::DEFAULT_WORK)]
+    max_work: f64,
+}
+
+impl Common {
+    fn progress(&self) -> ProgressMode {
+        match (self.quiet, self.progress) {
+            (true, _) | (_, Some(ProgressArg::None)) => ProgressMode::None,
+            (_, Some(ProgressArg::Plain)) => ProgressMode::Plain,
+            (_, Some(ProgressArg::Bar)) => ProgressMode::Bar,
+            (_, None) => ProgressMode::for_stderr(),
+        }
+    }
+
+    fn budget(&self) -> Result<Budget, Error> {
+        let mut b = Budget::default();
+        if let Some(m) = self.max_memory {
+            b.memory = m;
+            b.memory_source = "set by --max-memory".into();
+        }
+        for (name, value) in [
+            ("--max-steps", self.max_steps),
+            ("--max-work", self.max_work),
+        ] {
+            if !(value.is_finite() && value >= 1.0) {
+                return Err(
+                    InvalidField::new(name, format!("must be at least 1 (got {value})")).into(),
+                );
+            }
+        }
+        b.steps = self.max_steps;
+        b.work = self.max_work;
+        Ok(b)
+    }
+
+    /// The scene, loaded against the budget, and the output checked writable.
+    fn load(&self) -> Result<(Scene, Budget), Error> {
+        let budget = self.budget()?;
+        let scene = Scene::load_with(&self.scene, &budget)?;
+        driver::check_writable(&scene, &self.out)?;
+        Ok((scene, budget))
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run every model of a scene and write CSV tables and a manifest.
     Run {
-        /// The scene file (TOML).
-        scene: PathBuf,
-        /// Output base directory; results go to DIR/<scene name>/.
-        #[arg(long, default_value = "out")]
-        out: PathBuf,
-        /// Override the scene's seed.
-        #[arg(long)]
-        seed: Option<u64>,
-        /// No progress bars.
-        #[arg(long)]
-        quiet: bool,
+        #[command(flatten)]
+        common: Common,
     },
     /// Run every model of a scene side by side, score them and write a report.
     Compare {
-        /// The scene file (TOML).
-        scene: PathBuf,
-        /// Output base directory; results go to DIR/<scene name>/.
-        #[arg(long, default_value = "out")]
-        out: PathBuf,
-        /// Override the scene's seed.
+        #[command(flatten)]
+        common: Common,
+        /// Worker threads (one per core by default; at most one per job); the result does
+        /// not depend on it.
         #[arg(long)]
-        seed: Option<u64>,
-        /// Worker threads (0: one per core); the result does not depend on it.
-        #[arg(long, default_value_t = 0)]
-        threads: usize,
-        /// No progress bars.
-        #[arg(long)]
-        quiet: bool,
+        threads: Option<usize>,
     },
     /// Benchmarks: `ladder` runs effort against error for each model; `skipping` what a
     /// scene saves by asking only for mean flow.
@@ -69,8 +138,30 @@ enum Command {
     },
 }
 
+/// Stops the process on SIGINT or SIGTERM: removes the staging folders being written and
+/// exits with 128 + the signal's number (130, 143), the shell's convention.
+fn stop_on_signals() {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) else {
+        return;
+    };
+    std::thread::spawn(move || {
+        if let Some(signal) = signals.forever().next() {
+            let name = if signal == SIGINT {
+                "SIGINT"
+            } else {
+                "SIGTERM"
+            };
+            driver::remove_staging();
+            eprintln!("siloflow: stopped by {name}; nothing was written");
+            std::process::exit(128 + signal);
+        }
+    });
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    stop_on_signals();
     match execute(cli.command) {
         Ok(code) => code,
         Err(e) => {
@@ -80,44 +171,72 @@ fn main() -> ExitCode {
     }
 }
 
+/// The threads `compare` runs on: `--threads` (at least 1) or one per core, at most one per
+/// job, and no more than the memory limit holds jobs of the largest footprint at once. Says
+/// on standard error when it uses fewer than asked.
+fn compare_threads(scene: &Scene, asked: Option<usize>, budget: &Budget) -> Result<usize, Error> {
+    if asked == Some(0) {
+        return Err(InvalidField::new("--threads", "must be at least 1 (got 0)").into());
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let jobs = compare::jobs::job_list(scene).len().max(1);
+    let mut threads = asked.unwrap_or(cores);
+    if threads > jobs {
+        if asked.is_some() {
+            eprintln!(
+                "siloflow: --threads {threads} is more than the scene's {jobs} jobs: using {jobs}"
+            );
+        }
+        threads = jobs;
+    }
+    let largest = scene
+        .footprints
+        .iter()
+        .map(|f| f.bytes())
+        .fold(0.0, f64::max);
+    let fit = ((budget.memory / largest.max(1.0)).floor() as usize).max(1);
+    if threads > fit {
+        eprintln!(
+            "siloflow: running {fit} jobs at once rather than {threads}: each may need {} and the limit is {}",
+            budget::bytes(largest),
+            budget::bytes(budget.memory)
+        );
+        threads = fit;
+    }
+    Ok(threads)
+}
+
 fn execute(command: Command) -> Result<ExitCode, Error> {
     match command {
-        Command::Run {
-            scene,
-            out,
-            seed,
-            quiet,
-        } => {
-            let scene = Scene::load(&scene)?;
-            let seed = seed.unwrap_or(scene.seed);
-            let runs = driver::run_scene(&scene, seed, !quiet)?;
-            let dir = driver::write_outputs(&scene, seed, &runs, &out)?;
-            if !quiet {
+        Command::Run { common } => {
+            let (scene, _) = common.load()?;
+            let seed = common.seed.unwrap_or(scene.seed);
+            let progress = common.progress();
+            let runs = driver::run_scene(&scene, seed, progress)?;
+            let dir = driver::write_outputs(&scene, seed, &runs, &common.out)?;
+            if progress != ProgressMode::None {
                 for r in &runs {
                     eprintln!(
-                        "{:>10}: drained {} V_p in {} steps, {:.3} s",
+                        "{:>10}: drained {} V_p in {} steps, {:.3} s ({:?})",
                         r.name,
                         r.drained,
                         r.work.steps,
-                        r.setup_seconds + r.run_seconds
+                        r.setup_seconds + r.run_seconds,
+                        r.stop
                     );
                 }
             }
             println!("{}", dir.display());
             Ok(ExitCode::SUCCESS)
         }
-        Command::Compare {
-            scene,
-            out,
-            seed,
-            threads,
-            quiet,
-        } => {
-            let scene = Scene::load(&scene)?;
-            let seed = seed.unwrap_or(scene.seed);
-            let comparison = compare::compare(&scene, seed, threads, !quiet)?;
-            let dir = compare::write(&scene, seed, &comparison, &out)?;
-            if !quiet {
+        Command::Compare { common, threads } => {
+            let (scene, budget) = common.load()?;
+            let seed = common.seed.unwrap_or(scene.seed);
+            let threads = compare_threads(&scene, threads, &budget)?;
+            let progress = common.progress();
+            let comparison = compare::compare(&scene, seed, threads, progress)?;
+            let dir = compare::write(&scene, seed, &comparison, &common.out)?;
+            if progress != ProgressMode::None {
                 for v in comparison.band_violations(&scene) {
                     eprintln!("band not met: {v}");
                 }
@@ -130,7 +249,7 @@ fn execute(command: Command) -> Result<ExitCode, Error> {
                 "ladder" => siloflow::bench::ladder(&model, &out)?,
                 "skipping" => siloflow::bench::skipping(&out)?,
                 other => {
-                    return Err(Error::Invalid(siloflow::InvalidField::new(
+                    return Err(Error::Invalid(InvalidField::new(
                         "bench",
                         format!("unknown benchmark {other:?}: available: ladder, skipping"),
                     )));
@@ -146,7 +265,7 @@ fn execute(command: Command) -> Result<ExitCode, Error> {
                 "walks" => check::walks::run(),
                 "vm-limit" => check::vm_limit::run(),
                 other => {
-                    return Err(Error::Invalid(siloflow::InvalidField::new(
+                    return Err(Error::Invalid(InvalidField::new(
                         "check",
                         format!(
                             "unknown check {other:?}: available: ckm, lattices, walks, vm-limit"

@@ -152,6 +152,8 @@ pub enum StopReason {
     Jammed,
     /// The run's drained-volume target is reached.
     Target,
+    /// The scene's step cap (`run.max_steps`) was reached before the target.
+    MaxSteps,
 }
 
 /// The outcome of one step.

@@ -11,14 +11,16 @@
 //! them.
 
 mod compare;
+mod estimate;
 mod probes;
 
 pub use crate::models::ckm::settings::{BTableSpec, CkmSpec};
 pub use crate::models::spot::settings::SpotSpec;
 pub use crate::models::void::settings::VoidSpec;
-pub use compare::{BandSpec, CompareSpec, DiffusionSpec, PackingSpec};
+pub use compare::{BandSpec, CompareSpec, DiffusionSpec, PackingSpec, SCORE_NAMES};
 pub use probes::ProbeSpec;
 
+use crate::budget::{Budget, Footprint};
 use crate::error::{Error, InvalidField, Result};
 use crate::model::Model;
 use crate::models::ckm::CkmConfig;
@@ -185,7 +187,20 @@ impl ModelConfig {
     pub fn build(&self) -> Box<dyn Model> {
         self.settings().build()
     }
+
+    /// What one run of the model is estimated to cost (see [`crate::budget`]).
+    pub fn footprint(
+        &self,
+        silo: &Silo,
+        plan: &crate::budget::RunPlan,
+    ) -> Result<Footprint, InvalidField> {
+        self.settings().footprint(silo, plan)
+    }
 }
+
+/// Largest scene file read (bytes): a scene is a page of settings, and a larger file is a
+/// mistake (a data file given as the scene) that would take long to be refused.
+pub const MAX_SCENE_BYTES: u64 = 1 << 20;
 
 /// `[run]`.
 #[derive(Debug, Clone, Deserialize)]
@@ -278,6 +293,9 @@ pub struct Scene {
     pub compare: CompareSpec,
     /// `compare.reference_data` resolved against the scene file's directory.
     pub reference_dir: Option<std::path::PathBuf>,
+    /// Each model's estimated cost per job, in the models' order (held to the budget the
+    /// scene was loaded with).
+    pub footprints: Vec<Footprint>,
 }
 
 /// Converts a byte offset into 1-based line and column.
@@ -289,17 +307,53 @@ fn line_column(text: &str, offset: usize) -> (usize, usize) {
 }
 
 impl Scene {
-    /// Reads and validates the scene at `path`.
+    /// Reads and validates the scene at `path` against the machine's default [`Budget`].
     pub fn load(path: &Path) -> Result<Scene> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Scene::load_with(path, &Budget::default())
+    }
+
+    /// Reads and validates the scene at `path`, its estimate held to `budget`. A file that is
+    /// missing, a directory, larger than [`MAX_SCENE_BYTES`] or not UTF-8 is bad input.
+    pub fn load_with(path: &Path, budget: &Budget) -> Result<Scene> {
+        let file = path.display().to_string();
+        let refuse = |problem: String| Error::Invalid(InvalidField::new(file.clone(), problem));
+        let meta = std::fs::metadata(path).map_err(|e| {
+            refuse(match e.kind() {
+                std::io::ErrorKind::NotFound => "no such scene file".to_string(),
+                _ => format!("cannot read the scene file: {e}"),
+            })
+        })?;
+        if meta.is_dir() {
+            return Err(refuse("is a directory, not a scene file".into()));
+        }
+        if meta.len() > MAX_SCENE_BYTES {
+            return Err(refuse(format!(
+                "is {} bytes, more than a scene file's limit of {MAX_SCENE_BYTES} (1 MiB)",
+                meta.len()
+            )));
+        }
+        let bytes =
+            std::fs::read(path).map_err(|e| refuse(format!("cannot read the scene file: {e}")))?;
+        let text = String::from_utf8(bytes).map_err(|e| {
+            refuse(format!(
+                "is not a text (UTF-8) scene file: invalid byte at offset {}",
+                e.utf8_error().valid_up_to()
+            ))
+        })?;
         let stem = path
             .file_stem()
             .map_or("scene".into(), |s| s.to_string_lossy().into_owned());
-        Scene::parse(&text, &path.display().to_string(), &stem)
+        Scene::parse_with(&text, &file, &stem, budget)
     }
 
-    /// Parses and validates scene `text`; `file` names it in errors, `stem` is the default name.
+    /// Parses and validates scene `text` against the default [`Budget`]; `file` names it in
+    /// errors, `stem` is the default name.
     pub fn parse(text: &str, file: &str, stem: &str) -> Result<Scene> {
+        Scene::parse_with(text, file, stem, &Budget::default())
+    }
+
+    /// [`Scene::parse`] with the estimate held to `budget`.
+    pub fn parse_with(text: &str, file: &str, stem: &str, budget: &Budget) -> Result<Scene> {
         let expanded = expand_presets(text).map_err(|source| Error::SceneInvalid {
             file: file.to_string(),
             source,
@@ -311,9 +365,11 @@ impl Scene {
                 column: 0,
                 message: format!("after expanding presets: {}", e.message().trim()),
             })?;
-            return Scene::validate(raw, text, file, stem).map_err(|source| Error::SceneInvalid {
-                file: file.to_string(),
-                source,
+            return Scene::validate(raw, text, file, stem, budget).map_err(|source| {
+                Error::SceneInvalid {
+                    file: file.to_string(),
+                    source,
+                }
             });
         }
         let raw: SceneFile = toml::from_str(text).map_err(|e| {
@@ -325,15 +381,22 @@ impl Scene {
                 message: e.message().trim().to_string(),
             }
         })?;
-        Scene::validate(raw, text, file, stem).map_err(|source| Error::SceneInvalid {
+        Scene::validate(raw, text, file, stem, budget).map_err(|source| Error::SceneInvalid {
             file: file.to_string(),
             source,
         })
     }
 
     /// Checks what serde cannot, in the file's order: version, name, silo, models, probes,
-    /// comparison, run; the first problem found is the one reported.
-    fn validate(raw: SceneFile, text: &str, file: &str, stem: &str) -> Result<Scene, InvalidField> {
+    /// comparison, run, and last the resource estimate; the first problem found is the one
+    /// reported.
+    fn validate(
+        raw: SceneFile,
+        text: &str,
+        file: &str,
+        stem: &str,
+        budget: &Budget,
+    ) -> Result<Scene, InvalidField> {
         if raw.version != 1 {
             return Err(bad(
                 "version",
@@ -356,7 +419,19 @@ impl Scene {
             raw.run.drained,
             "a positive volume in particle volumes",
         )?;
+        if raw.run.max_steps == Some(0) {
+            return Err(bad("run.max_steps", "must be at least 1 (got 0)"));
+        }
+        let plan = estimate::plan(
+            &silo,
+            &raw.probes,
+            &compare,
+            raw.run.drained,
+            raw.run.max_steps,
+        );
+        let footprints = estimate::check(&models, &silo, &raw.probes, &compare, &plan, budget)?;
         Ok(Scene {
+            footprints,
             name,
             seed: raw.seed,
             silo,

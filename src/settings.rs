@@ -5,6 +5,7 @@
 //! It sits here rather than in `scene` so that a model's settings can use it without
 //! importing `crate::scene`: models never import upward (scene, driver, CLI, writers).
 
+use crate::budget::{Footprint, RunPlan};
 use crate::error::InvalidField;
 use crate::model::Model;
 use crate::silo::Silo;
@@ -20,6 +21,16 @@ pub fn field(path: &str, name: &str) -> String {
     format!("{path}.{name}")
 }
 
+/// `x` as a short figure for messages: as Rust writes it, but in exponent form (`1e300`,
+/// `1e-12`) when that would be a long run of zeros.
+pub fn num(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && (x.abs() >= 1e9 || x.abs() < 1e-4) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
 /// `value` if it is finite and positive, else the error "must be positive (got value)".
 pub fn positive(field: impl Into<String>, value: f64) -> Result<f64, InvalidField> {
     positive_as(field, value, "positive")
@@ -31,7 +42,7 @@ pub fn positive_as(field: impl Into<String>, value: f64, what: &str) -> Result<f
     if value.is_finite() && value > 0.0 {
         Ok(value)
     } else {
-        Err(bad(field, format!("must be {what} (got {value})")))
+        Err(bad(field, format!("must be {what} (got {})", num(value))))
     }
 }
 
@@ -98,6 +109,35 @@ pub trait ModelSettings {
 
     /// The model this configuration describes, ready for `setup`.
     fn build(&self) -> Box<dyn Model>;
+
+    /// What one run of the model on `silo` is estimated to cost (steps, memory, updates),
+    /// from the configuration alone, before anything is allocated; or the error for a
+    /// configuration that cannot run at all at that size (more sites than its indices count,
+    /// a draining target beyond the fill).
+    fn footprint(&self, silo: &Silo, plan: &RunPlan) -> Result<Footprint, InvalidField>;
+}
+
+/// `value` if it is finite and lies in `[low, high]`, else "must lie in [low, high] `unit`
+/// (got value)": the range check of a length or count that must be sane against the silo.
+pub fn within(
+    field: impl Into<String>,
+    value: f64,
+    (low, high): (f64, f64),
+    unit: &str,
+) -> Result<f64, InvalidField> {
+    if value.is_finite() && value >= low && value <= high {
+        Ok(value)
+    } else {
+        Err(bad(
+            field,
+            format!(
+                "must lie in [{}, {}]{unit} (got {})",
+                num(low),
+                num(high),
+                num(value)
+            ),
+        ))
+    }
 }
 
 #[cfg(test)]

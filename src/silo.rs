@@ -77,7 +77,10 @@ fn positive(field: &str, value: f64) -> Result<(), InvalidField> {
     } else {
         Err(InvalidField::new(
             field,
-            format!("must be a positive finite length in d (got {value})"),
+            format!(
+                "must be a positive finite length in d (got {})",
+                crate::settings::num(value)
+            ),
         ))
     }
 }

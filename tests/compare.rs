@@ -22,10 +22,24 @@ fn value(c: &Comparison, model: &str, score: &str) -> (f64, f64) {
     (s.value, s.ci95.unwrap_or(0.0))
 }
 
+/// Every score the comparison reported is one a band may name (`scene::SCORE_NAMES`), so the
+/// list bands are checked against cannot fall behind the families.
+fn assert_known_scores(c: &Comparison) {
+    for s in &c.scores {
+        assert!(
+            siloflow::scene::SCORE_NAMES.contains(&s.score.as_str()),
+            "score {:?} of {} is missing from SCORE_NAMES",
+            s.score,
+            s.model
+        );
+    }
+}
+
 #[test]
 fn thesis_2d_holds_its_bands_and_shows_the_known_differences() {
     let scene = Scene::parse(&scene_text("thesis-2d.toml"), "thesis-2d.toml", "thesis-2d").unwrap();
     let c = compare::compare(&scene, scene.seed, 2, false).unwrap();
+    assert_known_scores(&c);
     let violations = c.band_violations(&scene);
     assert!(violations.is_empty(), "{violations:#?}");
     let (void_ratio, void_ci) = value(&c, "void", "b_p_ratio");
@@ -167,6 +181,7 @@ fn shipped(name: &str) -> (Scene, Comparison) {
         .join(name);
     let scene = Scene::load(&path).unwrap();
     let c = compare::compare(&scene, scene.seed, 2, false).unwrap();
+    assert_known_scores(&c);
     (scene, c)
 }
 
@@ -190,6 +205,7 @@ fn reference_data_is_scored_like_a_model() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes/good/compare-data.toml");
     let scene = Scene::load(&path).unwrap();
     let c = compare::compare(&scene, scene.seed, 1, false).unwrap();
+    assert_known_scores(&c);
     // The data are this model's exact profile in another unit: distance zero to round-off.
     let same = c.get("same-b", "data_l2", Some(20.0)).unwrap().value;
     let other = c.get("other-b", "data_l2", Some(20.0)).unwrap().value;
@@ -312,6 +328,7 @@ fn relaxation_keeps_packings_physical_and_the_probe_reports_it() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/packing-small.toml");
     let scene = Scene::load(&path).unwrap();
     let c = compare::compare(&scene, scene.seed, 2, false).unwrap();
+    assert_known_scores(&c);
     let b = |m: &str| value(&c, m, "badness").0;
     let (none, tenth, every) = (b("unrelaxed"), b("relaxed-1-in-10"), b("relaxed"));
     eprintln!("B: none {none:.3e}, 1 in 10 {tenth:.3e}, every move {every:.3e}");

@@ -1,5 +1,8 @@
 //! Scene files through the binary: every good scene runs and writes its files; every bad one
-//! prints exactly the line in its `.expected` file, exits with status 2 and leaves no output.
+//! prints exactly the line in its `.expected` file, exits with status 2 and leaves no output
+//! (run with `--max-memory 4G`, so that memory refusals read the same on every machine).
+//! Then the command line's own refusals (scene files, `--out`, `--threads`), signals, stale
+//! staging folders, the output layout, the stop reason and plain progress.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -39,7 +42,7 @@ fn bad_scenes_give_their_exact_message_and_exit_2() {
             .arg(&scene)
             .arg("--out")
             .arg(&out)
-            .arg("--quiet")
+            .args(["--quiet", "--max-memory", "4G"])
             .output()
             .unwrap();
         let expected = std::fs::read_to_string(scene.with_extension("expected")).unwrap();
@@ -113,7 +116,7 @@ fn a_failed_run_leaves_the_earlier_result_in_place() {
             .unwrap()
             .success()
     );
-    let before = std::fs::read_to_string(out.join("kept/profiles.csv")).unwrap();
+    let before = std::fs::read_to_string(out.join("kept/run/profiles.csv")).unwrap();
     // The same scene name, failing during model setup (after parsing succeeded).
     let failing = text.replace("method = \"crank-nicolson\"", "method = \"explicit\"");
     std::fs::write(&good, format!("name = \"kept\"\n{failing}")).unwrap();
@@ -127,7 +130,7 @@ fn a_failed_run_leaves_the_earlier_result_in_place() {
         .unwrap();
     assert_eq!(status.code(), Some(2));
     assert_eq!(
-        std::fs::read_to_string(out.join("kept/profiles.csv")).unwrap(),
+        std::fs::read_to_string(out.join("kept/run/profiles.csv")).unwrap(),
         before
     );
     let names: Vec<String> = std::fs::read_dir(&out)
@@ -157,8 +160,8 @@ fn same_seed_same_files() {
                 .success()
         );
         (
-            std::fs::read(out.join("rect3d/profiles.csv")).unwrap(),
-            std::fs::read(out.join("rect3d/tracers.csv")).unwrap(),
+            std::fs::read(out.join("rect3d/run/profiles.csv")).unwrap(),
+            std::fs::read(out.join("rect3d/run/tracers.csv")).unwrap(),
         )
     };
     assert_eq!(run("det-a"), run("det-b"));
@@ -275,4 +278,320 @@ fn every_shipped_comparison_and_test_scene_loads() {
         }
     }
     assert!(checked >= 10, "only {checked} scenes found");
+}
+
+/// The scene text of `tests/scenes/good/NAME`.
+fn good(name: &str) -> String {
+    std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/scenes/good")
+            .join(name),
+    )
+    .unwrap()
+}
+
+/// Runs siloflow with `args`; returns (exit code, stdout, stderr).
+fn run_cli(args: &[&std::ffi::OsStr]) -> (Option<i32>, String, String) {
+    let out = siloflow().args(args).output().unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Asserts one line on standard error, exit 2, and that the line ends with `tail`.
+fn refused(args: &[&std::ffi::OsStr], tail: &str) {
+    let (code, _, stderr) = run_cli(args);
+    assert_eq!(code, Some(2), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.trim_end().ends_with(tail),
+        "{stderr:?} does not end with {tail:?}"
+    );
+}
+
+fn os<S: AsRef<std::ffi::OsStr> + ?Sized>(s: &S) -> &std::ffi::OsStr {
+    s.as_ref()
+}
+
+#[test]
+fn scene_file_problems_are_bad_input() {
+    let dir = scratch("files");
+    let out = dir.join("out");
+    let missing = dir.join("missing.toml");
+    refused(
+        &[os("run"), os(&missing), os("--out"), os(&out)],
+        "missing.toml: no such scene file",
+    );
+    refused(
+        &[os("compare"), os(&dir), os("--out"), os(&out)],
+        ": is a directory, not a scene file",
+    );
+    // A 50 MB scene took 46 s and 2.6 GB before it was refused; over 1 MiB it is not read.
+    let big = dir.join("big.toml");
+    let mut text = good("ckm-slot-2d.toml");
+    text.push_str(&format!("# {}\n", "x".repeat(2 << 20)));
+    std::fs::write(&big, &text).unwrap();
+    refused(
+        &[os("run"), os(&big), os("--out"), os(&out)],
+        &format!(
+            "big.toml: is {} bytes, more than a scene file's limit of 1048576 (1 MiB)",
+            text.len()
+        ),
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn an_unwritable_out_is_refused_before_any_work_naming_the_folder_given() {
+    let dir = scratch("unwritable");
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, good("ckm-slot-2d.toml")).unwrap();
+    // A file where a folder should be: unwritable even for root.
+    let blocker = dir.join("blocker");
+    std::fs::write(&blocker, "").unwrap();
+    let out = blocker.join("out");
+    let given = out.display().to_string();
+    for command in ["run", "compare"] {
+        let started = std::time::Instant::now();
+        let (code, _, stderr) = run_cli(&[
+            os(command),
+            os(&scene),
+            os("--out"),
+            os(&out),
+            os("--quiet"),
+        ]);
+        assert_eq!(code, Some(2), "{stderr}");
+        assert_eq!(
+            stderr.trim_end(),
+            format!(
+                "siloflow: --out {given}: {} is not a folder, so the results cannot be written there",
+                blocker.display()
+            )
+        );
+        assert!(started.elapsed().as_secs() < 5);
+    }
+}
+
+#[test]
+fn threads_zero_is_refused_and_too_many_are_clamped_to_the_jobs() {
+    let dir = scratch("threads");
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, good("ckm-slot-2d.toml")).unwrap();
+    let out = dir.join("out");
+    refused(
+        &[
+            os("compare"),
+            os(&scene),
+            os("--out"),
+            os(&out),
+            os("--threads"),
+            os("0"),
+        ],
+        "--threads: must be at least 1 (got 0)",
+    );
+    let (code, _, stderr) = run_cli(&[
+        os("compare"),
+        os(&scene),
+        os("--out"),
+        os(&out),
+        os("--threads"),
+        os("10000"),
+        os("--progress"),
+        os("none"),
+    ]);
+    assert_eq!(code, Some(0), "{stderr}");
+    assert!(
+        stderr.contains("--threads 10000 is more than the scene's 3 jobs: using 3"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn bad_reference_data_is_refused_before_the_jobs() {
+    let dir = scratch("refdata");
+    let text = good("compare-data.toml");
+    let cases = [
+        (
+            "empty",
+            "height,x,v\n",
+            "holds no data: give profiles.csv (height,x,v) or diffusion.csv (drop,variance) rows",
+        ),
+        (
+            "elsewhere",
+            "height,x,v\n33,0.5,1.0\n33,1.5,2.0\n",
+            "its profile heights (33 d) match no velocity-profile height of the scene (10, 20 d), so it would be unused",
+        ),
+    ];
+    for (name, profiles, tail) in cases {
+        let data = dir.join(name);
+        std::fs::create_dir_all(&data).unwrap();
+        std::fs::write(data.join("profiles.csv"), profiles).unwrap();
+        let scene = dir.join(format!("{name}.toml"));
+        std::fs::write(&scene, text.replace("../../data/glass-beads-profile", name)).unwrap();
+        let out = dir.join("out");
+        refused(
+            &[
+                os("compare"),
+                os(&scene),
+                os("--out"),
+                os(&out),
+                os("--quiet"),
+            ],
+            tail,
+        );
+        assert!(!out.exists());
+    }
+}
+
+/// A scene that runs for many seconds: a steady void model and ten million particle volumes.
+fn long_scene(dir: &Path) -> PathBuf {
+    let scene = dir.join("long.toml");
+    std::fs::write(
+        &scene,
+        "version = 1\nseed = 1\n[silo]\nwidth = 60.0\nheight = 100.0\norifice = { type = \"slot\", width = 6.0 }\n[[model]]\ntype = \"void\"\nlattice = \"triangular\"\n[[probe]]\ntype = \"velocity_profile\"\nheights = [20.0]\n[run]\ndrained = 1e7\n",
+    )
+    .unwrap();
+    scene
+}
+
+#[test]
+fn sigint_and_sigterm_stop_the_run_with_their_status_and_leave_nothing() {
+    let dir = scratch("signals");
+    let scene = long_scene(&dir);
+    for (signal, status) in [("-INT", 130), ("-TERM", 143)] {
+        let out = dir.join(format!("out{signal}"));
+        let child = siloflow()
+            .args([os("run"), os(&scene), os("--out"), os(&out), os("--quiet")])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(700));
+        let killed = Command::new("kill")
+            .args([signal, &child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(killed.success());
+        let result = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&result.stderr);
+        assert_eq!(result.status.code(), Some(status), "{stderr}");
+        assert!(stderr.contains("stopped by SIG"), "{stderr}");
+        let left: Vec<_> = std::fs::read_dir(&out)
+            .map(|d| d.map(|e| e.unwrap().path()).collect())
+            .unwrap_or_default();
+        assert!(left.is_empty(), "left behind: {left:?}");
+    }
+}
+
+#[test]
+fn staging_folders_of_dead_processes_are_cleared_by_the_next_run() {
+    let dir = scratch("stale");
+    let scene = dir.join("scene.toml");
+    std::fs::write(
+        &scene,
+        format!("name = \"s\"\n{}", good("ckm-slot-2d.toml")),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    // A process id that existed and no longer does.
+    let mut gone = Command::new("true").spawn().unwrap();
+    let pid = gone.id();
+    gone.wait().unwrap();
+    let stale = [
+        out.join(format!(".s.partial-{pid}")),
+        out.join(format!("s/.run.partial-{pid}")),
+        out.join(format!("s/.compare.partial-{pid}")),
+    ];
+    for d in &stale {
+        std::fs::create_dir_all(d).unwrap();
+        std::fs::write(d.join("profiles.csv"), "half").unwrap();
+    }
+    // An earlier result moved aside by a process killed between its two renames goes back.
+    let aside = out.join(format!("s/.compare.old-{pid}"));
+    std::fs::create_dir_all(&aside).unwrap();
+    std::fs::write(aside.join("report.md"), "kept").unwrap();
+    // A live process's staging folder is not touched.
+    let live = out.join(format!("s/.run.partial-{}", std::process::id()));
+    std::fs::create_dir_all(&live).unwrap();
+    let (code, _, stderr) = run_cli(&[os("run"), os(&scene), os("--out"), os(&out), os("--quiet")]);
+    assert_eq!(code, Some(0), "{stderr}");
+    for d in &stale {
+        assert!(!d.exists(), "{} left", d.display());
+    }
+    assert!(!aside.exists());
+    assert_eq!(
+        std::fs::read_to_string(out.join("s/compare/report.md")).unwrap(),
+        "kept"
+    );
+    assert!(live.exists());
+    assert!(out.join("s/run/profiles.csv").exists());
+}
+
+#[test]
+fn run_and_compare_keep_each_others_results() {
+    let dir = scratch("layout");
+    let scene = dir.join("scene.toml");
+    std::fs::write(
+        &scene,
+        format!("name = \"both\"\n{}", good("ckm-slot-2d.toml")),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let go = |command: &str| {
+        let (code, stdout, stderr) = run_cli(&[
+            os(command),
+            os(&scene),
+            os("--out"),
+            os(&out),
+            os("--quiet"),
+        ]);
+        assert_eq!(code, Some(0), "{stderr}");
+        assert_eq!(PathBuf::from(stdout.trim()), out.join("both").join(command));
+    };
+    go("compare");
+    go("run");
+    assert!(out.join("both/compare/report.md").exists());
+    assert!(out.join("both/compare/scores.csv").exists());
+    go("compare");
+    assert!(out.join("both/run/profiles.csv").exists());
+    let mut names: Vec<String> = std::fs::read_dir(out.join("both"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["compare", "run"]);
+}
+
+#[test]
+fn a_run_stopped_by_max_steps_says_so_and_plain_progress_reaches_a_pipe() {
+    let dir = scratch("maxsteps");
+    let scene = dir.join("scene.toml");
+    let text = good("ckm-slot-2d.toml");
+    let drained = text
+        .lines()
+        .find(|l| l.starts_with("drained"))
+        .unwrap()
+        .to_string();
+    std::fs::write(
+        &scene,
+        format!(
+            "name = \"m\"\n{}",
+            text.replace(&drained, "drained = 1000.0\nmax_steps = 40")
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    // Standard error is a pipe here: progress comes as plain lines by default.
+    let (code, _, stderr) = run_cli(&[os("run"), os(&scene), os("--out"), os(&out)]);
+    assert_eq!(code, Some(0), "{stderr}");
+    let manifest = std::fs::read_to_string(out.join("m/run/manifest.toml")).unwrap();
+    assert!(manifest.contains("stop = \"MaxSteps\""), "{manifest}");
+    // Three models, a line each every 10 % (of the step cap, which comes first).
+    let tenths = stderr.lines().filter(|l| l.contains(" % (")).count();
+    assert_eq!(tenths, 30, "{stderr}");
+    assert!(
+        stderr.contains("exact: 100 % (40 of 1000 V_p drained, 40 steps"),
+        "{stderr}"
+    );
 }

@@ -388,7 +388,14 @@ wall_buffer = 0.5
 [run]
 drained = 1e9
 "#;
-    let scene = siloflow::Scene::parse(text, "jam.toml", "jam").unwrap();
+    // The target stands for "forever": the budget is raised so that the estimate of a run
+    // that long is not what stops it.
+    let budget = siloflow::budget::Budget {
+        steps: 1e10,
+        work: 1e15,
+        ..Default::default()
+    };
+    let scene = siloflow::Scene::parse_with(text, "jam.toml", "jam", &budget).unwrap();
     let run = siloflow::driver::run_model(&scene, 0, scene.seed, false).unwrap();
     assert_eq!(run.stop, siloflow::StopReason::Jammed);
     assert!(run.drained > 100.0 && run.drained < 1e4, "{}", run.drained);

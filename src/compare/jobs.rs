@@ -96,17 +96,20 @@ pub fn job_list(scene: &Scene) -> Vec<(usize, usize)> {
         .collect()
 }
 
-/// Runs every job of `scene` on `threads` threads (0: all cores), with the probes `needs` asks for.
+/// Runs every job of `scene` on `threads` threads (0: all cores; at most one per job), with
+/// the probes `needs` asks for.
 pub fn run_all(
     scene: &Scene,
     seed: u64,
     threads: usize,
-    progress: bool,
+    progress: driver::ProgressMode,
     needs: Needs,
 ) -> Result<Vec<JobOutcome>> {
     let jobs = job_list(scene);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = if threads == 0 { cores } else { threads };
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
+        .num_threads(threads.min(jobs.len()).max(1))
         .build()
         .map_err(|e| Error::Model {
             model: "compare".into(),
@@ -277,7 +280,7 @@ fn run_one(
     model: usize,
     replica: usize,
     seed: u64,
-    progress: bool,
+    progress: driver::ProgressMode,
     needs: Needs,
 ) -> Result<JobOutcome> {
     let mut plan = plan_probes(scene, model, needs);
@@ -286,7 +289,7 @@ fn run_one(
     } else {
         scene.models[model].name().to_string()
     };
-    let bar = driver::progress_bar(scene, &label, progress);
+    let bar = driver::progress(scene, &label, progress);
     let probes = std::mem::take(&mut plan.probes);
     let (run, final_model): (ModelRun, Box<dyn Model>) =
         driver::run_job(scene, model, replica, seed, probes, &bar)?;

@@ -101,10 +101,21 @@ impl Comparison {
     }
 }
 
-/// Runs the comparison of `scene` with `seed` on `threads` threads (0: all cores).
-pub fn compare(scene: &Scene, seed: u64, threads: usize, progress: bool) -> Result<Comparison> {
+/// Runs the comparison of `scene` with `seed` on `threads` threads (0: all cores; never more
+/// than there are jobs), reporting progress in `progress` (`true`: bars, `false`: nothing).
+pub fn compare(
+    scene: &Scene,
+    seed: u64,
+    threads: usize,
+    progress: impl Into<driver::ProgressMode>,
+) -> Result<Comparison> {
+    let progress = progress.into();
     let data = match &scene.reference_dir {
-        Some(dir) => Some(ReferenceData::load(dir).map_err(|e| scene.attribute(e))?),
+        Some(dir) => {
+            let data = ReferenceData::load(dir).map_err(|e| scene.attribute(e))?;
+            check_reference(scene, dir, &data).map_err(|e| scene.attribute(e))?;
+            Some(data)
+        }
         None => None,
     };
     let outcomes = jobs::run_all(scene, seed, threads, progress, scores::needs(scene))?;
@@ -123,6 +134,39 @@ pub fn compare(scene: &Scene, seed: u64, threads: usize, progress: bool) -> Resu
     };
     comparison.report = report::report(scene, &comparison);
     Ok(comparison)
+}
+
+/// Reference data that would be silently unused is bad input: no rows at all, or profiles
+/// at none of the velocity-profile heights (within 1e-9 d) and no diffusion curve.
+fn check_reference(scene: &Scene, dir: &Path, data: &ReferenceData) -> Result<()> {
+    let field = format!("compare.reference_data ({})", dir.display());
+    if data.profiles.is_empty() && data.diffusion.is_empty() {
+        return Err(Error::Invalid(crate::InvalidField::new(
+            field,
+            "holds no data: give profiles.csv (height,x,v) or diffusion.csv (drop,variance) rows",
+        )));
+    }
+    let (heights, _) = jobs::heights(scene);
+    let matched = data
+        .profiles
+        .iter()
+        .any(|(h, _)| heights.iter().any(|p| (p - h).abs() < 1e-9));
+    if !data.profiles.is_empty() && !matched {
+        let given: Vec<String> = data.profiles.iter().map(|(h, _)| h.to_string()).collect();
+        return Err(Error::Invalid(crate::InvalidField::new(
+            field,
+            format!(
+                "its profile heights ({} d) match no velocity-profile height of the scene ({} d), so it would be unused",
+                given.join(", "),
+                heights
+                    .iter()
+                    .map(|h| h.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        )));
+    }
+    Ok(())
 }
 
 /// The scores as the `scores.csv` table.
@@ -158,12 +202,12 @@ fn score_table(scores: &[Score]) -> Table {
     table
 }
 
-/// Writes scores, series, charts and report to `base/<scene name>/`, atomically.
+/// Writes scores, series, charts and report to `base/<scene name>/compare/`, atomically.
 pub fn write(scene: &Scene, seed: u64, c: &Comparison, base: &Path) -> Result<PathBuf> {
     let runs: Vec<ModelRun> = c.runs.iter().map(|(_, _, r)| r.clone()).collect();
     let mut files: Vec<(String, String)> = c.charts.clone();
     files.push(("report.md".into(), c.report.clone()));
-    driver::write_directory(scene, base, |dir| {
+    driver::write_directory(scene, base, "compare", |dir| {
         let mut names = Vec::new();
         for t in &c.tables {
             let file = format!("{}.csv", t.name);

@@ -4,10 +4,34 @@
 use super::ModelConfig;
 use super::probes::{default_bin, seeds_of};
 use crate::error::InvalidField;
-use crate::settings::bad;
+use crate::settings::{bad, num};
 use crate::silo::Silo;
 use serde::Deserialize;
 use std::collections::BTreeMap;
+
+/// Every score a comparison can report, as in `scores.csv` (a band must name one of them;
+/// `tests/compare.rs` checks that the shipped comparisons report no other).
+pub const SCORE_NAMES: [&str; 19] = [
+    "mean_flow_l2",
+    "data_l2",
+    "b_fit",
+    "b_p",
+    "b_p_ratio",
+    "b",
+    "interface_thickness",
+    "layers_distinguishable",
+    "badness",
+    "badness_start",
+    "close_pairs",
+    "close_pairs_start",
+    "kept",
+    "solid_fraction",
+    "solid_fraction_start",
+    "g_max_below_0.99",
+    "parabola_spread",
+    "streamline_distance",
+    "cpu_seconds",
+];
 
 fn default_replicas() -> usize {
     1
@@ -109,6 +133,38 @@ impl CompareSpec {
             if band.min.is_none() && band.max.is_none() {
                 return Err(bad(format!("compare.band[{k}]"), "give min, max or both"));
             }
+            if !SCORE_NAMES.contains(&band.score.as_str()) {
+                return Err(bad(
+                    format!("compare.band[{k}].score"),
+                    format!(
+                        "unknown score {:?}: the scores are {}",
+                        band.score,
+                        SCORE_NAMES.join(", ")
+                    ),
+                ));
+            }
+            for (name, value) in [
+                ("min", band.min),
+                ("max", band.max),
+                ("height", band.height),
+            ] {
+                if let Some(v) = value
+                    && !v.is_finite()
+                {
+                    return Err(bad(
+                        format!("compare.band[{k}].{name}"),
+                        format!("must be a finite number (got {v})"),
+                    ));
+                }
+            }
+            if let (Some(lo), Some(hi)) = (band.min, band.max)
+                && lo > hi
+            {
+                return Err(bad(
+                    format!("compare.band[{k}]"),
+                    format!("min {lo} is above max {hi}: no score can meet it"),
+                ));
+            }
         }
         Ok(())
     }
@@ -165,12 +221,13 @@ impl CompareSpec {
 
     /// Layers, packing maps, the diffusion window and the streamline seeds, against the silo.
     fn check_regions(&self, silo: &Silo) -> Result<(), InvalidField> {
+        // A coloured layer holds at least a particle's diameter.
         if let Some(l) = self.layer_thickness
-            && !(l.is_finite() && l > 0.0 && l < silo.height())
+            && !(l.is_finite() && l >= 1.0 && l < silo.height())
         {
             return Err(bad(
                 "compare.layer_thickness",
-                format!("must lie in (0, {}) d (got {l})", silo.height()),
+                format!("must lie in [1, {}) d (got {})", num(silo.height()), num(l)),
             ));
         }
         if let Some(p) = &self.packing {
@@ -206,10 +263,14 @@ impl CompareSpec {
                     ),
                 ));
             }
-            if d.fit_from.is_nan() || d.fit_from < 0.0 {
+            if !(d.fit_from >= 0.0 && d.fit_from < silo.height()) {
                 return Err(bad(
                     "compare.diffusion.fit_from",
-                    format!("must be a non-negative drop in d (got {})", d.fit_from),
+                    format!(
+                        "must be a drop in [0, {}) d, below the silo's height (got {})",
+                        silo.height(),
+                        d.fit_from
+                    ),
                 ));
             }
         }

@@ -6,7 +6,10 @@ use crate::probe::Probe;
 use crate::probe::profile::VelocityProfile;
 use crate::probe::streamline::Streamlines;
 use crate::probe::tracers::Tracers;
-use crate::settings::{bad, positive_as};
+use crate::settings::{bad, num, positive_as, within};
+
+/// Finest profile bin and streamline spacing (d).
+pub(super) const MIN_BIN: f64 = 0.01;
 use crate::silo::Silo;
 use nalgebra::Point3;
 use serde::Deserialize;
@@ -65,10 +68,15 @@ impl ProbeSpec {
         match self {
             ProbeSpec::VelocityProfile { heights, bin } => {
                 check_heights(&format!("{path}.heights"), silo, heights)?;
-                if !(bin.is_finite() && *bin > 0.0 && *bin <= silo.width()) {
+                // Bins finer than 0.01 d resolve nothing a particle model moves.
+                if !(bin.is_finite() && *bin >= MIN_BIN && *bin <= silo.width()) {
                     return Err(bad(
                         format!("{path}.bin"),
-                        format!("must be a positive length up to the width (got {bin})"),
+                        format!(
+                            "must be a length from {MIN_BIN} d up to the width, {} d (got {})",
+                            num(silo.width()),
+                            num(*bin)
+                        ),
                     ));
                 }
             }
@@ -83,14 +91,32 @@ impl ProbeSpec {
                     *spacing,
                     "a positive length in d",
                 )?;
+                within(
+                    format!("{path}.spacing"),
+                    *spacing,
+                    (MIN_BIN, silo.height()),
+                    " d",
+                )?;
                 positive_as(
                     format!("{path}.end_height"),
                     *end_height,
                     "a positive height in d",
                 )?;
+                within(
+                    format!("{path}.end_height"),
+                    *end_height,
+                    (0.0, silo.height()),
+                    " d",
+                )?;
             }
-            ProbeSpec::Tracers { seeds, .. } => {
+            ProbeSpec::Tracers { seeds, every } => {
                 seeds_of(&format!("{path}.seeds"), silo, seeds)?;
+                if *every == 0 {
+                    return Err(bad(
+                        format!("{path}.every"),
+                        "must be at least 1 (record every this many steps)",
+                    ));
+                }
             }
         }
         Ok(())
@@ -141,7 +167,21 @@ fn check_heights(field: &str, silo: &Silo, heights: &[f64]) -> Result<(), Invali
     {
         return Err(bad(
             field,
-            format!("{h} d is outside the fill (0, {}] d", silo.height()),
+            format!(
+                "{} d is outside the fill (0, {}] d",
+                num(*h),
+                num(silo.height())
+            ),
+        ));
+    }
+    // A profile's height names its chart file, and nothing is resolved below a bin's width.
+    if let Some(h) = heights.iter().find(|h| **h < MIN_BIN) {
+        return Err(bad(
+            field,
+            format!(
+                "{} d is below the lowest profile height, {MIN_BIN} d",
+                num(*h)
+            ),
         ));
     }
     Ok(())

@@ -2,13 +2,15 @@
 //! validation into a [`CkmConfig`].
 
 use super::blaw::BLaw;
+use super::fd::FdMethod;
 use super::{CkmConfig, CkmMethod, CkmModel, CkmSource};
+use crate::budget::{Footprint, RunPlan, Term, count};
 use crate::error::InvalidField;
 use crate::model::Model;
 use crate::settings::{
-    ModelSettings, ModelTable, bad, choose, field, positive, positive_as, unknown,
+    ModelSettings, ModelTable, bad, choose, field, num, positive, positive_as, unknown, within,
 };
-use crate::silo::Silo;
+use crate::silo::{Orifice, Silo};
 use serde::Deserialize;
 
 /// `[[model]] type = "ckm"`.
@@ -115,10 +117,11 @@ impl ModelTable for CkmSpec {
         } else {
             std::f64::consts::PI / (2.0 * 3f64.sqrt())
         });
-        if !(packing_fraction > 0.0 && packing_fraction < 1.0) {
+        // Below 0.1 nothing is a granular solid (and the model's clock runs to infinity).
+        if !(0.1..1.0).contains(&packing_fraction) {
             return Err(bad(
                 field(path, "packing_fraction"),
-                format!("must lie in (0, 1) (got {packing_fraction})"),
+                format!("must lie in [0.1, 1) (got {})", num(packing_fraction)),
             ));
         }
         check_grid(c, path, silo)?;
@@ -158,11 +161,43 @@ fn b_law(c: &CkmSpec, path: &str, silo: &Silo) -> Result<BLaw, InvalidField> {
             b: t.b.clone(),
         },
     };
-    b.validate(
-        &field(path, if c.b_table.is_some() { "b_table" } else { "b" }),
-        silo.height(),
-    )?;
+    let name = field(path, if c.b_table.is_some() { "b_table" } else { "b" });
+    b.validate(&name, silo.height())?;
+    check_b_range(&name, &b, silo)?;
     Ok(b)
+}
+
+/// Smallest b (d) a model accepts: far below any granular material's (about 1 d), where the
+/// flow is a plug over the orifice to round-off.
+pub(crate) const B_MIN: f64 = 1e-3;
+
+/// The widest horizontal extent of `silo` (d): a b beyond it spreads the flow over the whole
+/// silo within a particle diameter of the floor, so profiles and b fits say nothing.
+pub(crate) fn b_max(silo: &Silo) -> f64 {
+    silo.width().max(silo.thickness().unwrap_or(0.0))
+}
+
+/// `b(z)` within [[`B_MIN`], [`b_max`]] over the silo's height.
+fn check_b_range(name: &str, b: &BLaw, silo: &Silo) -> Result<(), InvalidField> {
+    let (top, mut low) = (
+        b.max_on(0.0, silo.height()),
+        b.at(0.0).min(b.at(silo.height())),
+    );
+    if let BLaw::Table { b: values, .. } = b {
+        low = values.iter().copied().fold(low, f64::min);
+    }
+    if low < B_MIN || top > b_max(silo) {
+        return Err(bad(
+            name,
+            format!(
+                "b must lie in [{B_MIN}, {}] d over the silo, its widest extent (got {} to {} d)",
+                num(b_max(silo)),
+                num(low),
+                num(top)
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// The finite-difference settings: grid sizes, step, tolerance, start height and the volume
@@ -181,8 +216,17 @@ fn check_grid(c: &CkmSpec, path: &str, silo: &Silo) -> Result<(), InvalidField> 
     }
     if let Some(dz) = c.dz {
         positive_as(field(path, "dz"), dz, "a positive length in d")?;
+        within(field(path, "dz"), dz, (DZ_MIN, silo.height()), " d")?;
     }
     positive(field(path, "tolerance"), c.tolerance)?;
+    // Below 1e-12 round-off decides; at 1 or more nothing is asked.
+    within(field(path, "tolerance"), c.tolerance, (1e-12, 0.5), "")?;
+    if c.rannacher_steps > 1000 {
+        return Err(bad(
+            field(path, "rannacher_steps"),
+            format!("must lie in 0..=1000 (got {})", c.rannacher_steps),
+        ));
+    }
     if !(c.start_height >= 0.0 && c.start_height < silo.height()) {
         return Err(bad(
             field(path, "start_height"),
@@ -201,6 +245,57 @@ fn check_grid(c: &CkmSpec, path: &str, silo: &Silo) -> Result<(), InvalidField> 
     Ok(())
 }
 
+/// Smallest z-step (d) of the finite differences: a thousandth of the default grid's 1/8 d.
+pub(crate) const DZ_MIN: f64 = 1e-4;
+
+/// Bytes per grid value, and the work arrays the marcher keeps per cell (a few levels,
+/// factors and right-hand sides).
+const CELL_BYTES: f64 = 8.0;
+const MARCHER_ARRAYS: f64 = 16.0;
+/// Updates per grid point per z-step (the tridiagonal sweeps of a split step).
+const POINT_UPDATE: f64 = 10.0;
+/// Updates per tracer per step: a few Dormand-Prince stages of field samples.
+const TRACER_UPDATE: f64 = 50.0;
+
+impl CkmConfig {
+    /// The finite-difference grid, its z-step and the number of z-steps a run marches, or
+    /// none for the exact solution. `auto` without an exact solution is estimated at the
+    /// finest grid its refinement may reach.
+    fn planned_grid(&self, silo: &Silo, plan: &RunPlan) -> Option<(f64, f64, f64, bool)> {
+        let exact =
+            !(self.source == CkmSource::Orifice && matches!(silo.orifice(), Orifice::Disc { .. }));
+        let (w, t) = (silo.width(), silo.thickness());
+        let rise = (plan.top.min(silo.height()) - self.start_height).max(0.0);
+        match self.method {
+            CkmMethod::Auto | CkmMethod::Exact if exact => None,
+            CkmMethod::Auto | CkmMethod::Exact => {
+                // Refinement stops at 4096 cells across the shorter side (512 in 3D).
+                let shorter = t.map_or(w, |t| t.min(w));
+                let h = shorter / if t.is_some() { 512.0 } else { 4096.0 };
+                let cells = (w / h).round().max(2.0) * t.map_or(1.0, |t| (t / h).round().max(2.0));
+                Some((cells, h, (rise / h).ceil(), true))
+            }
+            CkmMethod::Fd(method) => {
+                let n = |given: Option<usize>, extent: f64| {
+                    given.map_or((8.0 * extent).ceil(), |n| n as f64).max(2.0)
+                };
+                let nx = n(self.cells_x, w);
+                let ny = t.map_or(1.0, |t| n(self.cells_y, t));
+                let dx = w / nx;
+                let dz = match (self.dz, method) {
+                    (Some(dz), _) => dz,
+                    (None, FdMethod::Explicit) => {
+                        let inv = 1.0 / (dx * dx) + t.map_or(0.0, |t| (ny / t).powi(2));
+                        0.9 * 0.5 / (self.b.max_on(0.0, rise + self.start_height) * inv)
+                    }
+                    (None, _) => dx,
+                };
+                Some((nx * ny, dz, (rise / dz).ceil(), false))
+            }
+        }
+    }
+}
+
 impl ModelSettings for CkmConfig {
     fn name(&self) -> &str {
         &self.name
@@ -213,5 +308,70 @@ impl ModelSettings for CkmConfig {
 
     fn build(&self) -> Box<dyn Model> {
         Box::new(CkmModel::new(self.clone()))
+    }
+
+    /// The grid's levels (all of them when tracers or paths are asked for) and marching;
+    /// the tracers' advection every step.
+    fn footprint(&self, silo: &Silo, plan: &RunPlan) -> Result<Footprint, InvalidField> {
+        let path = &self.field_path;
+        // A step past the whole target advects the tracers over all of it at once.
+        if self.drain_per_step > plan.drained {
+            return Err(bad(
+                field(path, "drain_per_step"),
+                format!(
+                    "{} V_p is more than the run drains (run.drained = {} V_p)",
+                    num(self.drain_per_step),
+                    num(plan.drained)
+                ),
+            ));
+        }
+        let steps = plan.steps_at(self.drain_per_step);
+        let mut fp = Footprint {
+            steps,
+            steps_why: format!(
+                "{} V_p at {} V_p per step (drain_per_step)",
+                num(plan.drained),
+                num(self.drain_per_step)
+            ),
+            memory: vec![Term::new(path.clone(), "the model's fixed state", 1e6)],
+            work: vec![Term::new(
+                "run.drained",
+                format!("{} steps", count(steps)),
+                steps * (1.0 + plan.tracers * TRACER_UPDATE),
+            )],
+        };
+        if let Some((cells, dz, zsteps, auto)) = self.planned_grid(silo, plan) {
+            let cells_field = if auto || self.cells_x.is_none() {
+                "silo".to_string()
+            } else {
+                field(path, "cells")
+            };
+            let kept = plan.heights as f64 + 2.0 + if plan.every_level { zsteps } else { 0.0 };
+            // The refinement holds the previous grid's levels beside the current one's.
+            let held = if auto { 2.0 } else { 1.0 };
+            // The auto refinement's grid follows from the tolerance, the others' step from dz.
+            let step_field = field(path, if auto { "tolerance" } else { "dz" });
+            fp.memory.push(Term::new(
+                if plan.every_level {
+                    step_field.clone()
+                } else {
+                    cells_field.clone()
+                },
+                format!("{} grid levels of {} cells", count(kept), count(cells)),
+                cells * CELL_BYTES * (kept * held + MARCHER_ARRAYS),
+            ));
+            fp.work.push(Term::new(
+                step_field,
+                format!(
+                    "{} z-steps of {} d over {} cells",
+                    count(zsteps),
+                    num(dz),
+                    count(cells)
+                ),
+                // The refinement's coarser grids add at most as much again.
+                cells * zsteps * POINT_UPDATE * held,
+            ));
+        }
+        Ok(fp)
     }
 }

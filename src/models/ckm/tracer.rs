@@ -124,8 +124,12 @@ pub fn integrate(
             y = next;
             on_accept(t, &y);
         }
+        // A step so long the error is not a number must shrink: NaN would otherwise make h
+        // NaN, which `min` above turns back into the whole span, and loop for ever.
         let factor = if err == 0.0 {
             5.0
+        } else if err.is_nan() {
+            0.2
         } else {
             (0.9 * (tolerance / err).powf(0.2)).clamp(0.2, 5.0)
         };

@@ -7,11 +7,17 @@ use super::walk::{Calibration, Walk, WalkKind};
 use super::{
     Influence, Packing, RelaxConfig, Relaxation, SpotConfig, SpotModel, SpotWalk, Timing, WallRule,
 };
+use crate::budget::{Footprint, RunPlan, Term, count};
 use crate::error::InvalidField;
 use crate::model::Model;
+use crate::models::void::Regime;
 use crate::models::void::lattice::LatticeKind;
-use crate::models::void::settings::{default_regime, parse_regime};
-use crate::settings::{ModelSettings, ModelTable, bad, choose, field, positive, unknown};
+use crate::models::void::settings::{
+    MAX_SITES, SITE_BYTES, check_fill, default_regime, lattice_size, parse_regime,
+};
+use crate::settings::{
+    ModelSettings, ModelTable, bad, choose, field, num, positive, unknown, within,
+};
 use crate::silo::{Orifice, Silo};
 use serde::Deserialize;
 
@@ -155,10 +161,11 @@ impl ModelTable for SpotSpec {
         let planar = parse_mode(v, path, silo)?;
         // The walk's spread is calibrated per axis it moves along.
         let axes = if silo.is_3d() && !planar { 2 } else { 1 };
-        let walk = parse_walk(v, path, axes)?;
+        let walk = parse_walk(v, path, axes, silo)?;
         let influence = parse_influence(v, path, radius)?;
         let timing = parse_timing(v, path, walk)?;
         let walls = parse_walls(v, path)?;
+        check_fit(v, path, silo, radius, walls, planar, influence)?;
         let regime = parse_regime(field(path, "regime"), &v.regime)?;
         let relax = parse_relaxation(v, path, walk)?;
         if packing == Packing::Random && walk == SpotWalk::Lattice {
@@ -225,7 +232,12 @@ fn parse_mode(v: &SpotSpec, path: &str, silo: &Silo) -> Result<bool, InvalidFiel
 
 /// `walk` with its step (`dz`), its kind's parameters, its target `b` and `calibration`
 /// over `axes` horizontal axes; or the lattice walk, which has none of these.
-fn parse_walk(v: &SpotSpec, path: &str, axes: usize) -> Result<SpotWalk, InvalidField> {
+fn parse_walk(
+    v: &SpotSpec,
+    path: &str,
+    axes: usize,
+    silo: &Silo,
+) -> Result<SpotWalk, InvalidField> {
     // Checked even for the lattice walk, which ignores it, so a misspelling never passes.
     let calibration = choose(
         field(path, "calibration"),
@@ -244,6 +256,9 @@ fn parse_walk(v: &SpotSpec, path: &str, axes: usize) -> Result<SpotWalk, Invalid
         field(path, "dz"),
         v.dz.ok_or_else(|| bad(field(path, "dz"), "missing: the rise per step in d"))?,
     )?;
+    // Below 1e-4 d a spot takes millions of steps to cross a particle; above the silo's
+    // height it leaves in one.
+    within(field(path, "dz"), dz, (1e-4, silo.height()), " d")?;
     let kind = match v.walk.as_str() {
         "bn" => WalkKind::Bn,
         "cd" => WalkKind::Cd,
@@ -271,6 +286,21 @@ fn parse_walk(v: &SpotSpec, path: &str, axes: usize) -> Result<SpotWalk, Invalid
             ));
         }
     };
+    if let WalkKind::Discrete { dx, dy } = kind {
+        within(
+            field(path, "dx"),
+            dx,
+            (0.0, silo.width()),
+            " d (the silo's width)",
+        )?;
+        let across = silo.thickness().unwrap_or(0.0);
+        within(
+            field(path, "dy"),
+            dy,
+            (0.0, across),
+            " d (the silo's thickness)",
+        )?;
+    }
     // The discrete walk's spread is its steps dx, dy; b = 1 only fills scales it never uses.
     let b = match kind {
         WalkKind::Discrete { .. } => 1.0,
@@ -284,6 +314,13 @@ fn parse_walk(v: &SpotSpec, path: &str, axes: usize) -> Result<SpotWalk, Invalid
             })?,
         )?,
     };
+    let b_max = crate::models::ckm::settings::b_max(silo);
+    within(
+        field(path, "b"),
+        b,
+        (crate::models::ckm::settings::B_MIN, b_max),
+        " d (up to the silo's widest extent)",
+    )?;
     Ok(SpotWalk::Free(Walk::calibrated(
         kind,
         b,
@@ -386,6 +423,63 @@ fn parse_walls(v: &SpotSpec, path: &str) -> Result<WallRule, InvalidField> {
     }
 }
 
+/// The spot, its wall margin and its influence must fit the silo: a spot wider than the room
+/// between the wall buffers covers the whole silo and measures nothing (a radius of 50 d in a
+/// 20 d silo runs and fits b = -0.08 d).
+fn check_fit(
+    v: &SpotSpec,
+    path: &str,
+    silo: &Silo,
+    radius: f64,
+    walls: WallRule,
+    planar: bool,
+    influence: Influence,
+) -> Result<(), InvalidField> {
+    // Incompressible spots keep a radius from the walls: the model's own check at setup
+    // (before the packing is built) refuses the silo that cannot hold one.
+    let WallRule::Truncate { buffer } = walls else {
+        return Ok(());
+    };
+    let mut extents = vec![("width", silo.width())];
+    if let (Some(t), false) = (silo.thickness(), planar) {
+        extents.push(("thickness", t));
+    }
+    for (what, extent) in extents {
+        if 2.0 * (radius + buffer) > extent {
+            let (name, with) = if buffer > 0.0 {
+                (
+                    if 2.0 * buffer >= extent {
+                        "wall_buffer"
+                    } else {
+                        "radius"
+                    },
+                    format!(" with its wall buffer of {buffer} d on each side"),
+                )
+            } else {
+                ("radius", String::new())
+            };
+            return Err(bad(
+                field(path, name),
+                format!(
+                    "a spot of radius {} d{with} does not fit the silo's {what} of {} d",
+                    num(radius),
+                    num(extent)
+                ),
+            ));
+        }
+    }
+    if let Influence::Bump { cutoff } = influence {
+        within(
+            field(path, "cutoff"),
+            cutoff,
+            (0.5 * radius, silo.width()),
+            " d (half the radius to the silo's width)",
+        )?;
+    }
+    let _ = v;
+    Ok(())
+}
+
 /// `relaxation` with `relax_one_in` and `relax_push`; relaxation needs particles that move
 /// freely, so neither a frozen packing nor the lattice walk.
 fn parse_relaxation(v: &SpotSpec, path: &str, walk: SpotWalk) -> Result<RelaxConfig, InvalidField> {
@@ -466,5 +560,128 @@ impl ModelSettings for SpotConfig {
 
     fn build(&self) -> Box<dyn Model> {
         Box::new(SpotModel::new(self.clone()))
+    }
+
+    /// The packing (lattice sites or a random fill), the cell list one influence range wide,
+    /// and the spots in flight moving the particles in their range each step.
+    fn footprint(&self, silo: &Silo, plan: &RunPlan) -> Result<Footprint, InvalidField> {
+        let path = &self.field_path;
+        let (w, t, h) = (silo.width(), silo.thickness().unwrap_or(0.0), silo.height());
+        let (particles, layers, lattice_bytes) = match self.packing {
+            Packing::Lattice(kind) => {
+                let (sites, layers) = lattice_size(kind, silo, path)?;
+                (sites, layers, SITE_BYTES)
+            }
+            Packing::Random => {
+                // relax::random_fill's count: solid fraction 0.56 of spheres (0.80 of discs).
+                let (fraction, volume, particle) = if silo.is_3d() {
+                    (0.56, w * t * h, std::f64::consts::PI / 6.0)
+                } else {
+                    (0.80, w * h, std::f64::consts::PI / 4.0)
+                };
+                (fraction * volume / particle, h, 0.0)
+            }
+        };
+        if particles > MAX_SITES {
+            return Err(bad(
+                "silo",
+                format!(
+                    "the packing would hold about {} particles, more than the {} a model can number",
+                    count(particles),
+                    count(MAX_SITES)
+                ),
+            ));
+        }
+        let who = format!("the spot model {:?}", self.name);
+        check_fill(
+            &who,
+            plan,
+            self.regime == Regime::Draining && !self.frozen,
+            particles,
+        )?;
+        let kappa = self.kappa as f64;
+        let (transit, range) = (
+            match self.walk {
+                SpotWalk::Free(walk) => (h / walk.dz).ceil(),
+                SpotWalk::Lattice => layers,
+            },
+            match self.influence {
+                Influence::Step => self.radius,
+                Influence::Bump { cutoff } => cutoff,
+            },
+        );
+        // One spot every kappa steps drains alpha particle volumes on average; the first
+        // drains only once it has entered.
+        let steps =
+            plan.steps_at(self.alpha / kappa) + if plan.max_steps.is_some() { 0.0 } else { kappa };
+        // The cell list: cells one range wide (at least 1e-3 d) over the box and a layer.
+        let target = range.max(1e-3);
+        let cells: f64 = [w, t.max(1.0), h + 1.0]
+            .iter()
+            .map(|e| (e / target).floor().max(1.0))
+            .product();
+        let range_field = field(
+            path,
+            if matches!(self.influence, Influence::Bump { .. }) {
+                "cutoff"
+            } else {
+                "radius"
+            },
+        );
+        let in_range =
+            (2f64.sqrt() * 4.0 / 3.0 * std::f64::consts::PI * range.powi(3)).max(1.0) + 27.0;
+        let relax = match self.relax.when {
+            Relaxation::Off => 1.0,
+            Relaxation::Every => 10.0,
+            Relaxation::OneIn(k) => 1.0 + 10.0 / k as f64,
+        };
+        let in_flight = (transit / kappa).min(transit) + 1.0;
+        let mut work = vec![Term::new(
+            "run.drained",
+            format!(
+                "{} steps with {} spots in flight",
+                count(steps),
+                count(in_flight)
+            ),
+            steps * in_flight * in_range * relax,
+        )];
+        if self.packing == Packing::Random {
+            work.push(Term::new(
+                "silo",
+                format!("the random fill of {} particles", count(particles)),
+                particles * 5e4,
+            ));
+        }
+        Ok(Footprint {
+            steps,
+            steps_why: format!(
+                "{} V_p at one spot of {} V_p every {} steps (alpha, kappa)",
+                num(plan.drained),
+                num(self.alpha),
+                self.kappa
+            ),
+            memory: vec![
+                Term::new(
+                    "silo",
+                    format!("{} particles", count(particles)),
+                    particles * (200.0 + lattice_bytes),
+                ),
+                Term::new(
+                    range_field,
+                    format!(
+                        "{} cells of the cell list, one influence range ({} d) wide",
+                        count(cells),
+                        num(range)
+                    ),
+                    cells * 24.0,
+                ),
+                Term::new(
+                    field(path, "dz"),
+                    format!("{} spots in flight", count(in_flight)),
+                    in_flight * 128.0,
+                ),
+            ],
+            work,
+        })
     }
 }

@@ -4,6 +4,7 @@
 
 use super::lattice::LatticeKind;
 use super::{Regime, VoidConfig, VoidModel};
+use crate::budget::{Footprint, RunPlan, Term, count};
 use crate::error::InvalidField;
 use crate::model::Model;
 use crate::settings::{ModelSettings, ModelTable, bad, choose, field, unknown};
@@ -52,10 +53,10 @@ impl ModelTable for VoidSpec {
     fn validate(
         &self,
         path: &str,
-        _silo: &Silo,
+        silo: &Silo,
         default_name: String,
     ) -> Result<VoidConfig, InvalidField> {
-        // The lattice is checked against the silo and orifice when the model is set up.
+        // The orifice is checked against the lattice's sites when the model is set up.
         let lattice = LatticeKind::parse(&self.lattice).ok_or_else(|| {
             unknown(
                 field(path, "lattice"),
@@ -64,6 +65,7 @@ impl ModelTable for VoidSpec {
                 &["triangular", "fcc111", "fcc001", "bcc001"],
             )
         })?;
+        lattice_size(lattice, silo, path)?;
         let regime = parse_regime(field(path, "regime"), &self.regime)?;
         if self.kappa == 0 {
             return Err(bad(
@@ -81,6 +83,95 @@ impl ModelTable for VoidSpec {
     }
 }
 
+/// Bytes per lattice site while the lattice is built and run: position, occupant, particle,
+/// returns, up-edges (CSR and the edge list it is built from), and the particle's share of
+/// the comparison's (origin, position) list.
+pub(crate) const SITE_BYTES: f64 = 160.0;
+
+/// The most sites (particles) a model can number: ids are `u32`, `u32::MAX` marks "none".
+pub(crate) const MAX_SITES: f64 = u32::MAX as f64 - 1.0;
+
+/// An upper bound on the sites of `kind` filling `silo` and its layers, from the same
+/// geometry as [`super::lattice::Lattice::build`] but without building anything; the errors
+/// it would give for a silo too small or of the wrong dimension, and one for more sites than
+/// `u32` ids number. `path` is the model's table (`model[k]`).
+pub(crate) fn lattice_size(
+    kind: LatticeKind,
+    silo: &Silo,
+    path: &str,
+) -> Result<(f64, f64), InvalidField> {
+    if kind.is_3d() && !silo.is_3d() {
+        return Err(bad(
+            format!("{path}.lattice"),
+            format!(
+                "{} is a 3D lattice but the silo is 2D (give silo.thickness)",
+                kind.name()
+            ),
+        ));
+    }
+    let (w, t) = (silo.width(), silo.thickness().unwrap_or(1.0));
+    let layers = ((silo.height() - 1.0) / kind.layer_spacing()).floor() + 1.0;
+    if layers < 1.0 || w < 1.0 || (kind.is_3d() && t < 1.0) {
+        return Err(bad(
+            "silo",
+            "too small for one particle site (width, thickness and height must be at least 1 d)",
+        ));
+    }
+    let per_layer = match kind {
+        LatticeKind::Triangular => (w - 1.0).floor() + 2.0,
+        LatticeKind::Fcc111 => {
+            ((w - 1.0).floor() + 2.0) * (((t - 1.0) / (3f64.sqrt() / 2.0)).floor() + 2.0)
+        }
+        LatticeKind::Fcc001 => ((w - 1.0).floor() + 2.0) * ((t - 1.0).floor() + 2.0),
+        LatticeKind::Bcc001 => {
+            let a = 2.0 / 3f64.sqrt();
+            (((w - 1.0) / a).floor() + 2.0) * (((t - 1.0) / a).floor() + 2.0)
+        }
+    };
+    let sites = layers * per_layer;
+    if sites > MAX_SITES {
+        return Err(bad(
+            "silo",
+            format!(
+                "the {} lattice would have about {} sites, more than the {} a model can number",
+                kind.name(),
+                count(sites),
+                count(MAX_SITES)
+            ),
+        ));
+    }
+    Ok((sites, layers))
+}
+
+/// Particle volumes one site stands for: 1, or for a 2D lattice in a 3D slab the slab's
+/// column behind it (as [`super::VoidModel`] counts the drained volume).
+pub(crate) fn volume_per_site(kind: LatticeKind, silo: &Silo) -> f64 {
+    match (kind.is_3d(), silo.thickness()) {
+        (false, Some(t)) => t * kind.layer_spacing() * 2f64.sqrt(),
+        _ => 1.0,
+    }
+}
+
+/// A draining packing cannot drain more than it holds: `fill` (particle volumes).
+pub(crate) fn check_fill(
+    who: &str,
+    plan: &RunPlan,
+    draining: bool,
+    fill: f64,
+) -> Result<(), InvalidField> {
+    if draining && plan.drained > fill {
+        return Err(bad(
+            "run.drained",
+            format!(
+                "{} V_p is more than {who} holds: a draining silo drains at most its fill, about {} V_p",
+                crate::settings::num(plan.drained),
+                count(fill)
+            ),
+        ));
+    }
+    Ok(())
+}
+
 impl ModelSettings for VoidConfig {
     fn name(&self) -> &str {
         &self.name
@@ -93,5 +184,46 @@ impl ModelSettings for VoidConfig {
 
     fn build(&self) -> Box<dyn Model> {
         Box::new(VoidModel::new(self.clone()))
+    }
+
+    /// The lattice; every void in flight moves each step (one enters every kappa steps and
+    /// rises a layer a step).
+    fn footprint(&self, silo: &Silo, plan: &RunPlan) -> Result<Footprint, InvalidField> {
+        let (sites, layers) = lattice_size(self.lattice, silo, &self.field_path)?;
+        let per_site = volume_per_site(self.lattice, silo);
+        let who = format!("the void model {:?}", self.name);
+        check_fill(
+            &who,
+            plan,
+            self.regime == Regime::Draining,
+            sites * per_site,
+        )?;
+        let kappa = self.kappa as f64;
+        let steps = plan.steps_at(per_site / kappa);
+        Ok(Footprint {
+            steps,
+            steps_why: format!(
+                "{} V_p at one void of {per_site:.3} V_p every {} steps (kappa)",
+                crate::settings::num(plan.drained),
+                self.kappa
+            ),
+            memory: vec![Term::new(
+                "silo",
+                format!("{} lattice sites", count(sites)),
+                sites * SITE_BYTES,
+            )],
+            work: vec![
+                Term::new(
+                    "silo",
+                    format!("building {} lattice sites", count(sites)),
+                    sites * 20.0,
+                ),
+                Term::new(
+                    "run.drained",
+                    format!("{} steps with voids in flight", count(steps)),
+                    steps * (1.0 + (layers / kappa).min(layers)),
+                ),
+            ],
+        })
     }
 }
