@@ -154,6 +154,8 @@ pub enum StopReason {
     Target,
     /// The data a replayed model steps through (a DEM dump) has ended before the target.
     EndOfData,
+    /// The scene's step cap (`run.max_steps`) was reached before the target.
+    MaxSteps,
 }
 
 /// The outcome of one step.

@@ -355,6 +355,7 @@ fn models(scene: &Scene, c: &Comparison, doc: &mut Document) {
                     StopReason::Jammed => "nothing could move any more",
                     StopReason::Target => "the target was reached",
                     StopReason::EndOfData => "its data (the DEM dump) ended",
+                    StopReason::MaxSteps => "it reached the scene's max_steps",
                 };
                 short.push(format!(
                     "{} (replica {r}) stopped at {} V_p: {why}",

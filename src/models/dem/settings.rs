@@ -4,6 +4,7 @@
 //! scene runs after the models are validated because only it knows the file.
 
 use super::{DemConfig, DemModel, DumpInfo, Window};
+use crate::budget::{Footprint, RunPlan, Term};
 use crate::dump;
 use crate::error::InvalidField;
 use crate::model::Model;
@@ -170,5 +171,34 @@ impl ModelSettings for DemConfig {
 
     fn build(&self) -> Box<dyn Model> {
         Box::new(DemModel::new(self.clone()))
+    }
+
+    /// A replay cannot run longer than its dump: its steps are the dump's snapshots, bounded
+    /// by the data (so no step estimate is charged). Memory: at most two snapshots, bounded by
+    /// eight times the largest dump file (a gzipped text line expands about fourfold, and a
+    /// particle held costs about what its text line does); work: every byte read once.
+    fn footprint(&self, _silo: &Silo, _plan: &RunPlan) -> Result<Footprint, InvalidField> {
+        let sizes: Vec<f64> = self.data.as_ref().map_or(Vec::new(), |d| {
+            d.files
+                .iter()
+                .map(|f| std::fs::metadata(f).map_or(0.0, |m| m.len() as f64))
+                .collect()
+        });
+        let largest = sizes.iter().copied().fold(0.0, f64::max);
+        let dump = field(&self.field_path, "dump");
+        Ok(Footprint {
+            steps: 0.0,
+            steps_why: "one step per dump snapshot, as many as the dump holds".into(),
+            memory: vec![Term::new(
+                dump.clone(),
+                "two snapshots of the dump at most",
+                8.0 * largest,
+            )],
+            work: vec![Term::new(
+                dump,
+                "the dump read once",
+                sizes.iter().sum::<f64>(),
+            )],
+        })
     }
 }
