@@ -407,10 +407,10 @@ b = 0.6
 wall_buffer = 0.5
 regime = "draining"
 [run]
-drained = 1e9
+drained = 1700.0
 "#;
-    // The target stands for "forever": the budget is raised so that the estimate of a run
-    // that long is not what stops it.
+    // The target is nearly the whole fill (about 1,729 V_p): the run must jam before it. The
+    // budget is raised so that the estimate of a run that long is not what stops it.
     let budget = siloflow::budget::Budget {
         steps: 1e10,
         work: 1e15,
@@ -419,7 +419,11 @@ drained = 1e9
     let scene = siloflow::Scene::parse_with(text, "jam.toml", "jam", &budget).unwrap();
     let run = siloflow::driver::run_model(&scene, 0, scene.seed, false).unwrap();
     assert_eq!(run.stop, siloflow::StopReason::Jammed);
-    assert!(run.drained > 100.0 && run.drained < 1e4, "{}", run.drained);
+    assert!(
+        run.drained > 100.0 && run.drained < 1700.0,
+        "{}",
+        run.drained
+    );
 }
 
 #[test]
