@@ -19,6 +19,7 @@
 
 pub mod cells;
 mod config;
+mod estimate;
 mod model;
 pub mod relax;
 pub mod settings;

@@ -7,14 +7,11 @@ use super::walk::{Calibration, Walk, WalkKind};
 use super::{
     Influence, Packing, RelaxConfig, Relaxation, SpotConfig, SpotModel, SpotWalk, Timing, WallRule,
 };
-use crate::budget::{Footprint, RunPlan, Term, count};
+use crate::budget::{Footprint, RunPlan};
 use crate::error::InvalidField;
 use crate::model::Model;
-use crate::models::void::Regime;
 use crate::models::void::lattice::LatticeKind;
-use crate::models::void::settings::{
-    MAX_SITES, SITE_BYTES, check_fill, default_regime, lattice_size, parse_regime,
-};
+use crate::models::void::settings::{default_regime, parse_regime};
 use crate::settings::{
     ModelSettings, ModelTable, bad, choose, field, num, positive, unknown, within,
 };
@@ -564,125 +561,9 @@ impl ModelSettings for SpotConfig {
     }
 
     /// The packing (lattice sites or a random fill), the cell list one influence range wide,
-    /// and the spots in flight moving the particles in their range each step.
+    /// and the spots in flight moving the particles in their range each step
+    /// ([`super::estimate::footprint`]).
     fn footprint(&self, silo: &Silo, plan: &RunPlan) -> Result<Footprint, InvalidField> {
-        let path = &self.field_path;
-        let (w, t, h) = (silo.width(), silo.thickness().unwrap_or(0.0), silo.height());
-        let (particles, layers, lattice_bytes) = match self.packing {
-            Packing::Lattice(kind) => {
-                let (sites, layers) = lattice_size(kind, silo, path)?;
-                (sites, layers, SITE_BYTES)
-            }
-            Packing::Random => {
-                // relax::random_fill's count: solid fraction 0.56 of spheres (0.80 of discs).
-                let (fraction, volume, particle) = if silo.is_3d() {
-                    (0.56, w * t * h, std::f64::consts::PI / 6.0)
-                } else {
-                    (0.80, w * h, std::f64::consts::PI / 4.0)
-                };
-                (fraction * volume / particle, h, 0.0)
-            }
-        };
-        if particles > MAX_SITES {
-            return Err(bad(
-                "silo",
-                format!(
-                    "the packing would hold about {} particles, more than the {} a model can number",
-                    count(particles),
-                    count(MAX_SITES)
-                ),
-            ));
-        }
-        let who = format!("the spot model {:?}", self.name);
-        check_fill(
-            &who,
-            plan,
-            self.regime == Regime::Draining && !self.frozen,
-            particles,
-        )?;
-        let kappa = self.kappa as f64;
-        let (transit, range) = (
-            match self.walk {
-                SpotWalk::Free(walk) => (h / walk.dz).ceil(),
-                SpotWalk::Lattice => layers,
-            },
-            match self.influence {
-                Influence::Step => self.radius,
-                Influence::Bump { cutoff } => cutoff,
-            },
-        );
-        // One spot every kappa steps drains alpha particle volumes on average; the first
-        // drains only once it has entered.
-        let steps =
-            plan.steps_at(self.alpha / kappa) + if plan.max_steps.is_some() { 0.0 } else { kappa };
-        // The cell list: cells one range wide (at least 1e-3 d) over the box and a layer.
-        let target = range.max(1e-3);
-        let cells: f64 = [w, t.max(1.0), h + 1.0]
-            .iter()
-            .map(|e| (e / target).floor().max(1.0))
-            .product();
-        let range_field = field(
-            path,
-            if matches!(self.influence, Influence::Bump { .. }) {
-                "cutoff"
-            } else {
-                "radius"
-            },
-        );
-        let in_range =
-            (2f64.sqrt() * 4.0 / 3.0 * std::f64::consts::PI * range.powi(3)).max(1.0) + 27.0;
-        let relax = match self.relax.when {
-            Relaxation::Off => 1.0,
-            Relaxation::Every => 10.0,
-            Relaxation::OneIn(k) => 1.0 + 10.0 / k as f64,
-        };
-        let in_flight = (transit / kappa).min(transit) + 1.0;
-        let mut work = vec![Term::new(
-            "run.drained",
-            format!(
-                "{} steps with {} spots in flight",
-                count(steps),
-                count(in_flight)
-            ),
-            steps * in_flight * in_range * relax,
-        )];
-        if self.packing == Packing::Random {
-            work.push(Term::new(
-                "silo",
-                format!("the random fill of {} particles", count(particles)),
-                particles * 5e4,
-            ));
-        }
-        Ok(Footprint {
-            steps,
-            steps_why: format!(
-                "{} V_p at one spot of {} V_p every {} steps (alpha, kappa)",
-                num(plan.drained),
-                num(self.alpha),
-                self.kappa
-            ),
-            memory: vec![
-                Term::new(
-                    "silo",
-                    format!("{} particles", count(particles)),
-                    particles * (200.0 + lattice_bytes),
-                ),
-                Term::new(
-                    range_field,
-                    format!(
-                        "{} cells of the cell list, one influence range ({} d) wide",
-                        count(cells),
-                        num(range)
-                    ),
-                    cells * 24.0,
-                ),
-                Term::new(
-                    field(path, "dz"),
-                    format!("{} spots in flight", count(in_flight)),
-                    in_flight * 128.0,
-                ),
-            ],
-            work,
-        })
+        super::estimate::footprint(self, silo, plan)
     }
 }
