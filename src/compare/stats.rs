@@ -17,15 +17,19 @@ pub fn mean_ci(values: &[f64]) -> (f64, Option<f64>) {
 /// 95 % half-width of the delete-one jackknife from the leave-one-out estimates: Student t
 /// with n - 1 degrees of freedom (with 4 replicas 3.18, not the normal 1.96).
 pub fn jackknife_ci(leave_one_out: &[f64]) -> f64 {
+    t95(leave_one_out.len() as f64 - 1.0) * jackknife_variance(leave_one_out).sqrt()
+}
+
+/// The delete-one jackknife variance from the leave-one-out estimates:
+/// `(n - 1) / n sum (v - mean)^2`.
+pub fn jackknife_variance(leave_one_out: &[f64]) -> f64 {
     let n = leave_one_out.len() as f64;
     let mean = leave_one_out.iter().sum::<f64>() / n;
-    t95(n - 1.0)
-        * ((n - 1.0) / n
-            * leave_one_out
-                .iter()
-                .map(|v| (v - mean).powi(2))
-                .sum::<f64>())
-        .sqrt()
+    (n - 1.0) / n
+        * leave_one_out
+            .iter()
+            .map(|v| (v - mean).powi(2))
+            .sum::<f64>()
 }
 
 /// Relative L2 distance between two flux-normalised profiles on the same bins.
@@ -160,12 +164,7 @@ pub fn squared_distance(a: &[&[(f64, f64)]], b: &[&[(f64, f64)]]) -> SquaredDist
                 }
             })
             .collect();
-        let mean = leave_one_out.iter().sum::<f64>() / n;
-        variance += (n - 1.0) / n
-            * leave_one_out
-                .iter()
-                .map(|v| (v - mean).powi(2))
-                .sum::<f64>();
+        variance += jackknife_variance(&leave_one_out);
         dof = dof.min(n - 1.0);
     }
     SquaredDistance {
