@@ -377,6 +377,77 @@ fn compare_scores_the_dem_as_a_reference_alike_from_plain_gzipped_and_glob_dumps
     );
 }
 
+/// The lattice's dump with each column's dumped velocity multiplied by `1 + i` (column i), so
+/// that velocities and displacements disagree.
+fn with_scaled_velocities(texts: &[String]) -> String {
+    let mut out = String::new();
+    for text in texts {
+        for line in text.lines() {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            if f.len() >= 8 && !line.starts_with("ITEM") {
+                let x: f64 = f[2].parse().unwrap();
+                let column = ((x - ORIGIN[0]) / D).floor();
+                let vz: f64 = f[7].parse().unwrap();
+                let mut g: Vec<String> = f.iter().map(|v| v.to_string()).collect();
+                g[7] = format!("{:.6}", vz * (1.0 + column));
+                out += &g.join(" ");
+            } else {
+                out += line;
+            }
+            out.push('\n');
+        }
+    }
+    out
+}
+
+#[test]
+fn with_a_timestep_the_profile_comes_from_the_dumped_velocities() {
+    let lattice = Lattice::small();
+    let (texts, _) = lattice.write();
+    let dir = scratch("velocities");
+    std::fs::write(dir.join("dump.txt"), with_scaled_velocities(&texts)).unwrap();
+    let sum_displaced: f64 = lattice.speed.iter().sum();
+    let sum_dumped: f64 = (0..lattice.nx)
+        .map(|i| lattice.speed[i] * (1.0 + i as f64))
+        .sum();
+    // Snapshots are 1000 timesteps apart: from_time = 0.2 at 1e-4 a timestep is skip = 2.
+    for (extra, dumped) in [
+        ("", false),
+        ("timestep = 1e-4\n", true),
+        ("timestep = 1e-4\nwindow = { from_time = 0.2 }\n", true),
+    ] {
+        let mut text = scene_text("dump.txt", 5.0, extra);
+        if extra.contains("from_time") {
+            text = text.replace("window = { skip = 2 }\n", "");
+        }
+        let c = compare::compare(&load(&dir, &text), 1, 1, false).unwrap();
+        let rows = profile_rows(&c);
+        assert_eq!(rows.len(), 16);
+        for [_, x, v, _] in rows {
+            let i = x.floor() as usize;
+            let expected = if dumped {
+                lattice.speed[i] * (1.0 + i as f64) / sum_dumped
+            } else {
+                lattice.speed[i] / sum_displaced
+            };
+            assert!(
+                (v - expected).abs() < 1e-6,
+                "{extra:?} x {x}: {v} against {expected}"
+            );
+        }
+    }
+    // from_time without timestep is refused, naming the field.
+    let text = scene_text("dump.txt", 5.0, "")
+        .replace("window = { skip = 2 }", "window = { from_time = 0.2 }");
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, text).unwrap();
+    let err = Scene::load(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("model[0].window.from_time: needs timestep"),
+        "{err}"
+    );
+}
+
 #[test]
 fn a_dem_without_radii_refuses_the_packing_measures() {
     let lattice = Lattice {

@@ -12,9 +12,12 @@
 //!   top drains one particle, converted with [`crate::model::clock_volume_per_particle`] from
 //!   the count and top of the window's first snapshot, as the other particle models convert
 //!   theirs; with `flow_rate`, that many particles per snapshot instead.
-//! - Velocities: each particle's displacement between consecutive snapshots is one [`Move`]
-//!   (the velocity-profile probe bins them), skipped across a periodic boundary or a
-//!   re-insertion, and for particles outside the packing at either end.
+//! - Velocities: with `timestep` and a dump holding `vx vy vz`, each particle in the packing
+//!   moves by its dumped velocity times the time since the previous snapshot, centred on its
+//!   position (one [`Move`]; the velocity-profile probe bins them): instantaneous velocities,
+//!   as DEM analyses average them. Otherwise each particle's displacement between
+//!   consecutive snapshots is its move, skipped across a periodic boundary or a re-insertion,
+//!   and for particles outside the packing at either end.
 //! - Particles: origins are the positions in the window's first snapshot; see
 //!   [`particles`] for returns. Tracers follow the particle nearest each seed there.
 //! - Deterministic: one replica; the random stream is not used.
@@ -71,6 +74,8 @@ pub struct DemConfig {
     pub window: Window,
     /// Particles drained per snapshot, replacing the count from the ids.
     pub flow_rate: Option<f64>,
+    /// Dump time units per integration step; with it, moves come from dumped velocities.
+    pub timestep: Option<f64>,
     /// Filled in by [`DemConfig::resolve`] when the scene is loaded.
     pub data: Option<DumpInfo>,
 }
@@ -167,6 +172,7 @@ impl DemModel {
     fn take(&mut self, s: &Snapshot) -> Result<()> {
         let points = self.points(s);
         self.moves.clear();
+        let velocity_moves = self.velocity_moves(s, &points);
         let update = self
             .particles
             .update(points.into_iter(), self.wrap, self.rise, &mut self.moves)
@@ -179,6 +185,9 @@ impl DemModel {
                     ),
                 )
             })?;
+        if let Some(moves) = velocity_moves {
+            self.moves = moves;
+        }
         if !self.needs.contains(Needs::VELOCITY) {
             self.moves.clear();
         }
@@ -186,6 +195,31 @@ impl DemModel {
         self.updates += update.updated;
         self.last_step = s.timestep;
         Ok(())
+    }
+
+    /// The moves from `s`'s dumped velocities (see the module's rules), when the dump has them,
+    /// `timestep` is given and a previous snapshot fixes the time between the two; `points` are
+    /// `s`'s particles in d.
+    fn velocity_moves(&self, s: &Snapshot, points: &[(u64, Point3<f64>)]) -> Option<Vec<Move>> {
+        let (dt, velocity) = (self.config.timestep?, s.velocity.as_ref()?);
+        if self.particles.count() == 0 {
+            return None;
+        }
+        let span = s.timestep.checked_sub(self.last_step)? as f64 * dt / self.diameter;
+        Some(
+            points
+                .iter()
+                .zip(velocity)
+                .filter(|((_, p), _)| p.z >= 0.0)
+                .map(|(&(_, p), v)| {
+                    let half = nalgebra::Vector3::from(*v) * (0.5 * span);
+                    Move {
+                        from: p - half,
+                        to: p + half,
+                    }
+                })
+                .collect(),
+        )
     }
 
     /// The drained volume so far (bulk particle volumes).

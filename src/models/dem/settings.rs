@@ -28,16 +28,21 @@ pub struct DemSpec {
     /// Dump coordinates (dump length units) of the silo's corner at x = y = z = 0.
     #[serde(default)]
     pub origin: [f64; 3],
-    /// The steady window: `{ skip = N }` snapshots or `{ from_step = T }` timesteps; the
-    /// whole dump by default.
+    /// The steady window: `{ skip = N }` snapshots, `{ from_step = T }` timesteps or
+    /// `{ from_time = t }` (dump time units, with `timestep`); the whole dump by default.
     #[serde(default)]
     pub window: WindowSpec,
     /// Particles of diameter d (so particle volumes) drained per snapshot, for dumps whose
     /// ids cannot be followed out through the floor; counted from the ids by default.
     pub flow_rate: Option<f64>,
+    /// The DEM's integration time step (dump time units per timestep, LAMMPS `timestep`).
+    /// With it, a dump with `vx vy vz` gives the velocity profiles from its velocities (each
+    /// particle's velocity times the time between snapshots is its move), and the window can
+    /// start `from_time`; without it, moves are displacements between snapshots.
+    pub timestep: Option<f64>,
 }
 
-/// `window = { skip = N }` or `window = { from_step = T }`.
+/// `window = { skip = N }`, `{ from_step = T }` or `{ from_time = t }` (needs `timestep`).
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WindowSpec {
@@ -45,6 +50,8 @@ pub struct WindowSpec {
     pub skip: Option<usize>,
     /// The first timestep (integration steps) of the window.
     pub from_step: Option<u64>,
+    /// The first time (dump time units) of the window: timestep `from_time / timestep`.
+    pub from_time: Option<f64>,
 }
 
 impl ModelTable for DemSpec {
@@ -81,16 +88,45 @@ impl ModelTable for DemSpec {
                 format!("must be three finite numbers (got {:?})", self.origin),
             ));
         }
-        let window = match (self.window.skip, self.window.from_step) {
-            (Some(_), Some(_)) => {
-                return Err(bad(
-                    field(path, "window"),
-                    "give skip (snapshots) or from_step (a timestep), not both",
-                ));
+        if let Some(dt) = self.timestep {
+            positive_as(
+                field(path, "timestep"),
+                dt,
+                "a positive time in dump time units per integration step",
+            )?;
+        }
+        let w = &self.window;
+        let given = [
+            w.skip.is_some(),
+            w.from_step.is_some(),
+            w.from_time.is_some(),
+        ];
+        if given.iter().filter(|&&g| g).count() > 1 {
+            return Err(bad(
+                field(path, "window"),
+                "give one of skip (snapshots), from_step (a timestep) or from_time (dump time units)",
+            ));
+        }
+        let window = match (w.skip, w.from_step, w.from_time) {
+            (Some(n), _, _) => Window::Skip(n),
+            (_, Some(t), _) => Window::FromStep(t),
+            (_, _, Some(t)) => {
+                let Some(dt) = self.timestep else {
+                    return Err(bad(
+                        field(path, "window.from_time"),
+                        "needs timestep (dump time units per integration step) to find the timestep it starts at",
+                    ));
+                };
+                if !(t.is_finite() && t >= 0.0) {
+                    return Err(bad(
+                        field(path, "window.from_time"),
+                        format!("must be a finite time >= 0 (got {t})"),
+                    ));
+                }
+                // The first timestep at or after t; the slack absorbs t / dt rounding.
+                Window::FromStep((t / dt - 1e-9).ceil().max(0.0) as u64)
             }
-            (Some(n), None) => Window::Skip(n),
-            (None, Some(t)) => Window::FromStep(t),
-            (None, None) => Window::Skip(0),
+            _ => Window::Skip(0),
         };
         Ok(DemConfig {
             name: self.name.clone().unwrap_or(default_name),
@@ -100,6 +136,7 @@ impl ModelTable for DemSpec {
             origin: self.origin,
             window,
             flow_rate: self.flow_rate,
+            timestep: self.timestep,
             data: None,
         })
     }
