@@ -20,8 +20,7 @@ impl ScoreFamily for ReferenceDataFits {
         let Some(d) = o.data else {
             return out;
         };
-        let variances: Vec<(f64, f64)> = o
-            .heights
+        let variances: Vec<(f64, f64)> = super::b_fit::heights(o)
             .iter()
             .filter_map(|&h| {
                 let like: Vec<(f64, f64)> = o
@@ -42,7 +41,7 @@ impl ScoreFamily for ReferenceDataFits {
                 None,
                 b_from_variances(&variances).0,
                 None,
-                "d, from the reference data's profiles",
+                "d, from the reference data's profiles over the b_fit heights",
             );
         }
         let from = o
