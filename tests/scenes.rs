@@ -421,7 +421,22 @@ fn bad_reference_data_is_refused_before_the_jobs() {
         (
             "elsewhere",
             "height,x,v\n33,0.5,1.0\n33,1.5,2.0\n",
-            "its profile heights (33 d) match no velocity-profile height of the scene (10, 20 d), so it would be unused",
+            "its profile heights (33 d) reach no velocity-profile height of the scene (10, 20 d): none matches and none lies between two of them, so it would be unused",
+        ),
+        (
+            "bracketing-nothing",
+            "height,x,v\n21,0.5,1.0\n33,0.5,1.0\n",
+            "its profile heights (21, 33 d) reach no velocity-profile height of the scene (10, 20 d): none matches and none lies between two of them, so it would be unused",
+        ),
+        (
+            "negative-error",
+            "height,x,v,v_se\n10,0.5,1.0,-0.1\n",
+            "line 2: expected 4 finite numbers, v_se >= 0",
+        ),
+        (
+            "wrong-header",
+            "height,x,v,sigma\n10,0.5,1.0,0.1\n",
+            "header must be height,x,v or height,x,v,v_se (got height,x,v,sigma)",
         ),
     ];
     for (name, profiles, tail) in cases {

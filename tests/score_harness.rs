@@ -15,6 +15,7 @@ use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use siloflow::Scene;
 use siloflow::compare::jobs::JobOutcome;
+use siloflow::compare::reference::{DataProfile, ReferenceData};
 use siloflow::compare::scores::{Outcomes, ScoreFamily, Scored};
 use siloflow::compare::scores::{
     b_fit::BFit, diffusion::Diffusion, mean_flow::MeanFlow, mixing::Mixing,
@@ -268,10 +269,27 @@ fn b_fit_fits_only_the_heights_of_its_window() {
             j
         })
         .collect();
-    let all = scene(&heights, "");
+    // Every height, the plug flow included, drags b away.
+    let all = scene(&heights, "b_fit = { z = [2.0, 40.0] }");
     let scored = BFit.score(&Outcomes::new(&all, &jobs, None));
     let every = find(&scored, "a", "b_fit", None).value;
     assert!((every - b).abs() > 0.5, "b_fit over every height {every}");
+    // The default window: the reference's (b's) uniform profile at 40 d has sigma^2 = 300 d^2,
+    // beyond (30 / 2.5)^2 = 144 d^2, so 40 d is plug flow and left out; the rest give b.
+    let default = scene(&heights, "");
+    let scored = BFit.score(&Outcomes::new(&default, &jobs, None));
+    let fitted = find(&scored, "a", "b_fit", None);
+    assert!((fitted.value - b).abs() < 1e-6 * b, "{}", fitted.value);
+    assert!(
+        fitted.note.contains("below the plug flow"),
+        "{}",
+        fitted.note
+    );
+    assert!(
+        fitted.note.contains("1 of 4 heights left out"),
+        "{}",
+        fitted.note
+    );
     let window = scene(&heights, "b_fit = { z = [2.0, 8.0] }");
     let scored = BFit.score(&Outcomes::new(&window, &jobs, None));
     let fitted = find(&scored, "a", "b_fit", None);
@@ -283,6 +301,144 @@ fn b_fit_fits_only_the_heights_of_its_window() {
     assert!(fitted.note.contains("from 2 to 8 d"), "{}", fitted.note);
     assert!(!scored.scores.iter().any(|s| s.height == Some(40.0)));
     assert!((find(&scored, "a", "b_fit", Some(8.0)).value - b).abs() < 1e-6 * b);
+}
+
+/// Reference data at `heights` (d), each profile `make(h)` scaled by 5 (data come in any
+/// velocity unit), with the standard error `se` (flux-normalised units) in every point.
+fn data(heights: &[f64], se: f64, mut make: impl FnMut(f64) -> Vec<(f64, f64)>) -> ReferenceData {
+    ReferenceData {
+        profiles: heights
+            .iter()
+            .map(|&h| {
+                let profile = make(h);
+                DataProfile {
+                    height: h,
+                    se: Some(vec![5.0 * se; profile.len()]),
+                    points: profile.into_iter().map(|(x, v)| (x, 5.0 * v)).collect(),
+                }
+            })
+            .collect(),
+        ..ReferenceData::default()
+    }
+}
+
+#[test]
+fn data_chi2_is_chi_squared_for_data_within_their_errors_and_large_otherwise() {
+    // The model is the exact profile (one replica: no model error); the data are that
+    // profile plus noise of standard deviation se in each of the 60 bins. Then chi^2 is a
+    // chi-squared variable with 60 degrees of freedom (to within the data's flux
+    // normalisation, which moves it by well under 1), and the bounds are its 5e-7 and 1 - 5e-7
+    // quantiles: a false failure is rarer than one seed in a million.
+    use statrs::distribution::{ChiSquared, ContinuousCDF};
+    let truth = gaussian(2.0 * 1.3 * 20.0);
+    let se = 0.0005;
+    let chi = ChiSquared::new(60.0).unwrap();
+    let (low, high) = (
+        chi.inverse_cdf(5e-7) / 60.0,
+        chi.inverse_cdf(1.0 - 5e-7) / 60.0,
+    );
+    let s = scene(&[20.0], "");
+    let jobs = profile_jobs(1, || truth.clone(), || truth.clone());
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(41);
+    let within = data(&[20.0], se, |_| noisy(&truth, se, &mut rng));
+    let scored = MeanFlow.score(&Outcomes::new(&s, &jobs, Some(&within)));
+    let chi2 = find(&scored, "a", "data_chi2", Some(20.0));
+    assert!(
+        (low..high).contains(&chi2.value),
+        "{} not in [{low}, {high}]",
+        chi2.value
+    );
+    assert!(chi2.note.contains("over 60 bins"), "{}", chi2.note);
+    assert!(
+        chi2.note.contains("at a height of the data"),
+        "{}",
+        chi2.note
+    );
+    // Data from a flow 20 % wider: far outside.
+    let wider = gaussian(1.2 * 2.0 * 1.3 * 20.0);
+    let off = data(&[20.0], se, |_| noisy(&wider, se, &mut rng));
+    let scored = MeanFlow.score(&Outcomes::new(&s, &jobs, Some(&off)));
+    let chi2 = find(&scored, "a", "data_chi2", Some(20.0)).value;
+    assert!(chi2 > 3.0 * high, "{chi2}");
+}
+
+#[test]
+fn data_between_two_heights_are_interpolated_and_say_so() {
+    // Data at 18 and 22 d only: at 20 d the reference is their average, exactly.
+    let var = |h: f64| 2.0 * 1.3 * h;
+    let s = scene(&[20.0], "");
+    let truth = gaussian(var(20.0));
+    let jobs = profile_jobs(1, || truth.clone(), || truth.clone());
+    let d = data(&[18.0, 22.0], 0.001, |h| gaussian(var(h)));
+    let scored = MeanFlow.score(&Outcomes::new(&s, &jobs, Some(&d)));
+    let l2 = find(&scored, "a", "data_l2", Some(20.0));
+    let (a, b) = (gaussian(var(18.0)), gaussian(var(22.0)));
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..60 {
+        num += (truth[i].1 - 0.5 * (a[i].1 + b[i].1)).powi(2);
+        den += (0.5 * (a[i].1 + b[i].1)).powi(2);
+    }
+    let expected = (num / den).sqrt();
+    assert!(
+        (l2.value - expected).abs() < 1e-9,
+        "{} against {expected}",
+        l2.value
+    );
+    assert!(
+        l2.note
+            .contains("interpolated between the data's heights 18 and 22 d"),
+        "{}",
+        l2.note
+    );
+}
+
+#[test]
+fn the_datas_b_p_is_weighted_by_its_errors() {
+    use siloflow::compare::scores::reference_data::ReferenceDataFits;
+    // variance = 2 b_p drop + 0.3 with noise of known standard error, growing with drop; the
+    // weighted fit's interval comes from those errors: the bound is 5.4 of them.
+    let b_p = 0.05;
+    // Drops from 1 d: the fit's default start (no [compare.diffusion] here).
+    let drops: Vec<f64> = (2..=40).map(|k| k as f64 * 0.5).collect();
+    let errors: Vec<f64> = drops.iter().map(|d| 0.01 + 0.005 * d).collect();
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
+    let d = ReferenceData {
+        diffusion: drops
+            .iter()
+            .zip(&errors)
+            .map(|(&x, &e)| {
+                let z: f64 = rng.sample(StandardNormal);
+                (x, 2.0 * b_p * x + 0.3 + e * z)
+            })
+            .collect(),
+        diffusion_se: Some(errors.clone()),
+        ..ReferenceData::default()
+    };
+    let s = scene(&[20.0], "");
+    let jobs = profile_jobs(1, || gaussian(10.0), || gaussian(10.0));
+    let scored = ReferenceDataFits.score(&Outcomes::new(&s, &jobs, Some(&d)));
+    let fit = find(&scored, "data", "b_p", None);
+    let half = fit.ci95.unwrap();
+    // The slope's standard error from the weights, independently: 1 / sqrt(sum w (x - x_w)^2).
+    let w: Vec<f64> = errors.iter().map(|e| 1.0 / (e * e)).collect();
+    let mx = drops.iter().zip(&w).map(|(x, w)| w * x).sum::<f64>() / w.iter().sum::<f64>();
+    let sxx: f64 = drops
+        .iter()
+        .zip(&w)
+        .map(|(x, w)| w * (x - mx).powi(2))
+        .sum();
+    let b_p_se = 0.5 / sxx.sqrt();
+    assert!(
+        (half - 1.96 * b_p_se).abs() < 1e-12,
+        "{half} against {}",
+        1.96 * b_p_se
+    );
+    assert!(
+        (fit.value - b_p).abs() < SIGMAS * b_p_se,
+        "{} against {b_p}",
+        fit.value
+    );
+    assert!(fit.note.contains("weighted by variance_se"), "{}", fit.note);
 }
 
 /// Particles on a grid in the window, each dropping `drop` with a converging drift

@@ -221,7 +221,8 @@ pub fn compare(
 }
 
 /// Reference data that would be silently unused is bad input: no rows at all, or profiles
-/// at none of the velocity-profile heights (within 1e-9 d) and no diffusion curve.
+/// that reach none of the velocity-profile heights (matched within 1e-6 d, or between two of
+/// the data's heights).
 fn check_reference(scene: &Scene, dir: &Path, data: &ReferenceData) -> Result<()> {
     let field = format!("compare.reference_data ({})", dir.display());
     if data.profiles.is_empty() && data.diffusion.is_empty() {
@@ -231,16 +232,13 @@ fn check_reference(scene: &Scene, dir: &Path, data: &ReferenceData) -> Result<()
         )));
     }
     let (heights, _) = jobs::heights(scene);
-    let matched = data
-        .profiles
-        .iter()
-        .any(|(h, _)| heights.iter().any(|p| (p - h).abs() < 1e-9));
+    let matched = heights.iter().any(|&h| data.match_height(h).is_some());
     if !data.profiles.is_empty() && !matched {
-        let given: Vec<String> = data.profiles.iter().map(|(h, _)| h.to_string()).collect();
+        let given: Vec<String> = data.profiles.iter().map(|p| p.height.to_string()).collect();
         return Err(Error::Invalid(crate::InvalidField::new(
             field,
             format!(
-                "its profile heights ({} d) match no velocity-profile height of the scene ({} d), so it would be unused",
+                "its profile heights ({} d) reach no velocity-profile height of the scene ({} d): none matches and none lies between two of them, so it would be unused",
                 given.join(", "),
                 heights
                     .iter()

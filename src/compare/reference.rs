@@ -1,22 +1,79 @@
 //! Reference data: measured or DEM profiles and diffusion curves, read from a directory of
-//! CSV files and scored like a model.
+//! CSV files and scored like a model, with their standard errors where the data give them.
 
 use crate::error::{Error, InvalidField, Result};
 use std::path::Path;
 
+/// One measured profile: the points `(x, v)` at a height, sorted by x, and the standard error
+/// of each `v` when the data give one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DataProfile {
+    /// Height (d).
+    pub height: f64,
+    /// `(x [d], v [any velocity unit])` points, sorted by x.
+    pub points: Vec<(f64, f64)>,
+    /// Standard error of each point's `v` (same unit), when given.
+    pub se: Option<Vec<f64>>,
+}
+
 /// Measured or DEM data to score the models against, read from a directory:
-/// `profiles.csv` with columns `height,x,v` (d, d, any velocity unit: each height's profile is
-/// normalised by its flux) and `diffusion.csv` with columns `drop,variance` (d, d^2: lateral
+/// `profiles.csv` with columns `height,x,v` or `height,x,v,v_se` (d, d, any velocity unit:
+/// each height's profile is normalised by its flux; `v_se` the standard error of `v`), and
+/// `diffusion.csv` with columns `drop,variance` or `drop,variance,variance_se` (d, d^2: lateral
 /// variance of tracer displacement against distance dropped). Either file may be absent.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ReferenceData {
-    /// Per height (d): `(x, v)` points, sorted by x.
-    pub profiles: Vec<(f64, Vec<(f64, f64)>)>,
+    /// The profiles, by increasing height.
+    pub profiles: Vec<DataProfile>,
     /// `(drop, variance)` points.
     pub diffusion: Vec<(f64, f64)>,
+    /// Standard error of each diffusion point's variance (d^2), when given.
+    pub diffusion_se: Option<Vec<f64>>,
 }
 
-fn read_columns(path: &Path, header: &[&str]) -> Result<Option<Vec<Vec<f64>>>> {
+/// How the data were matched to a probe height.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HeightMatch {
+    /// The data have this height (within 1e-6 d).
+    Exact,
+    /// Interpolated linearly in height between the data's profiles at these heights (d).
+    Interpolated(f64, f64),
+}
+
+impl HeightMatch {
+    /// In words, for score notes.
+    pub fn describe(&self) -> String {
+        match self {
+            HeightMatch::Exact => "at a height of the data".into(),
+            HeightMatch::Interpolated(a, b) => {
+                format!("interpolated between the data's heights {a} and {b} d")
+            }
+        }
+    }
+}
+
+/// A data profile on a model's bins, normalised to unit flux.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OnBins {
+    /// `(x [d], v / Q [1/d])` on the bins asked for (zero outside the data's x range).
+    pub bins: Vec<(f64, f64)>,
+    /// The standard error of each bin's `v / Q` (NaN outside the data's x range), when the
+    /// data give errors. The flux is treated as exact: its relative error, an average over
+    /// every point, is far below a single point's.
+    pub se: Option<Vec<f64>>,
+    /// How the height was matched.
+    pub matched: HeightMatch,
+}
+
+/// The columns of a data file: required ones, then one optional error column.
+struct Header<'a> {
+    required: &'a [&'a str],
+    error: &'a str,
+}
+
+/// Rows of `path` (None when the file is absent), each holding the required columns and, when
+/// the header has it, the error column (which must be finite and >= 0).
+fn read_columns(path: &Path, header: Header) -> Result<Option<(Vec<Vec<f64>>, bool)>> {
     if !path.exists() {
         return Ok(None);
     }
@@ -28,36 +85,105 @@ fn read_columns(path: &Path, header: &[&str]) -> Result<Option<Vec<Vec<f64>>>> {
         .iter()
         .map(|h| h.trim().to_string())
         .collect();
-    if found != header {
+    let with_error: Vec<&str> = header
+        .required
+        .iter()
+        .copied()
+        .chain([header.error])
+        .collect();
+    let errors = if found == with_error {
+        true
+    } else if found == header.required {
+        false
+    } else {
         return Err(Error::Invalid(InvalidField::new(
             field(),
             format!(
-                "header must be {} (got {})",
-                header.join(","),
+                "header must be {} or {} (got {})",
+                header.required.join(","),
+                with_error.join(","),
                 found.join(",")
             ),
         )));
-    }
+    };
+    let columns = found.len();
     let mut rows = Vec::new();
     for (line, record) in reader.records().enumerate() {
         let record = record.map_err(|e| Error::io(path, e.into()))?;
         let values: std::result::Result<Vec<f64>, _> =
             record.iter().map(|v| v.trim().parse::<f64>()).collect();
         match values {
-            Ok(v) if v.len() == header.len() && v.iter().all(|x| x.is_finite()) => rows.push(v),
+            Ok(v)
+                if v.len() == columns
+                    && v.iter().all(|x| x.is_finite())
+                    && (!errors || v[columns - 1] >= 0.0) =>
+            {
+                rows.push(v)
+            }
             _ => {
                 return Err(Error::Invalid(InvalidField::new(
                     field(),
                     format!(
-                        "line {}: expected {} finite numbers",
+                        "line {}: expected {columns} finite numbers{}",
                         line + 2,
-                        header.len()
+                        if errors {
+                            format!(", {} >= 0", header.error)
+                        } else {
+                            String::new()
+                        }
                     ),
                 )));
             }
         }
     }
-    Ok(Some(rows))
+    Ok(Some((rows, errors)))
+}
+
+/// The value of the piecewise-linear `points` at `x` (zero outside them) and, with `se`, its
+/// standard error (independent point errors; NaN outside).
+fn interpolate(points: &[(f64, f64)], se: Option<&[f64]>, x: f64) -> (f64, f64) {
+    let k = points.partition_point(|p| p.0 < x);
+    if k < points.len() && points[k].0 == x {
+        return (points[k].1, se.map_or(f64::NAN, |s| s[k]));
+    }
+    if k == 0 || k == points.len() {
+        return (0.0, f64::NAN);
+    }
+    let (a, b) = (points[k - 1], points[k]);
+    let t = (x - a.0) / (b.0 - a.0);
+    let error = se.map_or(f64::NAN, |s| {
+        ((1.0 - t).powi(2) * s[k - 1].powi(2) + t.powi(2) * s[k].powi(2)).sqrt()
+    });
+    (a.1 + (b.1 - a.1) * t, error)
+}
+
+impl DataProfile {
+    /// This profile on the bins of `like`, normalised to unit flux, with its errors; `None`
+    /// when it carries no flux there.
+    fn on_bins(&self, like: &[(f64, f64)]) -> Option<(Vec<(f64, f64)>, Option<Vec<f64>>)> {
+        let values: Vec<(f64, f64)> = like
+            .iter()
+            .map(|&(x, _)| interpolate(&self.points, self.se.as_deref(), x))
+            .collect();
+        let width = if like.len() > 1 {
+            like[1].0 - like[0].0
+        } else {
+            1.0
+        };
+        let flux: f64 = values.iter().map(|v| v.0).sum::<f64>() * width;
+        (flux > 0.0).then(|| {
+            let bins = like
+                .iter()
+                .zip(&values)
+                .map(|(&(x, _), v)| (x, v.0 / flux))
+                .collect();
+            let se = self
+                .se
+                .as_ref()
+                .map(|_| values.iter().map(|v| v.1 / flux).collect());
+            (bins, se)
+        })
+    }
 }
 
 impl ReferenceData {
@@ -70,55 +196,145 @@ impl ReferenceData {
             )));
         }
         let mut data = ReferenceData::default();
-        for row in
-            read_columns(&dir.join("profiles.csv"), &["height", "x", "v"])?.unwrap_or_default()
-        {
-            match data
-                .profiles
-                .iter_mut()
-                .find(|(h, _)| (*h - row[0]).abs() < 1e-9)
-            {
-                Some((_, points)) => points.push((row[1], row[2])),
-                None => data.profiles.push((row[0], vec![(row[1], row[2])])),
+        let profiles = Header {
+            required: &["height", "x", "v"],
+            error: "v_se",
+        };
+        if let Some((rows, errors)) = read_columns(&dir.join("profiles.csv"), profiles)? {
+            for row in rows {
+                let at = data
+                    .profiles
+                    .iter()
+                    .position(|p| (p.height - row[0]).abs() < 1e-9);
+                let k = at.unwrap_or_else(|| {
+                    data.profiles.push(DataProfile {
+                        height: row[0],
+                        points: Vec::new(),
+                        se: errors.then(Vec::new),
+                    });
+                    data.profiles.len() - 1
+                });
+                let p = &mut data.profiles[k];
+                p.points.push((row[1], row[2]));
+                if let Some(se) = &mut p.se {
+                    se.push(row[3]);
+                }
             }
         }
-        for (_, points) in &mut data.profiles {
-            points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for p in &mut data.profiles {
+            let mut order: Vec<usize> = (0..p.points.len()).collect();
+            order.sort_by(|&a, &b| p.points[a].0.total_cmp(&p.points[b].0));
+            p.points = order.iter().map(|&k| p.points[k]).collect();
+            if let Some(se) = &mut p.se {
+                *se = order.iter().map(|&k| se[k]).collect();
+            }
         }
-        data.diffusion = read_columns(&dir.join("diffusion.csv"), &["drop", "variance"])?
-            .unwrap_or_default()
-            .into_iter()
-            .map(|r| (r[0], r[1]))
-            .collect();
+        data.profiles.sort_by(|a, b| a.height.total_cmp(&b.height));
+        let diffusion = Header {
+            required: &["drop", "variance"],
+            error: "variance_se",
+        };
+        if let Some((rows, errors)) = read_columns(&dir.join("diffusion.csv"), diffusion)? {
+            data.diffusion = rows.iter().map(|r| (r[0], r[1])).collect();
+            data.diffusion_se = errors.then(|| rows.iter().map(|r| r[2]).collect());
+        }
         Ok(data)
     }
 
-    /// The profile at `height` on the bins of `like` (linear interpolation, zero outside the
-    /// data), normalised to unit flux; `None` without data at that height.
-    pub fn profile_on(&self, height: f64, like: &[(f64, f64)]) -> Option<Vec<(f64, f64)>> {
-        let (_, points) = self
-            .profiles
+    /// How the data reach `height` (d): a profile there, or the two around it; `None` outside
+    /// the data's heights (the data are never extrapolated).
+    pub fn match_height(&self, height: f64) -> Option<(usize, usize, HeightMatch)> {
+        let p = &self.profiles;
+        if let Some(k) = p.iter().position(|d| (d.height - height).abs() < 1e-6) {
+            return Some((k, k, HeightMatch::Exact));
+        }
+        let k = p.partition_point(|d| d.height < height);
+        (k > 0 && k < p.len()).then(|| {
+            (
+                k - 1,
+                k,
+                HeightMatch::Interpolated(p[k - 1].height, p[k].height),
+            )
+        })
+    }
+
+    /// The profile at `height` (d) on the bins of `like`, normalised to unit flux: the data's
+    /// profile at that height, or the interpolation in height between the two around it (each
+    /// first put on the bins and normalised); `None` outside the data's heights or without
+    /// flux.
+    pub fn profile_on(&self, height: f64, like: &[(f64, f64)]) -> Option<OnBins> {
+        let (lo, hi, matched) = self.match_height(height)?;
+        let (a, a_se) = self.profiles[lo].on_bins(like)?;
+        if lo == hi {
+            return Some(OnBins {
+                bins: a,
+                se: a_se,
+                matched,
+            });
+        }
+        let (b, b_se) = self.profiles[hi].on_bins(like)?;
+        let t = (height - self.profiles[lo].height)
+            / (self.profiles[hi].height - self.profiles[lo].height);
+        let bins = a
             .iter()
-            .find(|(h, _)| (h - height).abs() < 1e-6)?;
-        let at = |x: f64| -> f64 {
-            let k = points.partition_point(|p| p.0 < x);
-            if k == 0 || k == points.len() {
-                return if k < points.len() && points[k].0 == x {
-                    points[k].1
-                } else {
-                    0.0
-                };
-            }
-            let (a, b) = (points[k - 1], points[k]);
-            a.1 + (b.1 - a.1) * (x - a.0) / (b.0 - a.0)
-        };
-        let bins: Vec<(f64, f64)> = like.iter().map(|&(x, _)| (x, at(x))).collect();
-        let width = if like.len() > 1 {
-            like[1].0 - like[0].0
-        } else {
-            1.0
-        };
-        let flux: f64 = bins.iter().map(|b| b.1).sum::<f64>() * width;
-        (flux > 0.0).then(|| bins.iter().map(|&(x, v)| (x, v / flux)).collect())
+            .zip(&b)
+            .map(|(p, q)| (p.0, (1.0 - t) * p.1 + t * q.1))
+            .collect();
+        let se = a_se.zip(b_se).map(|(sa, sb)| {
+            sa.iter()
+                .zip(&sb)
+                .map(|(x, y)| ((1.0 - t).powi(2) * x * x + t.powi(2) * y * y).sqrt())
+                .collect()
+        });
+        Some(OnBins { bins, se, matched })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn data(heights: &[f64], se: bool) -> ReferenceData {
+        ReferenceData {
+            profiles: heights
+                .iter()
+                .map(|&h| DataProfile {
+                    height: h,
+                    // A triangle whose peak grows with height: v = h (1 - |x - 2| / 2).
+                    points: (0..=4)
+                        .map(|i| (i as f64, h * (1.0 - (i as f64 - 2.0).abs() / 2.0)))
+                        .collect(),
+                    se: se.then(|| vec![0.1 * h; 5]),
+                })
+                .collect(),
+            ..ReferenceData::default()
+        }
+    }
+
+    #[test]
+    fn heights_are_matched_interpolated_or_refused() {
+        let d = data(&[2.0, 6.0], true);
+        let like: Vec<(f64, f64)> = (0..=4).map(|i| (i as f64, 0.0)).collect();
+        let exact = d.profile_on(2.0, &like).unwrap();
+        assert_eq!(exact.matched, HeightMatch::Exact);
+        // Flux of the triangle on unit bins is 2 h: peak 1/2, errors 0.1 h / 2 h = 0.05.
+        assert_eq!(exact.bins[2], (2.0, 0.5));
+        assert!((exact.se.as_ref().unwrap()[2] - 0.05).abs() < 1e-15);
+        let between = d.profile_on(3.0, &like).unwrap();
+        assert_eq!(between.matched, HeightMatch::Interpolated(2.0, 6.0));
+        // Both normalised profiles are the same shape, so the interpolation is too; the error
+        // of (3/4) a + (1/4) b with independent errors 0.05 each.
+        assert!((between.bins[2].1 - 0.5).abs() < 1e-15);
+        let se = (0.75f64.powi(2) + 0.25f64.powi(2)).sqrt() * 0.05;
+        assert!((between.se.unwrap()[2] - se).abs() < 1e-15);
+        assert!(d.profile_on(1.0, &like).is_none());
+        assert!(d.profile_on(7.0, &like).is_none());
+        assert!(
+            data(&[2.0], false)
+                .profile_on(2.0, &like)
+                .unwrap()
+                .se
+                .is_none()
+        );
     }
 }

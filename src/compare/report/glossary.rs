@@ -46,7 +46,7 @@ pub const FAMILY_ORDER: [&str; 7] = [
 ];
 
 /// Every score the families write.
-pub const GLOSSARY: [Entry; 19] = [
+pub const GLOSSARY: [Entry; 20] = [
     Entry {
         score: "mean_flow_l2",
         family: "Mean flow",
@@ -62,6 +62,14 @@ pub const GLOSSARY: [Entry; 19] = [
         judge: Judge::Distance,
         direction: "lower is better; 0 when the model matches the data",
         meaning: "The same distance from the reference data's profile",
+    },
+    Entry {
+        score: "data_chi2",
+        family: "Mean flow",
+        unit: "",
+        judge: Judge::Lower,
+        direction: "lower is better; about 1 or less when the model lies within the data's errors",
+        meaning: "Reduced chi-squared of the model's expected profile against the data's standard errors (v_se) and the replica mean's, per height",
     },
     Entry {
         score: "b_fit",

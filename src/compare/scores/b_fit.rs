@@ -45,10 +45,15 @@ fn window(o: &Outcomes) -> Window {
     let limit = (room / WALL_SIGMAS).powi(2);
     let variance_at = |k: usize, h: f64| -> Option<f64> {
         match o.reference {
-            Some(r) => Some(profile_variance(&o.mean_profile(r, k))),
+            Some(r) if o.of(r).iter().all(|j| j.profiles.len() > k) => {
+                Some(profile_variance(&o.mean_profile(r, k)))
+            }
+            Some(_) => None,
             None => {
                 let like = &o.jobs.first()?.profiles.get(k)?.1;
-                o.data?.profile_on(h, like).map(|p| profile_variance(&p))
+                o.data?
+                    .profile_on(h, like)
+                    .map(|p| profile_variance(&p.bins))
             }
         }
     };

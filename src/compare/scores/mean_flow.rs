@@ -1,6 +1,7 @@
 //! Mean flow: each model's replica-mean flux-normalised v_z(x) at every profile height, its
 //! relative L2 distance from the reference model (`mean_flow_l2`) and from reference data
-//! (`data_l2`), with the profile charts.
+//! (`data_l2`), and where the data give standard errors the reduced chi-squared of the model
+//! against them (`data_chi2`), with the profile charts.
 
 use super::{Outcomes, ScoreFamily, Scored};
 use crate::compare::stats::{mean_ci, profile_distance_estimate};
@@ -87,9 +88,23 @@ fn height(o: &Outcomes, k: usize, table: &mut Table, out: &mut Scored) -> (Strin
                 name,
                 "data_l2",
                 Some(h),
-                profile_distance_estimate(&replicas, &[reference.as_slice()]),
-                "relative L2 of the expected v_z / Q from the reference data, replica noise subtracted",
+                profile_distance_estimate(&replicas, &[reference.bins.as_slice()]),
+                &format!(
+                    "relative L2 of the expected v_z / Q from the reference data ({}), replica noise subtracted",
+                    reference.matched.describe()
+                ),
             );
+            if let Some(se) = &reference.se {
+                let (value, note) = chi_squared(&replicas, &reference.bins, se);
+                out.push_value(
+                    name,
+                    "data_chi2",
+                    Some(h),
+                    value,
+                    None,
+                    &format!("{note} ({})", reference.matched.describe()),
+                );
+            }
         }
         series.push(Series {
             label: name.clone(),
@@ -99,6 +114,7 @@ fn height(o: &Outcomes, k: usize, table: &mut Table, out: &mut Scored) -> (Strin
         });
     }
     if let Some(reference) = o.data.and_then(|d| d.profile_on(h, &series[0].points)) {
+        let reference = reference.bins;
         for bin in &reference {
             table.rows.push(vec![
                 "data".into(),
@@ -127,6 +143,45 @@ fn height(o: &Outcomes, k: usize, table: &mut Table, out: &mut Scored) -> (Strin
             log_y: false,
         }
         .to_svg(),
+    )
+}
+
+/// The reduced chi-squared of the replica-mean profile of `replicas` against the data `bins`
+/// with standard errors `se` (both per bin, flux-normalised): `sum (m - d)^2 / (se_d^2 +
+/// se_m^2) / n` over the n bins where the data have an error, `se_m` the standard error of the
+/// replica mean (zero with one replica); and its note with n and the p-value of chi^2 with n
+/// degrees of freedom (the bins taken as independent).
+fn chi_squared(replicas: &[&[(f64, f64)]], bins: &[(f64, f64)], se: &[f64]) -> (f64, String) {
+    let n = replicas.len() as f64;
+    let (mut chi2, mut dof) = (0.0, 0usize);
+    for (i, (&(_, d), &e)) in bins.iter().zip(se).enumerate() {
+        let values: Vec<f64> = replicas.iter().map(|r| r[i].1).collect();
+        let mean = values.iter().sum::<f64>() / n;
+        let model_var = if values.len() > 1 {
+            values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0) / n
+        } else {
+            0.0
+        };
+        let var = e * e + model_var;
+        if e.is_finite() && var > 0.0 {
+            chi2 += (mean - d).powi(2) / var;
+            dof += 1;
+        }
+    }
+    if dof == 0 {
+        return (
+            f64::NAN,
+            "reduced chi-squared: no bin where the data give a positive error".into(),
+        );
+    }
+    let p = statrs::distribution::ChiSquared::new(dof as f64)
+        .map(|c| 1.0 - statrs::distribution::ContinuousCDF::cdf(&c, chi2))
+        .unwrap_or(f64::NAN);
+    (
+        chi2 / dof as f64,
+        format!(
+            "reduced chi-squared of the expected v_z / Q against the data's standard errors and the replica mean's: chi^2 = {chi2:.4} over {dof} bins, p = {p:.3e}"
+        ),
     )
 }
 

@@ -1,10 +1,31 @@
-//! What the reference data itself says: its b fitted from its profiles at the profile heights
-//! and its b_p from its diffusion curve, scored as the model `data`.
+//! What the reference data itself says: its b fitted from its profiles at the b_fit heights
+//! and its b_p from its diffusion curve (over the diffusion fit's drops; weighted by
+//! `variance_se` with an interval where the data give it), scored as the model `data`.
 
 use super::{Outcomes, ScoreFamily, Scored};
 use crate::compare::stats::{b_from_variances, fit_line, profile_variance};
 use crate::model::Needs;
 use crate::scene::Scene;
+
+/// The slope of the straight line through `points` weighted by their standard errors `se`
+/// (all positive), and the slope's standard error: `1 / sum w (x - x_w)^2` with `w = 1 / se^2`.
+fn weighted_slope(points: &[(f64, f64)], se: &[f64]) -> (f64, f64) {
+    let w: Vec<f64> = se.iter().map(|e| 1.0 / (e * e)).collect();
+    let total: f64 = w.iter().sum();
+    let mx = points.iter().zip(&w).map(|(p, w)| w * p.0).sum::<f64>() / total;
+    let my = points.iter().zip(&w).map(|(p, w)| w * p.1).sum::<f64>() / total;
+    let sxx: f64 = points
+        .iter()
+        .zip(&w)
+        .map(|(p, w)| w * (p.0 - mx).powi(2))
+        .sum();
+    let sxy: f64 = points
+        .iter()
+        .zip(&w)
+        .map(|(p, w)| w * (p.0 - mx) * (p.1 - my))
+        .sum();
+    (sxy / sxx, (1.0 / sxx).sqrt())
+}
 
 /// The reference-data family.
 pub struct ReferenceDataFits;
@@ -31,7 +52,8 @@ impl ScoreFamily for ReferenceDataFits {
                     .find(|p| p.0 == h)?
                     .1
                     .clone();
-                d.profile_on(h, &like).map(|p| (h, profile_variance(&p)))
+                d.profile_on(h, &like)
+                    .map(|p| (h, profile_variance(&p.bins)))
             })
             .collect();
         if variances.len() >= 2 {
@@ -44,27 +66,46 @@ impl ScoreFamily for ReferenceDataFits {
                 "d, from the reference data's profiles over the b_fit heights",
             );
         }
-        let from = o
-            .scene
-            .compare
-            .diffusion
-            .as_ref()
-            .map_or(1.0, |w| w.fit_from);
-        let fit: Vec<(f64, f64)> = d
-            .diffusion
-            .iter()
-            .copied()
-            .filter(|p| p.0 >= from)
+        let window = o.scene.compare.diffusion.as_ref();
+        let from = window.map_or(1.0, |w| w.fit_from);
+        let to = window.and_then(|w| w.fit_to).unwrap_or(f64::INFINITY);
+        let kept: Vec<usize> = (0..d.diffusion.len())
+            .filter(|&k| (from..=to).contains(&d.diffusion[k].0))
             .collect();
-        if fit.len() >= 2 {
-            out.push_value(
-                "data",
-                "b_p",
-                None,
-                fit_line(&fit).0 / 2.0,
-                None,
-                &format!("d, from the reference data, fit from a drop of {from} d"),
-            );
+        if kept.len() >= 2 {
+            let points: Vec<(f64, f64)> = kept.iter().map(|&k| d.diffusion[k]).collect();
+            let errors: Option<Vec<f64>> = d
+                .diffusion_se
+                .as_ref()
+                .map(|se| kept.iter().map(|&k| se[k]).collect());
+            let range = if to.is_finite() {
+                format!("drops from {from} to {to} d")
+            } else {
+                format!("drops from {from} d")
+            };
+            match errors.filter(|e| e.iter().all(|&e| e > 0.0)) {
+                Some(e) => {
+                    let (slope, slope_se) = weighted_slope(&points, &e);
+                    out.push_value(
+                        "data",
+                        "b_p",
+                        None,
+                        slope / 2.0,
+                        Some(1.96 * slope_se / 2.0),
+                        &format!(
+                            "d, from the reference data over {range}, weighted by variance_se (interval from those errors)"
+                        ),
+                    );
+                }
+                None => out.push_value(
+                    "data",
+                    "b_p",
+                    None,
+                    fit_line(&points).0 / 2.0,
+                    None,
+                    &format!("d, from the reference data over {range}"),
+                ),
+            }
         }
         out
     }

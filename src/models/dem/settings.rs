@@ -104,7 +104,7 @@ impl ModelTable for DemSpec {
         if given.iter().filter(|&&g| g).count() > 1 {
             return Err(bad(
                 field(path, "window"),
-                "give one of skip (snapshots), from_step (a timestep) or from_time (dump time units)",
+                "give only one of skip (snapshots), from_step (a timestep) and from_time (dump time units)",
             ));
         }
         let window = match (w.skip, w.from_step, w.from_time) {
