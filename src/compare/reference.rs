@@ -65,6 +65,9 @@ pub struct OnBins {
     pub matched: HeightMatch,
 }
 
+/// A profile on bins: `(x, v / Q)` per bin and, when the data give errors, each bin's error.
+type Binned = (Vec<(f64, f64)>, Option<Vec<f64>>);
+
 /// The columns of a data file: required ones, then one optional error column.
 struct Header<'a> {
     required: &'a [&'a str],
@@ -160,7 +163,7 @@ fn interpolate(points: &[(f64, f64)], se: Option<&[f64]>, x: f64) -> (f64, f64) 
 impl DataProfile {
     /// This profile on the bins of `like`, normalised to unit flux, with its errors; `None`
     /// when it carries no flux there.
-    fn on_bins(&self, like: &[(f64, f64)]) -> Option<(Vec<(f64, f64)>, Option<Vec<f64>>)> {
+    fn on_bins(&self, like: &[(f64, f64)]) -> Option<Binned> {
         let values: Vec<(f64, f64)> = like
             .iter()
             .map(|&(x, _)| interpolate(&self.points, self.se.as_deref(), x))
