@@ -57,6 +57,19 @@ impl Default for Budget {
     }
 }
 
+impl Budget {
+    /// A budget that refuses nothing, for commands that run no job themselves (`merge`,
+    /// `slurm`): the machines that run the jobs hold the scene to their own limits.
+    pub fn unlimited() -> Self {
+        Self {
+            memory: f64::INFINITY,
+            memory_source: "no job runs here".into(),
+            steps: f64::INFINITY,
+            work: f64::INFINITY,
+        }
+    }
+}
+
 /// The machine's total memory (bytes), from `MemTotal` in `/proc/meminfo`.
 pub fn machine_memory() -> Option<f64> {
     let text = std::fs::read_to_string("/proc/meminfo").ok()?;

@@ -548,6 +548,38 @@ pub fn write_directory(
     result
 }
 
+/// Writes `bytes` to `dir/name` atomically: staged as `dir/.name.partial-<pid>/name` (a
+/// folder, so the signal handler and [`clear_stale`] treat it like any staging) and renamed
+/// over any earlier `dir/name` only once written and synced. Only that one file changes.
+pub fn write_file(dir: &Path, name: &str, bytes: &[u8]) -> Result<PathBuf> {
+    let target = dir.join(name);
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    clear_stale(dir);
+    let partial = dir.join(format!(".{name}.partial-{}", std::process::id()));
+    STAGING
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .push(partial.clone());
+    let result = (|| {
+        std::fs::create_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
+        let staged = partial.join(name);
+        let mut file = std::fs::File::create(&staged).map_err(|e| Error::io(&target, e))?;
+        std::io::Write::write_all(&mut file, bytes).map_err(|e| Error::io(&target, e))?;
+        file.sync_all().map_err(|e| Error::io(&target, e))?;
+        // Under the lock: an interrupt waits for the rename, so the file is whole or absent.
+        let mut staging = STAGING.lock().unwrap_or_else(|e| e.into_inner());
+        std::fs::rename(&staged, &target).map_err(|e| Error::io(&target, e))?;
+        staging.retain(|p| p != &partial);
+        Ok(target.clone())
+    })();
+    let _ = std::fs::remove_dir_all(&partial);
+    STAGING
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .retain(|p| p != &partial);
+    result
+}
+
 /// Whether any probe of the scene needs `needs`.
 pub fn scene_needs(scene: &Scene) -> Needs {
     union_request(&scene.probes()).0.needs

@@ -19,7 +19,9 @@ pub mod report;
 pub mod rng;
 pub mod scene;
 pub mod settings;
+pub mod shard;
 pub mod silo;
+pub mod slurm;
 
 pub use error::{Error, InvalidField, Result};
 pub use model::{Model, Needs, Request, StepInfo, StopReason, View};

@@ -5,8 +5,9 @@
 use clap::{Parser, Subcommand, ValueEnum};
 use siloflow::budget::{self, Budget};
 use siloflow::driver::{self, ProgressMode};
-use siloflow::{Error, InvalidField, Scene, check, compare};
-use std::path::PathBuf;
+use siloflow::shard::Shard;
+use siloflow::{Error, InvalidField, Scene, check, compare, slurm};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -118,6 +119,37 @@ enum Command {
         /// not depend on it.
         #[arg(long)]
         threads: Option<usize>,
+        /// Run only shard K of N of the jobs (job i is in shard i mod N + 1) and write their
+        /// outcomes to DIR/<scene name>/shards/; `siloflow merge` makes the comparison.
+        #[arg(long, value_name = "K/N")]
+        shard: Option<String>,
+    },
+    /// Merge the shards in DIR/<scene name>/shards/ into DIR/<scene name>/compare/, the files
+    /// a single-machine compare writes.
+    Merge {
+        /// The scene's folder, DIR/<scene name>.
+        dir: PathBuf,
+    },
+    /// Write sbatch scripts that run a comparison as a Slurm job array of shards and merge
+    /// them once all have succeeded; prints the command that submits both.
+    Slurm {
+        /// The scene file (TOML).
+        scene: PathBuf,
+        /// Array tasks, one shard each (cut to the scene's number of jobs).
+        #[arg(long)]
+        tasks: usize,
+        /// Slurm partition (the cluster's default otherwise).
+        #[arg(long)]
+        partition: Option<String>,
+        /// Time limit per task, in Slurm's format (e.g. 2:00:00; the partition's otherwise).
+        #[arg(long)]
+        time: Option<String>,
+        /// CPUs per task, each shard's threads.
+        #[arg(long, default_value_t = 1)]
+        cpus: usize,
+        /// Output base directory; the scripts go to DIR/<scene name>/slurm/.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
     },
     /// Benchmarks: `ladder` runs effort against error for each model; `skipping` what a
     /// scene saves by asking only for mean flow.
@@ -174,17 +206,24 @@ fn main() -> ExitCode {
 /// The threads `compare` runs on: `--threads` (at least 1) or one per core, at most one per
 /// job, and no more than the memory limit holds jobs of the largest footprint at once. Says
 /// on standard error when it uses fewer than asked.
-fn compare_threads(scene: &Scene, asked: Option<usize>, budget: &Budget) -> Result<usize, Error> {
+/// `jobs` is the number of jobs to run (the scene's, or its shard's, named by `whose`).
+fn compare_threads(
+    scene: &Scene,
+    asked: Option<usize>,
+    budget: &Budget,
+    jobs: usize,
+    whose: &str,
+) -> Result<usize, Error> {
     if asked == Some(0) {
         return Err(InvalidField::new("--threads", "must be at least 1 (got 0)").into());
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let jobs = compare::jobs::job_list(scene).len().max(1);
+    let jobs = jobs.max(1);
     let mut threads = asked.unwrap_or(cores);
     if threads > jobs {
         if asked.is_some() {
             eprintln!(
-                "siloflow: --threads {threads} is more than the scene's {jobs} jobs: using {jobs}"
+                "siloflow: --threads {threads} is more than {whose} {jobs} jobs: using {jobs}"
             );
         }
         threads = jobs;
@@ -229,10 +268,30 @@ fn execute(command: Command) -> Result<ExitCode, Error> {
             println!("{}", dir.display());
             Ok(ExitCode::SUCCESS)
         }
-        Command::Compare { common, threads } => {
+        Command::Compare {
+            common,
+            threads,
+            shard: Some(shard),
+        } => {
+            let slice = Shard::parse(&shard, "--shard")?;
             let (scene, budget) = common.load()?;
             let seed = common.seed.unwrap_or(scene.seed);
-            let threads = compare_threads(&scene, threads, &budget)?;
+            let jobs = slice.jobs(compare::jobs::job_list(&scene).len()).len();
+            let threads = compare_threads(&scene, threads, &budget, jobs, "this shard's")?;
+            let file =
+                compare::shard::run(&scene, seed, slice, threads, common.progress(), &common.out)?;
+            println!("{}", file.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Compare {
+            common,
+            threads,
+            shard: None,
+        } => {
+            let (scene, budget) = common.load()?;
+            let seed = common.seed.unwrap_or(scene.seed);
+            let jobs = compare::jobs::job_list(&scene).len();
+            let threads = compare_threads(&scene, threads, &budget, jobs, "the scene's")?;
             let progress = common.progress();
             let comparison = compare::compare(&scene, seed, threads, progress)?;
             let dir = compare::write(&scene, seed, &comparison, &common.out)?;
@@ -242,6 +301,55 @@ fn execute(command: Command) -> Result<ExitCode, Error> {
                 }
             }
             println!("{}", dir.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Merge { dir } => {
+            let (scene, seed, comparison) = compare::shard::merge(&dir)?;
+            let base = dir
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(Path::new("."));
+            let written = compare::write(&scene, seed, &comparison, base)?;
+            println!("{}", written.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Slurm {
+            scene,
+            tasks,
+            partition,
+            time,
+            cpus,
+            out,
+        } => {
+            slurm::check_options(tasks, partition.as_deref(), time.as_deref(), cpus)?;
+            // The nodes hold the scene to their own limits; here it only has to be valid.
+            let loaded = Scene::load_with(&scene, &Budget::unlimited())?;
+            driver::check_writable(&loaded, &out)?;
+            let jobs = compare::jobs::job_list(&loaded).len();
+            if tasks > jobs {
+                eprintln!(
+                    "siloflow: --tasks {tasks} is more than the scene's {jobs} jobs: using {jobs}"
+                );
+            }
+            let absolute = |p: &Path| {
+                std::path::absolute(p)
+                    .map(|a| a.display().to_string())
+                    .map_err(|e| Error::io(p, e))
+            };
+            let program = std::env::current_exe().map_err(|e| Error::io("siloflow", e))?;
+            let plan = slurm::Plan {
+                program: absolute(&program)?,
+                scene_file: absolute(&scene)?,
+                scene_name: loaded.name.clone(),
+                out: absolute(&out)?,
+                jobs,
+                tasks: tasks.min(jobs.max(1)),
+                partition,
+                time,
+                cpus,
+            };
+            let submit = slurm::write(&plan)?;
+            println!("bash {}", slurm::quote(&submit.display().to_string()));
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench { name, model, out } => {

@@ -14,6 +14,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+// Timing is masked as `compare::timing` says: the one list of what is measured.
+use siloflow::compare::timing::mask;
+
 /// (command, scene) pairs: every shipped scene that runs in a second or two.
 const CASES: [(&str, &str); 22] = [
     ("run", "comparisons/ckm-disc-3d.toml"),
@@ -39,56 +42,6 @@ const CASES: [(&str, &str); 22] = [
     ("run", "tests/scenes/good/void-ckm-2d.toml"),
     ("compare", "tests/scenes/good/void-ckm-2d.toml"),
 ];
-
-const TIMING_KEYS: [&str; 4] = [
-    "cpu_seconds = ",
-    "run_wall_seconds = ",
-    "setup_wall_seconds = ",
-    "wall_seconds = ",
-];
-
-/// One line with its timing replaced by `T`: manifest keys, the `cpu_seconds` score in
-/// `scores.csv`, `report.md` and `report.html`, and the report's per-model "N CPU s".
-fn mask_line(line: &str) -> String {
-    if let Some(key) = TIMING_KEYS.iter().find(|k| line.starts_with(**k)) {
-        return format!("{key}T");
-    }
-    let fields: Vec<&str> = line.splitn(5, ',').collect();
-    if fields.len() == 5 && fields[1] == "cpu_seconds" {
-        return format!("{},{},{},T,{}", fields[0], fields[1], fields[2], fields[4]);
-    }
-    // report.html's score rows: `<tr><td>model</td><td>cpu_seconds</td><td></td><td>T</td>...`.
-    if line.starts_with("<tr>") && line.contains("<td>cpu_seconds</td>") {
-        let mut cells: Vec<String> = line.split("<td>").map(String::from).collect();
-        if cells.len() > 4 {
-            cells[4] = "T</td>".into();
-        }
-        return cells.join("<td>");
-    }
-    if line.starts_with("| ") && line.contains("| cpu_seconds |") {
-        let mut cells: Vec<&str> = line.split('|').collect();
-        if cells.len() > 4 {
-            cells[4] = " T ";
-        }
-        return cells.join("|");
-    }
-    match line.find(" CPU s") {
-        Some(end) => {
-            let start = line[..end]
-                .rfind(|c: char| !(c.is_ascii_digit() || c == '.'))
-                .map_or(0, |i| i + 1);
-            format!("{}T{}", &line[..start], &line[end..])
-        }
-        None => line.to_string(),
-    }
-}
-
-fn mask(text: &str) -> String {
-    text.split('\n')
-        .map(mask_line)
-        .collect::<Vec<_>>()
-        .join("\n")
-}
 
 /// FNV-1a, 64 bits: a stable change detector (not a defence against forgery).
 fn fnv1a(bytes: &[u8]) -> u64 {
@@ -162,36 +115,6 @@ fn run_case(root: &Path, command: &str, scene: &str) -> (Vec<String>, Option<Str
     }
     let _ = std::fs::remove_dir_all(&out);
     (lines, scores)
-}
-
-#[test]
-fn masking_replaces_timing_only() {
-    assert_eq!(mask_line("cpu_seconds = 0.25"), "cpu_seconds = T");
-    assert_eq!(mask_line("run_wall_seconds = 1e-3"), "run_wall_seconds = T");
-    assert_eq!(
-        mask_line("spot,cpu_seconds,,0.7449,,\"all 4 replica(s), x\""),
-        "spot,cpu_seconds,,T,,\"all 4 replica(s), x\""
-    );
-    assert_eq!(
-        mask_line("| ckm | cpu_seconds |  | 0.00019 |  | all 1 |"),
-        "| ckm | cpu_seconds |  | T |  | all 1 |"
-    );
-    assert_eq!(
-        mask_line("- void (replica 0): lattice; drained 500 V_p, 0.25 CPU s"),
-        "- void (replica 0): lattice; drained 500 V_p, T CPU s"
-    );
-    assert_eq!(
-        mask_line("<tr><td>ckm</td><td>cpu_seconds</td><td></td><td>0.0476 s</td><td></td></tr>"),
-        "<tr><td>ckm</td><td>cpu_seconds</td><td></td><td>T</td><td></td></tr>"
-    );
-    // Everything else is left alone, numbers included.
-    for line in [
-        "spot,b_fit,,1.25,0.1,d",
-        "drained = 2075.0",
-        "| spot | b_p |  | 0.1 |",
-    ] {
-        assert_eq!(mask_line(line), line);
-    }
 }
 
 #[test]

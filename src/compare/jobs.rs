@@ -105,19 +105,39 @@ pub fn run_all(
     progress: driver::ProgressMode,
     needs: Needs,
 ) -> Result<Vec<JobOutcome>> {
+    let all: Vec<usize> = (0..job_list(scene).len()).collect();
+    run_jobs(scene, seed, threads, progress, needs, &all)
+}
+
+/// Runs the jobs of `scene` at `indices` of [`job_list`] (a shard's, or all of them) on
+/// `threads` threads (0: all cores; at most one per job), returned in the order of `indices`.
+/// A job's outcome depends only on the scene, the seed and its index, never on which other
+/// jobs run beside it.
+pub fn run_jobs(
+    scene: &Scene,
+    seed: u64,
+    threads: usize,
+    progress: driver::ProgressMode,
+    needs: Needs,
+    indices: &[usize],
+) -> Result<Vec<JobOutcome>> {
     let jobs = job_list(scene);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let threads = if threads == 0 { cores } else { threads };
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.min(jobs.len()).max(1))
+        .num_threads(threads.min(indices.len()).max(1))
         .build()
         .map_err(|e| Error::Model {
             model: "compare".into(),
             message: e.to_string(),
         })?;
     pool.install(|| {
-        jobs.par_iter()
-            .map(|&(m, r)| run_one(scene, m, r, seed, progress, needs))
+        indices
+            .par_iter()
+            .map(|&i| {
+                let (m, r) = jobs[i];
+                run_one(scene, m, r, seed, progress, needs)
+            })
             .collect::<Result<Vec<_>>>()
     })
 }

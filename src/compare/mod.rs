@@ -7,13 +7,18 @@
 //! stream (`rng::stream(seed, model, replica)`), gathered in job order so the output is
 //! identical, bit for bit, whatever the number of threads; [`scores`] turns their outcomes
 //! into scores, tables and charts, one family per file; [`report`] writes the Markdown.
+//! [`compare`] runs both halves in one process; [`shard`] runs the jobs as N independent
+//! shards (`compare --shard K/N`, for a cluster) and merges their outcomes into the same
+//! scoring ([`from_outcomes`]), so the files written are the same either way.
 
 pub mod bands;
 pub mod jobs;
 pub mod reference;
 pub mod report;
 pub mod scores;
+pub mod shard;
 pub mod stats;
+pub mod timing;
 
 pub use jobs::DIFFUSION_SNAPSHOTS;
 pub use reference::ReferenceData;
@@ -183,23 +188,39 @@ impl BandCheck {
 
 /// Runs the comparison of `scene` with `seed` on `threads` threads (0: all cores; never more
 /// than there are jobs), reporting progress in `progress` (`true`: bars, `false`: nothing).
+/// It is [`jobs::run_all`] followed by [`from_outcomes`], the two halves `compare --shard`
+/// and `merge` run apart (see [`shard`]).
 pub fn compare(
     scene: &Scene,
     seed: u64,
     threads: usize,
     progress: impl Into<driver::ProgressMode>,
 ) -> Result<Comparison> {
-    let progress = progress.into();
-    let data = match &scene.reference_dir {
-        Some(dir) => {
-            let data = ReferenceData::load(dir).map_err(|e| scene.attribute(e))?;
-            check_reference(scene, dir, &data).map_err(|e| scene.attribute(e))?;
-            Some(data)
-        }
-        None => None,
+    // Bad reference data is refused before hours of jobs, not after.
+    let data = reference_data(scene)?;
+    let outcomes = jobs::run_all(scene, seed, threads, progress.into(), scores::needs(scene))?;
+    Ok(from_outcomes(scene, outcomes, data.as_ref()))
+}
+
+/// The scene's reference data (`compare.reference_data`), loaded and checked to be used;
+/// none when the scene names none.
+pub fn reference_data(scene: &Scene) -> Result<Option<ReferenceData>> {
+    let Some(dir) = &scene.reference_dir else {
+        return Ok(None);
     };
-    let outcomes = jobs::run_all(scene, seed, threads, progress, scores::needs(scene))?;
-    let scored = scores::score_all(&scores::Outcomes::new(scene, &outcomes, data.as_ref()));
+    let data = ReferenceData::load(dir).map_err(|e| scene.attribute(e))?;
+    check_reference(scene, dir, &data).map_err(|e| scene.attribute(e))?;
+    Ok(Some(data))
+}
+
+/// Scores, tables, charts and report from the jobs' outcomes, given in the order of
+/// [`jobs::job_list`] (every job once): what `compare` and `merge` share.
+pub fn from_outcomes(
+    scene: &Scene,
+    outcomes: Vec<jobs::JobOutcome>,
+    data: Option<&ReferenceData>,
+) -> Comparison {
+    let scored = scores::score_all(&scores::Outcomes::new(scene, &outcomes, data));
     let mut tables = scored.tables;
     tables.insert(0, score_table(&scored.scores));
     let mut comparison = Comparison {
@@ -217,7 +238,7 @@ pub fn compare(
     let document = report::document(scene, &comparison);
     comparison.report = document.markdown();
     comparison.html = document.html(&comparison.charts);
-    Ok(comparison)
+    comparison
 }
 
 /// Reference data that would be silently unused is bad input: no rows at all, or profiles
