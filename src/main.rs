@@ -218,15 +218,15 @@ fn compare_threads(
         return Err(InvalidField::new("--threads", "must be at least 1 (got 0)").into());
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let jobs = jobs.max(1);
     let mut threads = asked.unwrap_or(cores);
-    if threads > jobs {
-        if asked.is_some() {
+    if threads > jobs.max(1) {
+        // An empty shard runs nothing: no remark that its threads were cut.
+        if asked.is_some() && jobs > 0 {
             eprintln!(
                 "siloflow: --threads {threads} is more than {whose} {jobs} jobs: using {jobs}"
             );
         }
-        threads = jobs;
+        threads = jobs.max(1);
     }
     let largest = scene
         .footprints
@@ -304,12 +304,20 @@ fn execute(command: Command) -> Result<ExitCode, Error> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Merge { dir } => {
+            // `merge .` from inside the scene's folder: its name is needed.
+            let dir = match dir.file_name() {
+                Some(_) => dir,
+                None => std::path::absolute(&dir).map_err(|e| Error::io(&dir, e))?,
+            };
             let (scene, seed, comparison) = compare::shard::merge(&dir)?;
             let base = dir
                 .parent()
                 .filter(|p| !p.as_os_str().is_empty())
                 .unwrap_or(Path::new("."));
             let written = compare::write(&scene, seed, &comparison, base)?;
+            for v in comparison.band_violations(&scene) {
+                eprintln!("band not met: {v}");
+            }
             println!("{}", written.display());
             Ok(ExitCode::SUCCESS)
         }
