@@ -37,7 +37,7 @@ finish() {
         rm -rf "$tmp"
     else
         echo "check.sh: FAILED; logs in $tmp/log and $tmp/cluster/*/slurm/logs:" >&2
-        tail -n 20 "$tmp"/log/*.log "$tmp"/cluster/*/slurm/logs/*.log 2>/dev/null >&2 || true
+        tail -n 20 "$tmp"/log/*.log "$tmp"/cluster/*/slurm/logs/*.log >&2 2>/dev/null || true
     fi
 }
 trap finish EXIT
