@@ -500,3 +500,148 @@ fn the_shipped_sample_is_what_the_generator_writes() {
         bare
     );
 }
+
+/// The shipped LAMMPS sample (`data/dem-silo/`, made by `tools/dem/run.sh`), read here
+/// directly: per snapshot `(timestep, rows of id radius x y z vx vy vz)`, in timestep order.
+fn dem_silo_snapshots() -> Vec<(u64, Vec<[f64; 8]>)> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/dem-silo");
+    let mut files: Vec<(u64, PathBuf)> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter_map(|p| {
+            let name = p.file_name()?.to_str()?.to_string();
+            let step = name
+                .strip_prefix("dump.")?
+                .strip_suffix(".gz")?
+                .parse()
+                .ok()?;
+            Some((step, p))
+        })
+        .collect();
+    files.sort();
+    files
+        .into_iter()
+        .map(|(step, path)| {
+            let text = gunzip(&std::fs::read(path).unwrap());
+            let lines: Vec<&str> = text.lines().collect();
+            assert_eq!(lines[8], "ITEM: ATOMS id radius x y z vx vy vz");
+            let rows = lines[9..]
+                .iter()
+                .map(|l| {
+                    let v: Vec<f64> = l.split_whitespace().map(|t| t.parse().unwrap()).collect();
+                    std::array::from_fn(|k| v[k])
+                })
+                .collect();
+            (step, rows)
+        })
+        .collect()
+}
+
+#[test]
+fn the_shipped_lammps_sample_gives_the_profiles_and_drained_count_of_a_direct_computation() {
+    // Independently of the model: d is twice the mean radius of the first snapshot; from the
+    // second snapshot on, every particle at or above the floor within half a bin of a height
+    // adds its dumped -v_z to the bin of its x (1 d bins of the 40 d width, in d); each
+    // height's bins are divided by their sum times the bin width. The drained count: a
+    // particle of one snapshot at z >= 0 that is below the floor or absent in the next
+    // (lifted while in free fall and cut from the sample), or back above by more than half
+    // the silo's height.
+    let snapshots = dem_silo_snapshots();
+    assert!(snapshots.len() >= 20, "{} snapshots", snapshots.len());
+    let first = &snapshots[0].1;
+    let d = 2.0 * first.iter().map(|r| r[1]).sum::<f64>() / first.len() as f64;
+    let heights = [3.0, 10.0, 20.0];
+    let mut sums = vec![[0.0f64; 40]; heights.len()];
+    let mut drained = 0u64;
+    for pair in snapshots.windows(2) {
+        let before: std::collections::HashMap<u64, f64> =
+            pair[0].1.iter().map(|r| (r[0] as u64, r[4] / d)).collect();
+        let now: std::collections::HashMap<u64, f64> =
+            pair[1].1.iter().map(|r| (r[0] as u64, r[4] / d)).collect();
+        for (id, &z0) in &before {
+            if z0 < 0.0 {
+                continue;
+            }
+            match now.get(id) {
+                None => drained += 1,
+                Some(&z1) if z1 < 0.0 || z1 - z0 > 25.0 => drained += 1,
+                _ => {}
+            }
+        }
+        for r in &pair[1].1 {
+            let (x, z) = (r[2] / d, r[4] / d);
+            for (k, &h) in heights.iter().enumerate() {
+                if z >= 0.0 && (z - h).abs() < 0.5 {
+                    sums[k][(x as usize).min(39)] += -r[7];
+                }
+            }
+        }
+    }
+    let dir = scratch("lammps-sample");
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/dem-silo/dump.*.gz");
+    let text = format!(
+        r#"version = 1
+seed = 1
+[silo]
+width = 40.0
+thickness = 4.0
+height = 50.0
+orifice = {{ type = "slot", width = 6.0 }}
+[[model]]
+type = "dem"
+dump = "{}"
+timestep = 4e-4
+[[probe]]
+type = "velocity_profile"
+heights = [3.0, 10.0, 20.0]
+[run]
+drained = 1e9
+"#,
+        data.display()
+    );
+    let c = compare::compare(&load(&dir, &text), 1, 1, false).unwrap();
+    let run = &c.runs[0].2;
+    assert_eq!(run.stop, StopReason::EndOfData);
+    let rows = profile_rows(&c);
+    assert_eq!(rows.len(), 3 * 40);
+    for (k, h) in heights.iter().enumerate() {
+        let total: f64 = sums[k].iter().sum();
+        for [height, x, v, _] in rows.iter().copied().filter(|r| r[0] == *h) {
+            let expected = sums[k][x as usize] / total;
+            assert!(
+                (v - expected).abs() < 1e-12,
+                "z {height} x {x}: {v} against {expected}"
+            );
+        }
+    }
+    // The clock: the drained count converted as every particle model converts it.
+    // The packing of the first snapshot: up to the first 1 d slab above the median height
+    // holding under half the bulk's (the median slab below the median height) particles.
+    let mut z: Vec<f64> = first
+        .iter()
+        .map(|r| r[4] / d)
+        .filter(|z| *z >= 0.0)
+        .collect();
+    z.sort_by(f64::total_cmp);
+    let median = z[z.len() / 2];
+    let slab = |s: usize| z.iter().filter(|h| h.floor() as usize == s).count();
+    let mut bulk: Vec<usize> = (0..median.floor() as usize).map(slab).collect();
+    bulk.sort_unstable();
+    let bulk = bulk[bulk.len() / 2];
+    let cut = (median.floor() as usize + 1..)
+        .find(|&s| 2 * slab(s) < bulk)
+        .unwrap() as f64;
+    let packed: Vec<f64> = z.iter().copied().filter(|&h| h < cut).collect();
+    let top = packed.iter().copied().fold(0.0, f64::max) + 0.5;
+    assert!(
+        packed.len() < z.len(),
+        "the sample's first snapshot has particles falling on top"
+    );
+    let per_particle = 2f64.sqrt() * 40.0 * 4.0 * top / packed.len() as f64;
+    let expected = drained as f64 * per_particle;
+    assert!(
+        (run.drained - expected).abs() < 1e-9 * expected,
+        "drained {} against {expected} ({drained} particles)",
+        run.drained
+    );
+}

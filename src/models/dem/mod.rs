@@ -10,7 +10,8 @@
 //!   [`StopReason::EndOfData`] when the dump ends, which is a short run, not an error.
 //! - Clock: a particle of the previous snapshot that is gone, below z = 0, or re-inserted on
 //!   top drains one particle, converted with [`crate::model::clock_volume_per_particle`] from
-//!   the count and top of the window's first snapshot, as the other particle models convert
+//!   the count and top of the packing in the window's first snapshot (see [`packing_top`]:
+//!   particles in free fall above it are not counted), as the other particle models convert
 //!   theirs; with `flow_rate`, that many particles per snapshot instead.
 //! - Velocities: with `timestep` and a dump holding `vx vy vz`, each particle in the packing
 //!   moves by its dumped velocity times the time since the previous snapshot, centred on its
@@ -299,6 +300,37 @@ impl DemModel {
     }
 }
 
+/// The packing among particle heights `z` (d, all at or above the floor): its particle count
+/// and its top (its highest centre plus a radius). Particles falling onto the free surface
+/// (a DEM's refill) are not in it: slabs 1 d high are counted from the floor, and the packing
+/// ends at the first slab above the median height that holds under half the median count of
+/// the slabs below the median (the bulk); without such a slab every particle is in it.
+pub fn packing_top(z: &[f64]) -> (usize, f64) {
+    let top_of = |zs: &mut dyn Iterator<Item = f64>| zs.fold(0.0, f64::max) + 0.5;
+    if z.is_empty() {
+        return (0, 0.5);
+    }
+    let mut sorted = z.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    let slabs = sorted[sorted.len() - 1].floor() as usize + 1;
+    let mut counts = vec![0usize; slabs];
+    for &h in &sorted {
+        counts[h.floor() as usize] += 1;
+    }
+    let below = median.floor() as usize;
+    let mut bulk: Vec<usize> = counts[..below.max(1)].to_vec();
+    bulk.sort_unstable();
+    let bulk = bulk[bulk.len() / 2];
+    match (below + 1..slabs).find(|&s| 2 * counts[s] < bulk) {
+        Some(cut) => {
+            let kept: Vec<f64> = sorted.into_iter().filter(|&h| h < cut as f64).collect();
+            (kept.len(), top_of(&mut kept.iter().copied()))
+        }
+        None => (sorted.len(), top_of(&mut sorted.iter().copied())),
+    }
+}
+
 impl Model for DemModel {
     fn name(&self) -> &str {
         &self.config.name
@@ -351,15 +383,14 @@ impl Model for DemModel {
         let present: Vec<usize> = (0..p.count())
             .filter(|&k| p.position(k).is_some())
             .collect();
-        self.start_count = present.len();
-        let top = present
+        let heights: Vec<f64> = present
             .iter()
             .filter_map(|&k| p.position(k))
             .map(|q| q.z)
-            .fold(0.0, f64::max)
-            + 0.5;
-        self.volume_per_particle =
-            crate::model::clock_volume_per_particle(silo, self.start_count, top);
+            .collect();
+        let (count, top) = packing_top(&heights);
+        self.start_count = count;
+        self.volume_per_particle = crate::model::clock_volume_per_particle(silo, count, top);
         self.tracer_ids = request
             .tracer_seeds
             .iter()
@@ -458,5 +489,25 @@ impl Model for DemModel {
             self.start_count,
             self.volume_per_particle
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::packing_top;
+
+    #[test]
+    fn the_packing_top_leaves_out_particles_falling_onto_it() {
+        // 40 particles a slab from z = 0 to 30 d, then 3 falling between 35 and 45 d.
+        let mut z: Vec<f64> = (0..30 * 40)
+            .map(|k| (k / 40) as f64 + 0.025 * (k % 40) as f64)
+            .collect();
+        let packed = z.clone();
+        z.extend([35.2, 40.7, 44.9]);
+        let top = packed.iter().copied().fold(0.0, f64::max) + 0.5;
+        assert_eq!(packing_top(&z), (packed.len(), top));
+        // A packing alone is all of it; so is one particle.
+        assert_eq!(packing_top(&packed), (packed.len(), top));
+        assert_eq!(packing_top(&[2.0]), (1, 2.5));
     }
 }

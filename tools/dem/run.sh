@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# The DEM reference of comparisons/dem-silo.toml, from scratch: installs Debian's LAMMPS if it
+# is missing, builds the initial packing, runs the steady drainage of tools/dem/silo.in in a
+# scratch folder, and writes the committed sample (tools/dem/subsample.py) with its
+# provenance to data/dem-silo/ (or the folder given as $1). About 15 minutes on one core.
+#
+#   bash tools/dem/run.sh [OUT]
+#   DEM_WORK=DIR bash tools/dem/run.sh [OUT]   # sample an earlier run in DIR (its dump/ and
+#                                              # log.lammps) instead of running again
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+out="${1:-$(cd "$here/../.." && pwd)/data/dem-silo}"
+if ! command -v lmp >/dev/null; then
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq lammps
+fi
+settle=15 transient=40 window=100 every=0.5 seed=4242 keep=4
+if [ -n "${DEM_WORK:-}" ]; then
+    work="$DEM_WORK"
+else
+    work="$(mktemp -d)"
+    trap 'rm -rf "$work"' EXIT
+    mkdir -p "$work/dump"
+    python3 "$here/make_packing.py" --out "$work/silo.data"
+    (cd "$work" && lmp -in "$here/silo.in" -log log.lammps -screen none \
+        -var settle $settle -var transient $transient -var window $window -var every $every \
+        -var seed $seed)
+fi
+wall="$(sed -n 's/^Total wall time: //p' "$work/log.lammps" | tail -1)"
+mkdir -p "$out"
+rm -f "$out"/dump.*.gz
+python3 "$here/subsample.py" "$work/dump" "$out" --every $keep --zcut 50 --digits 3
+version="$(lmp -h | sed -n 's/^Large-scale Atomic\/Molecular Massively Parallel Simulator - \(.*\)$/\1/p' | head -1)"
+steps="$(awk '/^Loop time of/ {n += $9} END {print n}' "$work/log.lammps")"
+cat > "$out/PROVENANCE.md" <<MD
+# DEM sample: steady drainage of a quasi-2D silo (LAMMPS)
+
+Made by \`bash tools/dem/run.sh\` on $(date -u +%Y-%m-%d) ($(uname -m), $(nproc) cores; one core used).
+
+- Code: LAMMPS ${version:-unknown} (Debian package \`lammps\`), GRANULAR and COMPRESS packages.
+- Deck: \`tools/dem/silo.in\`; initial packing \`tools/dem/make_packing.py\` (defaults); sample
+  \`tools/dem/subsample.py --every $keep --zcut 50 --digits 3\`.
+- Silo: W = 40 d across x (frictional flat walls at x = 0 and 40 d), thickness 4 d periodic in
+  y, a rough floor of frozen d = 1 particles (top at z = 0) with a 6 d slot from x = 17 to 23 d.
+- Particles: 7,273 flowing, diameters uniform in [0.9, 1.1] d, density 1 (mass pi/6 d^3 for
+  d = 1), g = 1; lengths in d, time in tau = sqrt(d/g).
+- Contacts: Hookean with tangential history (\`gran/hooke/history\`), kn = 2e4 m g/d, kt = 2/7
+  kn, normal damping 40 /tau (restitution about 0.8), tangential damping half of it, friction
+  0.5 (particles and walls); time step 4e-4 tau (the contact time is about 0.011 tau).
+- Run: settle ${settle} tau with the slot plugged, open, ${transient} tau to a steady flow, then
+  ${window} tau dumped every ${every} tau. Particles that fall below z = -3 d are lifted 65 d back
+  on top in five lanes across the width, with their ids and velocities.
+- Sample: every ${keep}th dumped snapshot (every $(python3 -c "print($keep*$every)") tau), particles above z = 50 d left out
+  (in free fall after a lift), 3 decimals; columns \`id radius x y z vx vy vz\`.
+- Cost: ${wall:-unknown} wall (h:mm:ss, LAMMPS's own total) for the whole run, ${steps} time steps of 7,273
+  flowing particles on one core of this machine, which other work shared.
+MD
+echo "sample and provenance in $out"
