@@ -76,6 +76,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .and_then(|d| d.as_table_mut())
         .ok_or("the scene has no [compare] diffusion window")?;
     window.insert("x".into(), toml::Value::try_from(WIDE.to_vec())?);
+    value.insert("name".into(), "drift-removal".into());
     let wide_path = Path::new(&path).with_file_name(".drift-removal-wide.toml");
     std::fs::write(&wide_path, toml::to_string(&value)?)?;
     let scene = Scene::load(&wide_path);

@@ -217,33 +217,62 @@ fn mean_flow_recovers_a_known_distance_through_noise() {
     assert!(low < exact && exact < high);
 }
 
+/// The exact CKM's flux-normalised profile of `scene`'s silo (its 6 d slot as the source) at
+/// height `h` (d) for `b` (d), on the probe's 1 d bins.
+fn ckm_profile(scene: &Scene, b: f64, h: f64) -> Vec<(f64, f64)> {
+    let field = siloflow::models::ckm::ExactField::of_silo(&scene.silo, b).unwrap();
+    let probe = siloflow::probe::profile::VelocityProfile::new(vec![h], 60.0, None, 1.0);
+    let bins = probe.field_bins(&field, h);
+    let flux: f64 = bins.iter().map(|v| v[0]).sum();
+    bins.iter()
+        .enumerate()
+        .map(|(i, v)| (i as f64 + 0.5, v[0] / flux))
+        .collect()
+}
+
 #[test]
-fn b_fit_recovers_b_from_exact_gaussian_profiles() {
-    // Heights low enough that the widest Gaussian (sigma 4.6 d) ends 6.5 sigma inside the
-    // 60 d of bins: the cut tails change its variance by under 1e-8. (In a silo whose walls
-    // cut the profile, sigma^2 = 2 b z + c is biased: the fitting issue's b from the exact
-    // CKM replaces it.)
-    let heights = [2.0, 4.0, 8.0];
+fn b_fit_recovers_the_b_of_exact_kinematic_profiles() {
+    // Profiles of the exact CKM at b = 1.3 d: the least-squares fit against the same family
+    // returns b to the golden section's precision, overall and at each height, where the old
+    // sigma^2 = 2 b z + c read the walls' bending of the spread as a smaller b.
+    let heights = [2.0, 4.0, 8.0, 20.0];
     let s = scene(&heights, "");
     let b = 1.3;
     let mut jobs = Vec::new();
     for m in 0..2 {
         let mut j = job(m, 0);
-        // sigma^2 = 2 b z + c with c = 0.5 d^2 (a finite source).
         j.profiles = heights
             .iter()
-            .map(|&h| (h, gaussian(2.0 * b * h + 0.5)))
+            .map(|&h| (h, ckm_profile(&s, b, h)))
             .collect();
         jobs.push(j);
     }
     let scored = BFit.score(&Outcomes::new(&s, &jobs, None));
-    let fitted = find(&scored, "a", "b_fit", None).value;
-    // Bins of 1 d add 1/12 d^2 to every variance: absorbed by c, not by b.
-    assert!((fitted - b).abs() < 1e-6 * b, "b_fit {fitted}");
+    let fitted = find(&scored, "a", "b_fit", None);
+    assert!(
+        (fitted.value - b).abs() < 1e-6 * b,
+        "b_fit {}",
+        fitted.value
+    );
+    assert!(
+        fitted.note.contains("least squares against the exact CKM"),
+        "{}",
+        fitted.note
+    );
     for h in heights {
         let per_height = find(&scored, "a", "b_fit", Some(h)).value;
         assert!((per_height - b).abs() < 1e-6 * b, "{h}: {per_height}");
     }
+    // Another b is told apart: 0.6 d is recovered as 0.6 d.
+    for j in &mut jobs {
+        j.profiles = heights
+            .iter()
+            .map(|&h| (h, ckm_profile(&s, 0.6, h)))
+            .collect();
+    }
+    let scored = BFit.score(&Outcomes::new(&s, &jobs, None));
+    let fitted = find(&scored, "a", "b_fit", None).value;
+    assert!((fitted - 0.6).abs() < 1e-6 * 0.6, "b_fit {fitted}");
 }
 
 #[test]
@@ -252,6 +281,7 @@ fn b_fit_fits_only_the_heights_of_its_window() {
     // the window [2, 8] leaves it out and recovers b, and scores no row at 40 d.
     let heights = [2.0, 4.0, 8.0, 40.0];
     let b = 1.3;
+    let probe_scene = scene(&heights, "");
     let jobs: Vec<JobOutcome> = (0..2)
         .map(|m| {
             let mut j = job(m, 0);
@@ -259,7 +289,7 @@ fn b_fit_fits_only_the_heights_of_its_window() {
                 .iter()
                 .map(|&h| {
                     let profile = if h < 10.0 {
-                        gaussian(2.0 * b * h + 0.5)
+                        ckm_profile(&probe_scene, b, h)
                     } else {
                         (0..60).map(|i| (i as f64 + 0.5, 1.0 / 60.0)).collect()
                     };
@@ -273,7 +303,7 @@ fn b_fit_fits_only_the_heights_of_its_window() {
     let all = scene(&heights, "b_fit = { z = [2.0, 40.0] }");
     let scored = BFit.score(&Outcomes::new(&all, &jobs, None));
     let every = find(&scored, "a", "b_fit", None).value;
-    assert!((every - b).abs() > 0.5, "b_fit over every height {every}");
+    assert!((every - b).abs() > 0.1, "b_fit over every height {every}");
     // The default window: the reference's (b's) uniform profile at 40 d has sigma^2 = 300 d^2,
     // beyond (30 / 2.5)^2 = 144 d^2, so 40 d is plug flow and left out; the rest give b.
     let default = scene(&heights, "");

@@ -1,6 +1,10 @@
-//! b fitted from each model's mean flow: the profile variances at the heights fitted as
-//! `sigma^2 = 2 b z + c`, overall and per height (`b_fit`), over the heights of
-//! `[compare] b_fit = { z = [lo, hi] }`. Without it, over the heights below the plug flow:
+//! b fitted from each model's mean flow (`b_fit`, overall and per height): the b whose exact
+//! kinematic profiles for the scene's silo (its walls, the orifice as the source: the CKM the
+//! comparison would run) are nearest the model's flux-normalised profiles in least squares,
+//! summed over the fitted heights' bins (per height: that height's bins alone), so that a CKM
+//! run at b reports b. A disc orifice has no exact solution; there b comes from the profile
+//! variances fitted as `sigma^2 = 2 b z + c` (biased where the walls bend the spread). The
+//! heights are those of `[compare] b_fit = { z = [lo, hi] }`. Without it, over the heights below the plug flow:
 //! those where the reference's profile (the reference model's replica mean, else the reference
 //! data) is still narrow enough that the walls cannot bend its spread, `sigma <= s / 2.5` with
 //! `s` the distance from the orifice's centre to the nearer side wall (a Gaussian of that
@@ -11,6 +15,8 @@
 use super::{Outcomes, ScoreFamily, Scored};
 use crate::compare::stats::{b_from_variances, mean_ci, profile_variance};
 use crate::model::Needs;
+use crate::models::ckm::ExactField;
+use crate::probe::profile::VelocityProfile;
 use crate::scene::Scene;
 
 /// The b-fit family.
@@ -90,20 +96,149 @@ pub fn heights(o: &Outcomes) -> Vec<f64> {
     window(o).heights
 }
 
+/// The exact kinematic profiles b is fitted against: the scene's silo with the orifice as the
+/// source, averaged over the velocity probe's bins as the probe averages a CKM's field.
+struct Kinematic<'a> {
+    o: &'a Outcomes<'a>,
+    probe: VelocityProfile,
+}
+
+/// Points of the log-spaced scan that brackets the least-squares minimum over `[B_MIN,
+/// b_max]`, and golden-section steps after it (each shrinks the bracket by 0.618: 60 steps
+/// take a bracket of one scan interval to 1e-13 of itself).
+const SCAN: usize = 32;
+const GOLDEN_STEPS: usize = 60;
+
+impl<'a> Kinematic<'a> {
+    /// `None` where the silo has no exact solution (a disc orifice).
+    fn new(o: &'a Outcomes<'a>) -> Option<Self> {
+        let silo = &o.scene.silo;
+        ExactField::of_silo(silo, 1.0)?;
+        let (heights, bin) = crate::compare::jobs::heights(o.scene);
+        Some(Self {
+            o,
+            probe: VelocityProfile::new(heights, silo.width(), silo.thickness(), bin),
+        })
+    }
+
+    /// The exact profile at height `h` (d) for `b` (d), flux-normalised on the probe's bins.
+    fn profile(&self, b: f64, h: f64) -> Vec<f64> {
+        let field = ExactField::of_silo(&self.o.scene.silo, b).expect("checked in new");
+        let bins = self.probe.field_bins(&field, h);
+        let width = self.o.scene.silo.width() / bins.len() as f64;
+        let flux: f64 = bins.iter().map(|v| v[0]).sum::<f64>() * width;
+        bins.iter().map(|v| v[0] / flux).collect()
+    }
+
+    /// The b (d) minimising the summed squared difference between `profiles` (height in d,
+    /// flux-normalised bins) and the exact profiles: a log-spaced scan, then golden sections
+    /// about its best point.
+    fn fit(&self, profiles: &[(f64, &[(f64, f64)])]) -> f64 {
+        if profiles.is_empty() {
+            return f64::NAN;
+        }
+        let cost = |ln_b: f64| -> f64 {
+            profiles
+                .iter()
+                .map(|(h, bins)| {
+                    self.profile(ln_b.exp(), *h)
+                        .iter()
+                        .zip(bins.iter())
+                        .map(|(c, m)| (m.1 - c).powi(2))
+                        .sum::<f64>()
+                })
+                .sum()
+        };
+        let (lo, hi) = (
+            crate::models::ckm::settings::B_MIN.ln(),
+            crate::models::ckm::settings::b_max(&self.o.scene.silo).ln(),
+        );
+        let step = (hi - lo) / (SCAN - 1) as f64;
+        let best = (0..SCAN)
+            .map(|k| (k, cost(lo + step * k as f64)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map_or(0, |(k, _)| k);
+        let (mut a, mut b) = (
+            lo + step * best.saturating_sub(1) as f64,
+            lo + step * (best + 1).min(SCAN - 1) as f64,
+        );
+        let r = (5f64.sqrt() - 1.0) / 2.0;
+        let (mut c, mut d) = (b - r * (b - a), a + r * (b - a));
+        let (mut fc, mut fd) = (cost(c), cost(d));
+        for _ in 0..GOLDEN_STEPS {
+            if fc < fd {
+                (b, d, fd) = (d, c, fc);
+                c = b - r * (b - a);
+                fc = cost(c);
+            } else {
+                (a, c, fc) = (c, d, fd);
+                d = a + r * (b - a);
+                fd = cost(d);
+            }
+        }
+        (0.5 * (a + b)).exp()
+    }
+}
+
+/// b overall and per height of `heights` (d) of one run's `profiles`, and how it was fitted.
+fn fit_profiles(
+    o: &Outcomes,
+    profiles: &[(f64, Vec<(f64, f64)>)],
+    heights: &[f64],
+) -> (f64, Vec<f64>) {
+    let fitted: Vec<(f64, &[(f64, f64)])> = profiles
+        .iter()
+        .filter(|(h, _)| heights.contains(h))
+        .map(|(h, bins)| (*h, bins.as_slice()))
+        .collect();
+    match Kinematic::new(o) {
+        Some(k) => (
+            if fitted.len() >= 2 {
+                k.fit(&fitted)
+            } else {
+                f64::NAN
+            },
+            fitted
+                .iter()
+                .map(|p| k.fit(std::slice::from_ref(p)))
+                .collect(),
+        ),
+        None => b_from_variances(
+            &fitted
+                .iter()
+                .map(|(h, bins)| (*h, profile_variance(bins)))
+                .collect::<Vec<_>>(),
+        ),
+    }
+}
+
+/// How b is fitted on this scene's silo, for the notes.
+fn method(o: &Outcomes) -> (&'static str, &'static str) {
+    if Kinematic::new(o).is_some() {
+        (
+            "d, least squares against the exact CKM of this silo (orifice as source)",
+            "d, least squares against the exact CKM at this height",
+        )
+    } else {
+        (
+            "d, sigma^2 = 2 b z + c (a disc orifice has no exact CKM to fit)",
+            "d, (sigma^2(h) - c) / 2h",
+        )
+    }
+}
+
 /// Per replica of model `m`: b overall and per height of `heights` (d).
 fn per_replica(o: &Outcomes, m: usize, heights: &[f64]) -> Vec<(f64, Vec<f64>)> {
     o.of(m)
         .iter()
-        .map(|j| {
-            b_from_variances(
-                &j.profiles
-                    .iter()
-                    .filter(|(h, _)| heights.contains(h))
-                    .map(|(h, bins)| (*h, profile_variance(bins)))
-                    .collect::<Vec<_>>(),
-            )
-        })
+        .map(|j| fit_profiles(o, &j.profiles, heights))
         .collect()
+}
+
+/// b (d) of profiles that are not a model's (reference data on the models' bins) over the
+/// b_fit heights, fitted as the models' are.
+pub fn of_profiles(o: &Outcomes, profiles: &[(f64, Vec<(f64, f64)>)]) -> f64 {
+    fit_profiles(o, profiles, &heights(o)).0
 }
 
 /// The replica mean of model `m`'s overall b (d); NaN with fewer than two fitted heights.
@@ -130,6 +265,7 @@ impl ScoreFamily for BFit {
             heights,
             described: over,
         } = window(o);
+        let (overall_note, height_note) = method(o);
         for (m, name) in o.names.iter().enumerate() {
             let per_replica = per_replica(o, m, &heights);
             let all: Vec<f64> = per_replica.iter().map(|p| p.0).collect();
@@ -138,11 +274,11 @@ impl ScoreFamily for BFit {
                 "b_fit",
                 None,
                 &all,
-                &format!("d, sigma^2 = 2 b z + c over {over}"),
+                &format!("{overall_note}, over {over}"),
             );
             for (k, &h) in heights.iter().enumerate() {
                 let values: Vec<f64> = per_replica.iter().map(|p| p.1[k]).collect();
-                out.push(name, "b_fit", Some(h), &values, "d, (sigma^2(h) - c) / 2h");
+                out.push(name, "b_fit", Some(h), &values, height_note);
             }
         }
         out

@@ -3,7 +3,7 @@
 //! `variance_se` with an interval where the data give it), scored as the model `data`.
 
 use super::{Outcomes, ScoreFamily, Scored};
-use crate::compare::stats::{b_from_variances, fit_line, profile_variance};
+use crate::compare::stats::fit_line;
 use crate::model::Needs;
 use crate::scene::Scene;
 
@@ -41,29 +41,22 @@ impl ScoreFamily for ReferenceDataFits {
         let Some(d) = o.data else {
             return out;
         };
-        let variances: Vec<(f64, f64)> = super::b_fit::heights(o)
+        let on_bins: Vec<(f64, Vec<(f64, f64)>)> = super::b_fit::heights(o)
             .iter()
             .filter_map(|&h| {
-                let like: Vec<(f64, f64)> = o
-                    .jobs
-                    .first()?
-                    .profiles
-                    .iter()
-                    .find(|p| p.0 == h)?
-                    .1
-                    .clone();
-                d.profile_on(h, &like)
-                    .map(|p| (h, profile_variance(&p.bins)))
+                let k = o.heights.iter().position(|&p| p == h)?;
+                let like = &o.jobs.first()?.profiles.get(k)?.1;
+                d.profile_on(h, like).map(|p| (h, p.bins))
             })
             .collect();
-        if variances.len() >= 2 {
+        if on_bins.len() >= 2 {
             out.push_value(
                 "data",
                 "b_fit",
                 None,
-                b_from_variances(&variances).0,
+                super::b_fit::of_profiles(o, &on_bins),
                 None,
-                "d, from the reference data's profiles over the b_fit heights",
+                "d, from the reference data's profiles over the b_fit heights, fitted as the models' are",
             );
         }
         let window = o.scene.compare.diffusion.as_ref();

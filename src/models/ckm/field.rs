@@ -26,6 +26,13 @@ impl ExactField {
         Self { profile, b, silo }
     }
 
+    /// The exact field of `silo` with constant `b` (d), the orifice as its source; `None` where
+    /// no exact solution exists (a disc orifice).
+    pub fn of_silo(silo: &Silo, b: f64) -> Option<Self> {
+        let profile = exact_profile(silo, CkmSource::Orifice)?;
+        Some(Self::new(profile, BLaw::Constant(b), silo.clone()))
+    }
+
     /// The underlying product solution.
     pub fn profile(&self) -> &ExactProfile {
         &self.profile
