@@ -37,6 +37,8 @@ pub struct ModelRun {
     pub description: String,
     /// The probes' tables.
     pub tables: Vec<Table>,
+    /// The probes' files (particle snapshots): paths relative to the model's folder, bytes.
+    pub files: Vec<(String, Vec<u8>)>,
     /// Work counters at the end.
     pub work: WorkCounters,
     /// Wall-clock seconds of setup.
@@ -206,6 +208,9 @@ pub fn run_job(
 ) -> Result<(ModelRun, Box<dyn Model>)> {
     let cpu = cpu_time::ThreadTime::now();
     let mut model = build_model(&scene.models[index]);
+    for p in probes.iter_mut() {
+        p.fit(model.provides());
+    }
     let (request, offsets) = union_request(&probes);
     let counts: Vec<usize> = probes
         .iter()
@@ -262,11 +267,13 @@ pub fn run_job(
         .enumerate()
         .map(|(k, p)| p.finish(&probe_view(&view, offsets[k], counts[k], &mut scratch)))
         .collect();
+    let files = probes.iter_mut().flat_map(|p| p.files()).collect();
     let run = ModelRun {
         name: model.name().to_string(),
         kind: model.kind().to_string(),
         description: model.describe(),
         tables,
+        files,
         work: model.work(),
         setup_seconds,
         run_seconds: started.elapsed().as_secs_f64(),
@@ -370,6 +377,18 @@ pub fn write_outputs(scene: &Scene, seed: u64, runs: &[ModelRun], base: &Path) -
             let file = format!("{}.csv", table.name);
             write_csv(&dir.join(&file), &table)?;
             files.push(file);
+        }
+        // Probe files go to the model's own folder, so models never share a file name.
+        for run in runs {
+            for (name, bytes) in &run.files {
+                let file = format!("{}/{name}", run.name);
+                let path = dir.join(&file);
+                if let Some(parent) = path.parent() {
+                    std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+                }
+                std::fs::write(&path, bytes).map_err(|e| Error::io(&path, e))?;
+                files.push(file);
+            }
         }
         let path = dir.join("manifest.toml");
         std::fs::write(&path, manifest(scene, seed, runs, &files)).map_err(|e| Error::io(&path, e))

@@ -18,7 +18,9 @@ impl Needs {
     pub const NONE: Needs = Needs(0);
     /// Mean velocity (profiles, grid).
     pub const VELOCITY: Needs = Needs(1);
-    /// Velocity fluctuations (granular temperature).
+    /// Velocity fluctuations (granular temperature): every particle's whole displacement of
+    /// each step, each [`Move`] naming its particle, so a probe can sum a particle's moves of
+    /// one step into its step displacement (a spot model moves a particle once per spot).
     pub const TEMPERATURE: Needs = Needs(1 << 1);
     /// Tracked tracer particles (current positions).
     pub const TRACERS: Needs = Needs(1 << 2);
@@ -30,9 +32,14 @@ impl Needs {
     pub const DIFFUSION: Needs = Needs(1 << 5);
     /// Packing structure.
     pub const PACKING: Needs = Needs(1 << 6);
+    /// The mean velocity everywhere below the top of interest, not only at the profile
+    /// heights (velocity maps, residence along streamlines): the CKM keeps every level.
+    pub const MAP: Needs = Needs(1 << 7);
     /// Everything a model that moves particles can provide (the void and spot models).
     pub const PARTICLE_MODEL: Needs = Needs(
         Self::VELOCITY.0
+            | Self::TEMPERATURE.0
+            | Self::MAP.0
             | Self::TRACERS.0
             | Self::PATHS.0
             | Self::DIFFUSION.0
@@ -50,7 +57,7 @@ impl Needs {
     }
     /// Flag names, for manifests and messages.
     pub fn names(self) -> Vec<&'static str> {
-        const NAMES: [&str; 7] = [
+        const NAMES: [&str; 8] = [
             "velocity",
             "temperature",
             "tracers",
@@ -58,6 +65,7 @@ impl Needs {
             "layers",
             "diffusion",
             "packing",
+            "map",
         ];
         (0..NAMES.len())
             .filter(|i| self.0 & (1 << i) != 0)
@@ -181,6 +189,8 @@ pub struct Tracer {
 /// One particle displacement of this step, for velocity binning.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Move {
+    /// The particle's id in the model's [`ParticleSet`].
+    pub id: u32,
     /// Position before the move (d).
     pub from: Point3<f64>,
     /// Position after the move (d).
@@ -230,6 +240,10 @@ pub struct View<'a> {
     pub moves: &'a [Move],
     /// The particles, for particle models.
     pub particles: Option<&'a dyn ParticleSet>,
+    /// Time one step lasts in the steady field's time unit (the CKM: the time its drain per
+    /// step takes), so that a field's velocity times this is a displacement per step; 1 for
+    /// models without a field, whose moves already are displacements per step.
+    pub step_duration: f64,
 }
 
 /// The index of the point nearest `seed` among `count` points given by `position` (the

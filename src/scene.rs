@@ -17,8 +17,10 @@ mod probes;
 pub use crate::models::ckm::settings::{BTableSpec, CkmSpec};
 pub use crate::models::spot::settings::SpotSpec;
 pub use crate::models::void::settings::VoidSpec;
-pub use compare::{BFitSpec, BandSpec, CompareSpec, DiffusionSpec, PackingSpec, SCORE_NAMES};
-pub use probes::ProbeSpec;
+pub use compare::{
+    BFitSpec, BandSpec, CompareSpec, DiffusionSpec, MapSpec, PackingSpec, SCORE_NAMES,
+};
+pub use probes::{ProbeSpec, ResidenceSpec};
 
 use crate::budget::{Budget, Footprint};
 use crate::error::{Error, InvalidField, Result};
@@ -418,6 +420,12 @@ impl Scene {
         for (k, probe) in raw.probes.iter().enumerate() {
             probe.validate(&format!("probe[{k}]"), &silo)?;
         }
+        // Snapshots go to a folder per model, named by the model.
+        if raw.probes.iter().any(ProbeSpec::writes_files) {
+            for (k, m) in models.iter().enumerate() {
+                folder_name(&format!("model[{k}].name"), m.name())?;
+            }
+        }
         let compare = raw.compare.clone().unwrap_or(CompareSpec {
             replicas: 1,
             ..CompareSpec::default()
@@ -481,6 +489,12 @@ impl Scene {
 /// The scene's name, which names its output directory: letters, digits, `-`, `_`, `.`, and
 /// not hidden.
 fn scene_name(name: String) -> Result<String, InvalidField> {
+    folder_name("name", &name)?;
+    Ok(name)
+}
+
+/// A name that names an output folder: letters, digits, '-', '_' or '.', not starting with '.'.
+fn folder_name(field: &str, name: &str) -> Result<(), InvalidField> {
     if name.is_empty()
         || !name
             .chars()
@@ -488,13 +502,13 @@ fn scene_name(name: String) -> Result<String, InvalidField> {
         || name.starts_with('.')
     {
         return Err(bad(
-            "name",
+            field,
             format!(
                 "{name:?} must be letters, digits, '-', '_' or '.' (it names the output directory)"
             ),
         ));
     }
-    Ok(name)
+    Ok(())
 }
 
 impl SiloSpec {

@@ -11,6 +11,7 @@ use crate::probe::packing::{PackingBox, PackingProbe};
 use crate::probe::profile::VelocityProfile;
 use crate::probe::streamline::Streamlines;
 use crate::probe::tracers::Tracers;
+use crate::probe::velocity_map::{MapGrid, VelocityMap};
 use crate::probe::{Probe, Table};
 use crate::scene::{ModelConfig, ProbeSpec, Scene};
 use nalgebra::{Point3, Vector3};
@@ -21,6 +22,10 @@ pub const DIFFUSION_SNAPSHOTS: usize = 8;
 
 /// A row of the packing probe's table: quantity, snapshot, drained volume, x (d), z (d), value.
 pub type PackingRow = (String, usize, f64, f64, f64, f64);
+
+/// A cell of the velocity map, as the probe's table: x, y, z (d), particle-steps, mean v_x,
+/// mean v_z (downward), std v_x, std v_z (d per step; NaN where not predicted).
+pub type MapRow = [f64; 8];
 
 /// What one job measured.
 #[derive(Debug, Clone)]
@@ -47,6 +52,10 @@ pub struct JobOutcome {
     pub slab_columns: bool,
     /// The packing probe's rows.
     pub packing: Vec<PackingRow>,
+    /// The velocity map's cells, in the grid's order (empty unless `[compare] velocity_map`).
+    pub map: Vec<MapRow>,
+    /// Residence: (release height [d], radius [d], drained at exit [V_p], NaN while inside).
+    pub residence: Vec<(f64, f64, f64)>,
 }
 
 /// Heights (d) and bin width (d) of the scene's velocity-profile probe; none without one.
@@ -266,6 +275,16 @@ fn plan_probes(scene: &Scene, model: usize, needs: Needs) -> ProbePlan {
             p.bin,
         )));
     }
+    if let (true, Some(m)) = (needs.contains(Needs::MAP), &scene.compare.velocity_map) {
+        probes.push(Box::new(VelocityMap::new(
+            &scene.silo,
+            MapGrid::new(&scene.silo, m.cell, m.cell_y),
+            m.every,
+        )));
+    }
+    if let (true, Some(r)) = (needs.contains(Needs::TRACERS), &scene.compare.residence) {
+        probes.push(Box::new(r.probe(&scene.silo)));
+    }
     ProbePlan {
         probes,
         seeds,
@@ -301,6 +320,19 @@ fn run_one(
     let diffusion =
         table("diffusion_samples").map_or(vec![Vec::new(); DIFFUSION_SNAPSHOTS], parse_diffusion);
     let packing = table("packing").map_or(Vec::new(), parse_packing);
+    let rows = |name: &str| {
+        table(name).map_or(Vec::new(), |t| {
+            t.rows.iter().map(|r| numbers(r)).collect::<Vec<_>>()
+        })
+    };
+    let map = rows("velocity_map")
+        .into_iter()
+        .map(|v| std::array::from_fn(|k| v[k]))
+        .collect();
+    let residence = rows("residence")
+        .into_iter()
+        .map(|v| (v[0], v[4], v[5]))
+        .collect();
     let view = final_model.view();
     let particles = view.particles.map_or(Vec::new(), |p: &dyn ParticleSet| {
         (0..p.count())
@@ -335,6 +367,8 @@ fn run_one(
         particles,
         diffusion,
         interface_points,
+        map,
+        residence,
     })
 }
 

@@ -4,10 +4,13 @@
 pub mod diffusion;
 pub mod packing;
 pub mod profile;
+pub mod residence;
+pub mod snapshots;
 pub mod streamline;
 pub mod tracers;
+pub mod velocity_map;
 
-use crate::model::{Request, View};
+use crate::model::{Needs, Request, View};
 
 /// A table of results: one CSV file, header row first.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,6 +51,11 @@ impl Table {
 
 /// An observable of a running model.
 pub trait Probe: Send {
+    /// Told, before anything else, what the model provides: a probe that can do without part
+    /// of what it would ask (the velocity map's spreads of a model that predicts the mean
+    /// field only, the snapshots of a model without particles) drops it here, and says so in
+    /// its results, so that one scene's probes run on every model.
+    fn fit(&mut self, _provides: Needs) {}
     /// What the probe needs the model to provide.
     fn request(&self) -> Request;
     /// Called once after setup, before the first step.
@@ -56,6 +64,11 @@ pub trait Probe: Send {
     fn observe(&mut self, view: &View<'_>);
     /// The results, from everything observed and the final view.
     fn finish(&mut self, view: &View<'_>) -> Table;
+    /// Files beside the table (particle snapshots), taken after [`Probe::finish`]: paths
+    /// relative to the model's own folder of the output, and their bytes.
+    fn files(&mut self) -> Vec<(String, Vec<u8>)> {
+        Vec::new()
+    }
 }
 
 /// Gauss-Legendre nodes on `[-1, 1]` and weights, three points (exact for quintics).

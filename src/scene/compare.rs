@@ -2,7 +2,7 @@
 //! checks against the scene's models and silo.
 
 use super::ModelConfig;
-use super::probes::{default_bin, seeds_of};
+use super::probes::{ResidenceSpec, check_map_cells, default_bin, default_every, seeds_of};
 use crate::error::InvalidField;
 use crate::settings::{bad, num};
 use crate::silo::Silo;
@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 
 /// Every score a comparison can report, as in `scores.csv` (a band must name one of them;
 /// `tests/compare.rs` checks that the shipped comparisons report no other).
-pub const SCORE_NAMES: [&str; 19] = [
+pub const SCORE_NAMES: [&str; 22] = [
     "mean_flow_l2",
     "data_l2",
     "b_fit",
@@ -30,6 +30,9 @@ pub const SCORE_NAMES: [&str; 19] = [
     "g_max_below_0.99",
     "parabola_spread",
     "streamline_distance",
+    "velocity_map_l2",
+    "temperature_slope",
+    "temperature_linear_slope",
     "cpu_seconds",
 ];
 
@@ -72,6 +75,10 @@ pub struct CompareSpec {
     pub packing: Option<PackingSpec>,
     /// The heights b_fit fits; every profile height by default.
     pub b_fit: Option<BFitSpec>,
+    /// Velocity and granular-temperature maps (the thesis's Figs. 8, 11, 12); none: not mapped.
+    pub velocity_map: Option<MapSpec>,
+    /// Residence times of particles released at heights; none: not measured.
+    pub residence: Option<ResidenceSpec>,
     /// Score bands a test holds the scene to.
     #[serde(default, rename = "band")]
     pub bands: Vec<BandSpec>,
@@ -128,6 +135,28 @@ pub struct PackingSpec {
     /// Cell width of the solid-fraction maps (d); the velocity grid's 1 d by default.
     #[serde(default = "default_bin")]
     pub bin: f64,
+}
+
+fn default_min_samples() -> f64 {
+    100.0
+}
+
+/// `[compare.velocity_map]`: the grid of the velocity and temperature maps and which cells
+/// the std(v_x) against v_z fit takes.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MapSpec {
+    /// Cell size across and up (d).
+    #[serde(default = "default_bin")]
+    pub cell: f64,
+    /// Cell size through a 3D silo's thickness (d); the whole thickness by default.
+    pub cell_y: Option<f64>,
+    /// Particle-steps a cell needs (all replicas together) to enter the fit.
+    #[serde(default = "default_min_samples")]
+    pub min_samples: f64,
+    /// Sample every this many steps (the first, then every `every`-th).
+    #[serde(default = "default_every")]
+    pub every: u64,
 }
 
 /// `[[compare.band]]`: a score must lie in `[min, max]`.
@@ -337,6 +366,21 @@ impl CompareSpec {
         }
         if let Some(seeds) = &self.streamline_seeds {
             seeds_of("compare.streamline_seeds", silo, seeds)?;
+        }
+        if let Some(m) = &self.velocity_map {
+            check_map_cells("compare.velocity_map", silo, m.cell, m.cell_y, m.every)?;
+            if !(m.min_samples.is_finite() && (1.0..=1e12).contains(&m.min_samples)) {
+                return Err(bad(
+                    "compare.velocity_map.min_samples",
+                    format!(
+                        "must lie in [1, 1e12] particle-steps (got {})",
+                        m.min_samples
+                    ),
+                ));
+            }
+        }
+        if let Some(r) = &self.residence {
+            r.validate("compare.residence", silo)?;
         }
         if let Some(BFitSpec { z }) = &self.b_fit
             && !(z[0].is_finite() && z[1].is_finite() && 0.0 <= z[0] && z[0] < z[1])

@@ -37,7 +37,13 @@ pub(super) fn plan(
                 tracers += seeds.len() as f64;
                 every_level = true;
             }
+            // The CKM keeps every level for maps and for residence along its streamlines.
+            ProbeSpec::VelocityMap { .. } | ProbeSpec::Residence(_) => every_level = true,
+            ProbeSpec::Snapshots { .. } => {}
         }
+    }
+    if compare.velocity_map.is_some() || compare.residence.is_some() {
+        every_level = true;
     }
     if let Some(seeds) = &compare.streamline_seeds {
         tracers += seeds.len() as f64 * POINTS_PER_SEED;
@@ -55,6 +61,42 @@ pub(super) fn plan(
         tracers,
         every_level,
     }
+}
+
+/// Particles (an upper bound) a packing of `silo` holds: bulk close packing over its volume.
+fn particles(silo: &Silo) -> f64 {
+    match silo.thickness() {
+        Some(t) => 2f64.sqrt() * silo.width() * t * silo.height(),
+        None => 2.0 / 3f64.sqrt() * silo.width() * silo.height(),
+    }
+}
+
+/// A velocity map's cells of `cell` (d) and its per-particle bookkeeping.
+fn map_term(field: String, silo: &Silo, cell: f64, cell_y: Option<f64>) -> Term {
+    let ny = match (silo.thickness(), cell_y) {
+        (Some(t), Some(c)) => (t / c).round().max(1.0),
+        _ => 1.0,
+    };
+    let cells =
+        (silo.width() / cell).round().max(1.0) * (silo.height() / cell).round().max(1.0) * ny;
+    Term::new(
+        field,
+        format!("{} map cells of {} d", count(cells), num(cell)),
+        cells * (40.0 + ROW_BYTES) + particles(silo) * 32.0,
+    )
+}
+
+/// Residence rows: every particle of the release layers, or the CKM's grid.
+fn residence_term(field: String, silo: &Silo, spec: &super::ResidenceSpec) -> Term {
+    let per_height = particles(silo) / silo.height() * spec.layer
+        + (silo.width() / spec.spacing).ceil()
+            * (silo.thickness().unwrap_or(1.0) / spec.spacing).ceil();
+    let rows = per_height * spec.heights.len() as f64;
+    Term::new(
+        field,
+        format!("{} residence rows", count(rows)),
+        rows * (ROW_BYTES + 48.0),
+    )
 }
 
 /// The probes' and the comparison's share of one job that takes `steps` steps.
@@ -96,7 +138,34 @@ fn observers(
                     points * ROW_BYTES,
                 ));
             }
+            ProbeSpec::VelocityMap { cell, cell_y, .. } => {
+                terms.push(map_term(field(&path, "cell"), silo, *cell, *cell_y));
+            }
+            ProbeSpec::Residence(spec) => {
+                terms.push(residence_term(field(&path, "heights"), silo, spec));
+            }
+            ProbeSpec::Snapshots { .. } => {
+                if let Some((key, n)) = p.snapshots(steps, plan.drained) {
+                    // A dump line and a VTK entry of about 100 bytes each per particle.
+                    terms.push(Term::new(
+                        field(&path, key),
+                        format!("{} snapshots of every particle", count(n)),
+                        n * particles(silo) * 200.0,
+                    ));
+                }
+            }
         }
+    }
+    if let Some(m) = &compare.velocity_map {
+        terms.push(map_term(
+            "compare.velocity_map.cell".into(),
+            silo,
+            m.cell,
+            m.cell_y,
+        ));
+    }
+    if let Some(r) = &compare.residence {
+        terms.push(residence_term("compare.residence.heights".into(), silo, r));
     }
     if let Some(layer) = compare.layer_thickness {
         // The mixing score's particle lists per layer and 1 d column, and the interfaces.

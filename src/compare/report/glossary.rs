@@ -35,18 +35,19 @@ pub struct Entry {
 }
 
 /// Family headings, in report order (that of the score families).
-pub const FAMILY_ORDER: [&str; 7] = [
+pub const FAMILY_ORDER: [&str; 8] = [
     "Mean flow",
     "b fitted from the mean flow",
     "Diffusion",
     "Mixing",
     "Packing",
     "Streamlines",
+    "Velocity and temperature maps",
     "Cost",
 ];
 
 /// Every score the families write.
-pub const GLOSSARY: [Entry; 19] = [
+pub const GLOSSARY: [Entry; 22] = [
     Entry {
         score: "mean_flow_l2",
         family: "Mean flow",
@@ -181,7 +182,31 @@ pub const GLOSSARY: [Entry; 19] = [
         unit: "d",
         judge: Judge::Distance,
         direction: "lower is better; 0 when the mean paths coincide",
-        meaning: "Mean |x - x_ref| between the model's and the reference's mean tracer paths, over the heights both reach",
+        meaning: "Mean |x - x_ref| between the model's and the reference's mean tracer paths, every path cut to the common length (the shortest any model reaches from the seed)",
+    },
+    Entry {
+        score: "velocity_map_l2",
+        family: "Velocity and temperature maps",
+        unit: "",
+        judge: Judge::Distance,
+        direction: "lower is better; 0 when the expected v_z maps agree",
+        meaning: "Relative L2 distance over the map's cells of the model's expected v_z (in units of the mean descent speed) from the reference model's, with the replicas' noise subtracted, over the cells every replica of both fills",
+    },
+    Entry {
+        score: "temperature_slope",
+        family: "Velocity and temperature maps",
+        unit: "",
+        judge: Judge::Detail,
+        direction: "not ranked: no measurement of it exists (the thesis's Fig. 12 shows it for its spot model)",
+        meaning: "Slope of ln std(v_x) against ln v_z over the map's cells: how the granular temperature grows with the flow (0.5 for independent hops of one size, as the void model's)",
+    },
+    Entry {
+        score: "temperature_linear_slope",
+        family: "Velocity and temperature maps",
+        unit: "",
+        judge: Judge::NearTarget,
+        direction: "nearer Choi's 0.2 is better, loosely (he measured it above the orifice, varying the orifice)",
+        meaning: "Straight-line slope of std(v_x) against v_z over the map's cells",
     },
     Entry {
         score: "cpu_seconds",

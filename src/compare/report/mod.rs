@@ -223,7 +223,7 @@ fn detail(c: &Comparison, doc: &mut Document) {
 }
 
 /// `s` with its first letter upper case.
-fn capitalise(s: &str) -> String {
+pub fn capitalise(s: &str) -> String {
     let mut chars = s.chars();
     chars.next().map_or(String::new(), |f| {
         f.to_uppercase().collect::<String>() + chars.as_str()

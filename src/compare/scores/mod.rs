@@ -10,7 +10,9 @@ pub mod mean_flow;
 pub mod mixing;
 pub mod packing;
 pub mod reference_data;
+pub mod residence;
 pub mod streamlines;
+pub mod velocity_map;
 
 use super::Score;
 use super::jobs::{self, JobOutcome};
@@ -30,13 +32,15 @@ pub trait ScoreFamily: Sync {
 }
 
 /// Every family, in the order of the score table, the CSV files and the figures.
-pub const FAMILIES: [&dyn ScoreFamily; 9] = [
+pub const FAMILIES: [&dyn ScoreFamily; 11] = [
     &mean_flow::MeanFlow,
     &b_fit::BFit,
     &diffusion::Diffusion,
     &mixing::Mixing,
     &packing::PackingScores,
     &streamlines::StreamlineScores,
+    &velocity_map::VelocityMaps,
+    &residence::ResidenceTimes,
     &reference_data::ReferenceDataFits,
     &cost::Cost,
     &literature::Literature,

@@ -2,6 +2,11 @@
 //! paths cross each whole height below the seed), the spread of `(x - x_h)^2 / z` along it
 //! (`parabola_spread`, 0 for the CKM's parabolas) and its mean distance from the reference
 //! model's path (`streamline_distance`), with the chart.
+//!
+//! Every model's path from a seed is cut to the common length, the shortest drop any model's
+//! path reaches from it (a particle model's tracers go only as far as its run takes them,
+//! the CKM's to the orifice), so that all of them are drawn and scored over the same heights;
+//! the caption gives the length per seed.
 
 use super::{Outcomes, ScoreFamily, Scored};
 use crate::compare::stats::mean_ci;
@@ -36,12 +41,13 @@ impl ScoreFamily for StreamlineScores {
             .iter()
             .map(|s| *s.last().expect("seed has z"))
             .collect();
+        let (paths, common) = common_paths(o, &seed_heights);
         for m in 0..o.names.len() {
-            model(o, m, &seed_heights, &mut table, &mut series, &mut out);
+            model(o, m, &paths, &mut table, &mut series, &mut out);
         }
         series.retain(|s| !s.points.is_empty());
         out.captions
-            .push(("streamlines.svg".into(), caption(o, &seed_heights)));
+            .push(("streamlines.svg".into(), caption(o, &seed_heights, &common)));
         out.tables.push(table);
         out.charts.push((
             "streamlines.svg".into(),
@@ -88,20 +94,46 @@ fn mean_paths(o: &Outcomes, m: usize, seed_heights: &[f64]) -> Vec<MeanPath> {
         .collect()
 }
 
-/// Model `m`'s rows, series and scores.
+/// Every model's mean paths cut to the common length per seed, and that length (d of drop
+/// below the seed; none where no model has a path).
+fn common_paths(o: &Outcomes, seed_heights: &[f64]) -> (Vec<Vec<MeanPath>>, Vec<Option<f64>>) {
+    let mut paths: Vec<Vec<MeanPath>> = (0..o.names.len())
+        .map(|m| mean_paths(o, m, seed_heights))
+        .collect();
+    let common: Vec<Option<f64>> = seed_heights
+        .iter()
+        .enumerate()
+        .map(|(s, z0)| {
+            paths
+                .iter()
+                .filter_map(|p| p[s].last().map(|l| z0 - l.0))
+                .reduce(f64::min)
+        })
+        .collect();
+    for model in &mut paths {
+        for (s, path) in model.iter_mut().enumerate() {
+            if let Some(length) = common[s] {
+                path.retain(|&(z, _)| seed_heights[s] - z <= length + 1e-9);
+            }
+        }
+    }
+    (paths, common)
+}
+
+/// Model `m`'s rows, series and scores, from every model's cut mean paths.
 fn model(
     o: &Outcomes,
     m: usize,
-    seed_heights: &[f64],
+    all: &[Vec<MeanPath>],
     table: &mut Table,
     series: &mut Vec<Series>,
     out: &mut Scored,
 ) {
     let name = &o.names[m];
     let (xh, _) = o.scene.silo.orifice().center();
-    let paths = mean_paths(o, m, seed_heights);
+    let paths = &all[m];
     let reference_index = o.reference_of(m);
-    let reference_paths = reference_index.map(|r| mean_paths(o, r, seed_heights));
+    let reference_paths = reference_index.map(|r| &all[r]);
     let (mut distance, mut parabola) = (Vec::new(), Vec::new());
     for (s, path) in paths.iter().enumerate() {
         for &(z, x) in path {
@@ -162,15 +194,16 @@ fn model(
             v,
             None,
             &format!(
-                "d, mean |x - x_ref| along the paths, reference {}",
+                "d, mean |x - x_ref| along the paths cut to the common length, reference {}",
                 reference_index.map_or(String::new(), |r| o.names[r].clone())
             ),
         );
     }
 }
 
-/// The streamline chart's caption: what is drawn and how far each model's paths reach.
-fn caption(o: &Outcomes, seed_heights: &[f64]) -> String {
+/// The streamline chart's caption: what is drawn, how far each model's paths reach, and the
+/// common length they are cut to.
+fn caption(o: &Outcomes, seed_heights: &[f64], common: &[Option<f64>]) -> String {
     let reach: Vec<String> = (0..o.names.len())
         .filter_map(|m| {
             let drops: Vec<f64> = mean_paths(o, m, seed_heights)
@@ -200,8 +233,24 @@ fn caption(o: &Outcomes, seed_heights: &[f64]) -> String {
             ))
         })
         .collect();
+    let cut: Vec<String> = common
+        .iter()
+        .zip(seed_heights)
+        .enumerate()
+        .filter_map(|(s, (l, z0))| {
+            l.map(|l| {
+                format!(
+                    "seed {} (z = {} d): {} d",
+                    s + 1,
+                    crate::report::number::short(*z0),
+                    crate::report::number::short(l)
+                )
+            })
+        })
+        .collect();
     format!(
-        "Mean tracer paths from the common seeds: for each whole height below a seed, the mean x at which the model's tracers (all replicas) cross it. A path ends at the lowest height its tracers reached by the end of the run, so path lengths differ between models without any error; the drops reached below the seeds are: {}. `streamline_distance` compares two models only over the heights both reach.",
+        "Mean tracer paths from the common seeds: for each whole height below a seed, the mean x at which the model's tracers (all replicas) cross it. A particle model's tracers get only as far as its run takes them (the CKM's reach the orifice), so every model's path is cut to the common length, the shortest drop any model's path reaches from that seed, and drawn and scored (`streamline_distance`, `parabola_spread`) over it alone: {}. Uncut, the drops reached below the seeds are: {}.",
+        cut.join(", "),
         reach.join(", ")
     )
 }

@@ -73,7 +73,7 @@ impl Model for CkmModel {
     }
 
     fn provides(&self) -> Needs {
-        Needs::VELOCITY | Needs::TRACERS | Needs::PATHS
+        Needs::VELOCITY | Needs::MAP | Needs::TRACERS | Needs::PATHS
     }
 
     fn setup(&mut self, silo: &Silo, request: &Request, _rng: &mut SimRng) -> Result<()> {
@@ -90,8 +90,9 @@ impl Model for CkmModel {
             .max(request.top_of_interest)
             .min(silo.height())
             .max(cfg.start_height);
-        let every_step =
-            request.needs.contains(Needs::TRACERS) || request.needs.contains(Needs::PATHS);
+        let every_step = request.needs.contains(Needs::TRACERS)
+            || request.needs.contains(Needs::PATHS)
+            || request.needs.contains(Needs::MAP);
         if let Some(&h) = request.heights.iter().find(|&&h| h < cfg.start_height) {
             return Err(cfg.invalid(
                 "start_height",
@@ -154,6 +155,7 @@ impl Model for CkmModel {
             tracers: &self.tracers,
             moves: &[],
             particles: None,
+            step_duration: self.config.drain_per_step / self.drain_rate,
         }
     }
 

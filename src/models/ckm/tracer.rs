@@ -165,6 +165,37 @@ pub fn advect(
     (Point3::from(y), drained, tries)
 }
 
+/// The right-hand side of a streamline with height as the variable: the state is `(x, y, t)`,
+/// `t` the travel time, so the streamline carries its own clock (going down, `t` grows).
+fn height_rhs(field: &dyn SteadyField) -> impl Fn(f64, Vector3<f64>) -> Vector3<f64> + '_ {
+    move |z: f64, y: Vector3<f64>| {
+        let s = field.sample(Point3::new(y.x, y.y, z));
+        let down = s.down.max(f64::MIN_POSITIVE);
+        Vector3::new(
+            -s.horizontal[0] / down,
+            -s.horizontal[1] / down,
+            -1.0 / down,
+        )
+    }
+}
+
+/// The time (the field's unit) a particle at `seed` (d) takes down its streamline to the
+/// floor (a hair above it, where the field is discontinuous at the orifice's edges), and the
+/// number of steps tried.
+pub fn travel_time(field: &dyn SteadyField, seed: Point3<f64>, tolerance: f64) -> (f64, u64) {
+    let state = Vector3::new(seed.x, seed.y, 0.0);
+    let (y, _, tries) = integrate(
+        height_rhs(field),
+        state,
+        seed.z,
+        1e-9,
+        tolerance,
+        |_| false,
+        |_, _| {},
+    );
+    (y.z, tries)
+}
+
 /// The streamline from `seed` (d) down to height `z_end` (d), as points every `spacing` (d) of
 /// height (plus the ends). Returns the points and the number of steps tried.
 pub fn streamline(
@@ -174,30 +205,21 @@ pub fn streamline(
     spacing: f64,
     tolerance: f64,
 ) -> (Vec<Point3<f64>>, u64) {
-    // State (x, y, t): t is the travel time, so the streamline carries its own clock.
-    let rhs = |z: f64, y: Vector3<f64>| {
-        let s = field.sample(Point3::new(y.x, y.y, z));
-        let down = s.down.max(f64::MIN_POSITIVE);
-        Vector3::new(
-            -s.horizontal[0] / down,
-            -s.horizontal[1] / down,
-            -1.0 / down,
-        )
-    };
+    let rhs = height_rhs(field);
     let mut points = vec![seed];
     let mut next_out = seed.z - spacing;
     let mut total_tries = 0;
     let mut state = Vector3::new(seed.x, seed.y, 0.0);
     let mut z = seed.z;
     while next_out > z_end {
-        let (y, _, tries) = integrate(rhs, state, z, next_out, tolerance, |_| false, |_, _| {});
+        let (y, _, tries) = integrate(&rhs, state, z, next_out, tolerance, |_| false, |_, _| {});
         total_tries += tries;
         state = y;
         z = next_out;
         points.push(Point3::new(y.x, y.y, z));
         next_out -= spacing;
     }
-    let (y, _, tries) = integrate(rhs, state, z, z_end, tolerance, |_| false, |_, _| {});
+    let (y, _, tries) = integrate(&rhs, state, z, z_end, tolerance, |_| false, |_, _| {});
     total_tries += tries;
     points.push(Point3::new(y.x, y.y, z_end));
     (points, total_tries)

@@ -275,8 +275,13 @@ impl Model for DemModel {
     }
 
     fn provides(&self) -> Needs {
-        let particles =
-            Needs::VELOCITY | Needs::TRACERS | Needs::PATHS | Needs::DIFFUSION | Needs::LAYERS;
+        let particles = Needs::VELOCITY
+            | Needs::TEMPERATURE
+            | Needs::MAP
+            | Needs::TRACERS
+            | Needs::PATHS
+            | Needs::DIFFUSION
+            | Needs::LAYERS;
         match &self.config.data {
             Some(d) if d.radii => particles | Needs::PACKING,
             _ => particles,
@@ -397,6 +402,7 @@ impl Model for DemModel {
             tracers: &self.tracers,
             moves: &self.moves,
             particles: Some(&self.particles),
+            step_duration: 1.0,
         }
     }
 

@@ -86,7 +86,11 @@ impl Particles {
                 Some(q) => {
                     let jumped = (0..3).any(|a| (p[a] - q[a]).abs() > wrap[a]);
                     if !jumped {
-                        moves.push(Move { from: q, to: p });
+                        moves.push(Move {
+                            id: k as u32,
+                            from: q,
+                            to: p,
+                        });
                     }
                     self.position[k] = Some(p);
                 }

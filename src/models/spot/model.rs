@@ -112,8 +112,9 @@ impl Model for SpotModel {
         self.moves.clear();
         if self.needs.contains(Needs::VELOCITY) {
             let moves = &mut self.moves;
-            state.step(rng, |_, from, to| {
+            state.step(rng, |id, from, to| {
                 moves.push(Move {
+                    id,
                     from: Point3::from(from),
                     to: Point3::from(to),
                 })
@@ -174,6 +175,7 @@ impl Model for SpotModel {
             tracers: &self.tracers,
             moves: &self.moves,
             particles: self.state.as_ref().map(|s| s as &dyn ParticleSet),
+            step_duration: 1.0,
         }
     }
 

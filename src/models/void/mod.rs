@@ -276,8 +276,8 @@ pub struct VoidModel {
     tracer_ids: Vec<(usize, u32)>,
     tracers: Vec<Tracer>,
     moves: Vec<Move>,
-    /// This step's drops as (from site, to site), reused between steps.
-    events: Vec<(u32, u32)>,
+    /// This step's drops as (particle, from site, to site), reused between steps.
+    events: Vec<(u32, u32, u32)>,
     /// Particle volumes one site stands for on the common clock
     /// ([`crate::model::clock_volume_per_particle`]): about 1, or for a 2D lattice in a 3D
     /// slab about the slab's column behind it, `T (sqrt 3 / 2) sqrt 2`, so that the same
@@ -367,10 +367,11 @@ impl Model for VoidModel {
         let active = if self.needs.contains(Needs::VELOCITY) {
             let events = &mut self.events;
             events.clear();
-            let active = state.step(rng, self.config.kappa, |_, from, to| {
-                events.push((from, to))
+            let active = state.step(rng, self.config.kappa, |id, from, to| {
+                events.push((id, from, to))
             });
-            self.moves.extend(events.iter().map(|&(from, to)| Move {
+            self.moves.extend(events.iter().map(|&(id, from, to)| Move {
+                id,
                 from: state.position(from),
                 to: state.position(to),
             }));
@@ -402,6 +403,7 @@ impl Model for VoidModel {
             tracers: &self.tracers,
             moves: &self.moves,
             particles: self.state.as_ref().map(|s| s as &dyn ParticleSet),
+            step_duration: 1.0,
         }
     }
 

@@ -251,6 +251,7 @@ mod tests {
             tracers: &[],
             moves: &[],
             particles: Some(&set),
+            step_duration: 1.0,
         };
         // Target 4 particle volumes, 4 snapshots: 1, 2, 3 due at 1, 2, 3; 4 is the end.
         let mut probe = PackingProbe::new(

@@ -339,7 +339,8 @@ impl Chart {
     }
 
     /// Each series' line through its shown points (unless markers only) and a marker on every
-    /// point, or on every k-th so that about 25 are drawn.
+    /// point, or, on a line, on every k-th so that about 25 are drawn (a scatter of markers
+    /// only shows every point: each is a datum).
     fn write_series(&self, out: &mut String, axes: &Axes) {
         for s in &self.series {
             let visible: Vec<(f64, f64)> =
@@ -365,7 +366,11 @@ impl Chart {
                     s.style.dash
                 );
             }
-            let every = (visible.len() / 25).max(1);
+            let every = if s.markers_only {
+                1
+            } else {
+                (visible.len() / 25).max(1)
+            };
             let style = drawn_style(s);
             for p in visible.iter().step_by(every) {
                 marker(out, axes.sx(p.0), axes.sy(p.1), style);

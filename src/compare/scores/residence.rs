@@ -1,0 +1,161 @@
+//! Residence times: per model, release height and radius bin, the distribution of the drained
+//! volume until a released particle leaves (all replicas pooled): how many were released, how
+//! many left within the run, and the quartiles, as `residence.csv` and one chart panel per
+//! release height. No score: the distributions are read, not ranked.
+//!
+//! A particle model's particles still inside at the end of its run are censored: they leave
+//! after more than the run drained, which is all that is known of them. A quartile is given
+//! only where it falls among the particles that left (else it is blank, "beyond the run").
+//! The CKM follows its streamlines to the floor, so its residences are never censored.
+
+use super::{Outcomes, ScoreFamily, Scored};
+use crate::model::Needs;
+use crate::probe::Table;
+use crate::report::number;
+use crate::report::svg::{Chart, STYLES, Series, stacked};
+use crate::scene::Scene;
+
+/// The residence family.
+pub struct ResidenceTimes;
+
+impl ScoreFamily for ResidenceTimes {
+    fn needs(&self, scene: &Scene) -> Needs {
+        if scene.compare.residence.is_some() {
+            Needs::TRACERS | Needs::MAP
+        } else {
+            Needs::NONE
+        }
+    }
+
+    fn score(&self, o: &Outcomes) -> Scored {
+        let mut out = Scored::default();
+        let Some(spec) = &o.scene.compare.residence else {
+            return out;
+        };
+        let mut table = Table::new(
+            "residence",
+            &[
+                "model",
+                "release [d]",
+                "radius from [d]",
+                "radius to [d]",
+                "released",
+                "left",
+                "q25 [V_p]",
+                "median [V_p]",
+                "q75 [V_p]",
+            ],
+        );
+        let mut panels = Vec::new();
+        for &h in &spec.heights {
+            let mut series = Vec::new();
+            for m in 0..o.names.len() {
+                let values: Vec<(f64, f64)> = o
+                    .of(m)
+                    .iter()
+                    .flat_map(|j| j.residence.iter())
+                    .filter(|r| r.0 == h)
+                    .map(|r| (r.1, r.2))
+                    .collect();
+                if values.is_empty() {
+                    continue;
+                }
+                let bins = (values.iter().map(|v| v.0).fold(0.0, f64::max) / spec.radius_bin)
+                    .floor() as usize
+                    + 1;
+                let (mut medians, mut quartiles) = (Vec::new(), Vec::new());
+                for b in 0..bins {
+                    let (lo, hi) = (b as f64 * spec.radius_bin, (b + 1) as f64 * spec.radius_bin);
+                    let inside: Vec<f64> = values
+                        .iter()
+                        .filter(|v| (lo..hi).contains(&v.0))
+                        .map(|v| v.1)
+                        .collect();
+                    if inside.is_empty() {
+                        continue;
+                    }
+                    let q = quartiles_of(&inside);
+                    let left = inside.iter().filter(|v| v.is_finite()).count();
+                    let cell = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
+                    table.rows.push(vec![
+                        o.names[m].clone(),
+                        h.to_string(),
+                        lo.to_string(),
+                        hi.to_string(),
+                        inside.len().to_string(),
+                        left.to_string(),
+                        cell(q[0]),
+                        cell(q[1]),
+                        cell(q[2]),
+                    ]);
+                    let centre = 0.5 * (lo + hi);
+                    if let Some(v) = q[1] {
+                        medians.push((centre, v));
+                    }
+                    quartiles.extend([q[0], q[2]].into_iter().flatten().map(|v| (centre, v)));
+                }
+                let style = STYLES[m % STYLES.len()];
+                series.push(Series {
+                    label: format!("{} median", o.names[m]),
+                    points: medians,
+                    style,
+                    markers_only: false,
+                });
+                series.push(Series {
+                    label: format!("{} quartiles", o.names[m]),
+                    points: quartiles,
+                    style,
+                    markers_only: true,
+                });
+            }
+            series.retain(|s| !s.points.is_empty());
+            panels.push(Chart {
+                title: format!("released at z = {} d", number::short(h)),
+                x_label: "radius |x - x_h| [d]".into(),
+                y_label: "drained until it leaves [V_p]".into(),
+                series,
+                log_x: false,
+                // The CKM's stagnant corners hold particles for decades longer.
+                log_y: true,
+            });
+        }
+        out.charts.push((
+            "residence.svg".into(),
+            stacked(
+                "Residence: drained volume until a released particle leaves",
+                &panels,
+            ),
+        ));
+        out.captions.push((
+            "residence.svg".into(),
+            format!(
+                "Residence times, one panel per release height: the median (line) and the quartiles (markers) of the drained volume until a particle released in a {} d layer about that height leaves, in radius bins of {} d from the orifice's centre, all replicas pooled, on a logarithmic axis (each labelled decade is ten times the one below). A particle model's run drains {} particle volumes, so a particle still inside at the end is only known to stay longer: a quartile beyond the run is not drawn (it is blank in `residence.csv`, which counts the released and those that left). The CKM follows its streamlines to the floor, so its times are never cut off; in plug flow a particle at height z leaves after z times the bulk particles per unit height.",
+                number::short(spec.layer),
+                number::short(spec.radius_bin),
+                number::short(o.scene.drained)
+            ),
+        ));
+        out.tables.push(table);
+        out
+    }
+}
+
+/// The 25 %, 50 % and 75 % quantiles (linear between order statistics) of `values`, where NaN
+/// stands for "more than any value seen" (censored): a quantile that would need a censored
+/// value is none.
+pub fn quartiles_of(values: &[f64]) -> [Option<f64>; 3] {
+    let mut sorted: Vec<f64> = values.to_vec();
+    // NaN sorts last with total_cmp: the censored are beyond every value that left.
+    sorted.sort_by(|a, b| match (a.is_nan(), b.is_nan()) {
+        (true, true) => std::cmp::Ordering::Equal,
+        (true, false) => std::cmp::Ordering::Greater,
+        (false, true) => std::cmp::Ordering::Less,
+        _ => a.total_cmp(b),
+    });
+    [0.25, 0.5, 0.75].map(|q| {
+        let at = (sorted.len() - 1) as f64 * q;
+        let (lo, hi) = (at.floor() as usize, at.ceil() as usize);
+        let (a, b) = (sorted[lo], sorted[hi]);
+        (a.is_finite() && b.is_finite()).then(|| a + (b - a) * (at - lo as f64))
+    })
+}
