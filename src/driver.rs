@@ -242,7 +242,9 @@ pub fn run_job(
     let stop = loop {
         let info = model.step(&mut rng)?;
         steps += 1;
-        if observing {
+        // A replayed model that found its data at an end moved nothing: not a step to observe
+        // (a velocity map would count every particle as still in it).
+        if observing && info.stop != Some(StopReason::EndOfData) {
             let view = model.view();
             for (k, p) in probes.iter_mut().enumerate() {
                 p.observe(&probe_view(&view, offsets[k], counts[k], &mut scratch));

@@ -429,3 +429,43 @@ fn the_shipped_sample_is_what_the_generator_writes() {
         bare
     );
 }
+
+/// The velocity map of the lattice: each 1 d column of cells holds one column of particles
+/// sliding down at its own speed, so every cell's mean v_z is that speed per snapshot (the
+/// DEM's step), v_x is 0, and both spreads are 0 up to the dump's 6 printed decimals (a
+/// refilled particle gives no sample: it is put back on top, not moved).
+#[test]
+fn the_dem_velocity_map_is_each_column_speed_with_zero_temperature() {
+    let lattice = Lattice::small();
+    let (texts, _) = lattice.write();
+    let dir = scratch("map");
+    std::fs::write(dir.join("dump.txt"), texts.concat()).unwrap();
+    // The map's `[[probe]]` goes before `[run]` (after `[compare]` it would belong to it).
+    let text = scene_text("dump.txt", 1e6, "").replace(
+        "[run]",
+        "[[probe]]\ntype = \"velocity_map\"\ncell = 1.0\n\n[run]",
+    );
+    let scene = load(&dir, &text);
+    let run = siloflow::driver::run_model(&scene, 0, 1, false).unwrap();
+    let map = run
+        .tables
+        .iter()
+        .find(|t| t.name == "velocity_map")
+        .unwrap();
+    let mut cells = 0;
+    for row in &map.rows {
+        let v: Vec<f64> = row.iter().map(|c| c.parse().unwrap()).collect();
+        if v[3] == 0.0 {
+            continue;
+        }
+        cells += 1;
+        let column = v[0].floor() as usize;
+        assert!((v[5] - lattice.speed[column]).abs() < 1e-5, "{row:?}");
+        assert!(v[4].abs() < 1e-9, "{row:?}");
+        if v[3] > 1.0 {
+            assert!(v[6] < 1e-9 && v[7] < 1e-5, "zero temperature: {row:?}");
+        }
+    }
+    assert!(cells >= 8 * 10, "{cells} cells with samples");
+    let _ = std::fs::remove_dir_all(&dir);
+}
