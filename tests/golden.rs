@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// (command, scene) pairs: every shipped scene that runs in a second or two.
-const CASES: [(&str, &str); 22] = [
+const CASES: [(&str, &str); 23] = [
     ("run", "comparisons/ckm-disc-3d.toml"),
     ("compare", "comparisons/ckm-disc-3d.toml"),
     ("run", "comparisons/ckm-slot-2d.toml"),
@@ -24,6 +24,7 @@ const CASES: [(&str, &str); 22] = [
     ("compare", "comparisons/diffusion.toml"),
     ("run", "comparisons/mixing-layers.toml"),
     ("compare", "comparisons/mixing-layers.toml"),
+    ("run", "comparisons/spot-snapshots.toml"),
     ("run", "comparisons/vm-limit.toml"),
     ("compare", "comparisons/vm-limit.toml"),
     ("run", "comparisons/void-ckm-2d.toml"),
@@ -148,6 +149,18 @@ fn run_case(root: &Path, command: &str, scene: &str) -> (Vec<String>, Option<Str
             );
             continue;
         }
+        // A gzipped dump is held by its text (the compressed bytes are the encoder's choice).
+        let bytes = if relative.ends_with(".gz") {
+            let mut text = Vec::new();
+            std::io::Read::read_to_end(
+                &mut flate2::read::MultiGzDecoder::new(bytes.as_slice()),
+                &mut text,
+            )
+            .unwrap();
+            text
+        } else {
+            bytes
+        };
         let text = String::from_utf8(bytes).expect("text output");
         let masked = mask(&text);
         if relative.ends_with("scores.csv") {

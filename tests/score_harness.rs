@@ -65,6 +65,7 @@ fn run() -> ModelRun {
         kind: "void".into(),
         description: String::new(),
         tables: Vec::new(),
+        files: Vec::new(),
         work: WorkCounters::default(),
         setup_seconds: 0.0,
         run_seconds: 0.0,
@@ -87,6 +88,8 @@ fn job(model: usize, replica: usize) -> JobOutcome {
         predicts_particles: true,
         slab_columns: false,
         packing: Vec::new(),
+        map: Vec::new(),
+        residence: Vec::new(),
     }
 }
 
@@ -417,4 +420,48 @@ fn exact_parabolas_have_zero_spread_and_identical_paths_zero_distance() {
     // The mean path is read at whole heights by linear interpolation between 0.1 d steps.
     assert!(spread < 1e-4, "spread {spread}");
     assert_eq!(find(&scored, "a", "streamline_distance", None).value, 0.0);
+}
+
+/// A velocity map whose cells have std(v_x) = 0.3 v_z^0.7 exactly (d per step), v_z from
+/// 0.001 to 1 across the cells: the log-log fit recovers the slope 0.7 whatever the unit, in
+/// every replica (so the jackknife interval has zero width), and a model against an
+/// identical copy of itself is at `velocity_map_l2` 0.
+#[test]
+fn the_temperature_slope_of_an_exact_power_law_is_its_exponent() {
+    let s = scene(&[20.0], "velocity_map = { cell = 10.0, min_samples = 10 }");
+    let map: Vec<[f64; 8]> = (0..60)
+        .map(|k| {
+            let vz = 10f64.powf(-3.0 + 3.0 * k as f64 / 59.0);
+            let (x, z) = ((k % 6) as f64 * 10.0 + 5.0, (k / 6) as f64 * 10.0 + 5.0);
+            [x, 0.0, z, 50.0, 0.0, vz, 0.3 * vz.powf(0.7), 0.1 * vz]
+        })
+        .collect();
+    let jobs: Vec<JobOutcome> = (0..2)
+        .flat_map(|m| (0..3).map(move |r| (m, r)))
+        .map(|(m, r)| {
+            let mut j = job(m, r);
+            j.run.work.steps = 50;
+            j.map = map.clone();
+            j
+        })
+        .collect();
+    let out = siloflow::compare::scores::velocity_map::VelocityMaps
+        .score(&Outcomes::new(&s, &jobs, None));
+    let get = |model: &str, score: &str| {
+        out.scores
+            .iter()
+            .find(|x| x.model == model && x.score == score)
+            .unwrap_or_else(|| panic!("no {score} of {model}"))
+    };
+    let slope = get("a", "temperature_slope");
+    assert!((slope.value - 0.7).abs() < 1e-12, "{}", slope.value);
+    let (lo, hi) = slope.interval.unwrap();
+    assert!((hi - lo).abs() < 1e-9, "identical replicas: no spread");
+    let l2 = get("a", "velocity_map_l2");
+    assert!(l2.value.abs() < 1e-12, "{}", l2.value);
+    assert!(
+        out.charts
+            .iter()
+            .any(|(f, _)| f == "temperature_scatter.svg")
+    );
 }

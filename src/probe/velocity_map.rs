@@ -359,7 +359,7 @@ impl Probe for VelocityMap {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::Move;
+    use crate::model::{Move, ParticleSet};
 
     /// Particles on fixed ids, moved by hand.
     struct Set(Vec<Option<Point3<f64>>>);

@@ -156,6 +156,6 @@ pub fn quartiles_of(values: &[f64]) -> [Option<f64>; 3] {
         let at = (sorted.len() - 1) as f64 * q;
         let (lo, hi) = (at.floor() as usize, at.ceil() as usize);
         let (a, b) = (sorted[lo], sorted[hi]);
-        (a.is_finite() && b.is_finite()).then(|| a + (b - a) * (at - lo as f64))
+        (a.is_finite() && b.is_finite()).then_some(a + (b - a) * (at - lo as f64))
     })
 }

@@ -33,6 +33,10 @@ pub const CHOI_SLOPE: f64 = 0.2;
 /// A pooled cell: particle-steps, mean v_x, mean v_z, std v_x, std v_z (U).
 type Cell = [f64; 5];
 
+/// A model's scatter: its index, the cells' `(v_z, std v_x)` (U) and the fitted line
+/// `(slope, intercept)` in log-log.
+type Scatter = (usize, Vec<(f64, f64)>, Option<(f64, f64)>);
+
 impl ScoreFamily for VelocityMaps {
     fn needs(&self, scene: &Scene) -> Needs {
         if scene.compare.velocity_map.is_some() {
@@ -230,7 +234,7 @@ fn scores(
     jobs: &[&JobOutcome],
     spec: &MapSpec,
     out: &mut Scored,
-    scatter: &mut Vec<(usize, Vec<(f64, f64)>, Option<(f64, f64)>)>,
+    scatter: &mut Vec<Scatter>,
 ) {
     let name = &o.names[m];
     let pooled = pool(o.scene, jobs);
@@ -368,7 +372,7 @@ fn charts(
     o: &Outcomes,
     grid: &MapGrid,
     maps: &[(usize, Vec<Cell>)],
-    scatter: Vec<(usize, Vec<(f64, f64)>, Option<(f64, f64)>)>,
+    scatter: Vec<Scatter>,
     out: &mut Scored,
 ) {
     let (w, h) = (o.scene.silo.width(), o.scene.silo.height());
