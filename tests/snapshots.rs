@@ -103,9 +103,9 @@ fn a_spot_drainage_round_trips_through_the_dump_reader_and_vtk_files() {
         assert_eq!(kinds[k], colour);
         // Its velocity is the displacement since the snapshot before, per step.
         let j = before.id.iter().position(|&i| i == last.id[k]).unwrap();
-        for a in 0..3 {
-            let v = (last.position[k][a] - before.position[j][a]) / elapsed;
-            assert!((velocities[k][a] - v).abs() < 1e-12, "velocity of {id}");
+        for (a, v) in velocities[k].iter().enumerate() {
+            let expected = (last.position[k][a] - before.position[j][a]) / elapsed;
+            assert!((v - expected).abs() < 1e-12, "velocity of {id}");
         }
     }
     // The VTK files hold the dump's points, and the series lists them with their steps.
