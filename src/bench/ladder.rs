@@ -185,6 +185,7 @@ fn write_files(out: &Path, table: &Table, series: Vec<Series>) -> Result<()> {
         series,
         log_x: true,
         log_y: true,
+        scatter: false,
     }
     .to_svg();
     let path = out.join("ladder.svg");

@@ -180,6 +180,7 @@ impl ScoreFamily for Diffusion {
                     series,
                     log_x: false,
                     log_y: false,
+                    scatter: false,
                 });
             }
         }

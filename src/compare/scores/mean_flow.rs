@@ -125,6 +125,7 @@ fn height(o: &Outcomes, k: usize, table: &mut Table, out: &mut Scored) -> (Strin
             series,
             log_x: false,
             log_y: false,
+            scatter: false,
         }
         .to_svg(),
     )

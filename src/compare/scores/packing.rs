@@ -338,6 +338,7 @@ fn charts(o: &Outcomes, spec: &PackingSpec, g: Gathered, out: &mut Scored) {
         series: g.badness_series,
         log_x: false,
         log_y: true,
+        scatter: false,
     };
     for (k, (variant, value, _)) in PACKING_LITERATURE.iter().enumerate() {
         badness_chart.series.push(Series {
@@ -359,6 +360,7 @@ fn charts(o: &Outcomes, spec: &PackingSpec, g: Gathered, out: &mut Scored) {
             series: g.g_series,
             log_x: false,
             log_y: false,
+            scatter: false,
         }
         .to_svg(),
     ));

@@ -117,6 +117,7 @@ impl ScoreFamily for ResidenceTimes {
                 log_x: false,
                 // The CKM's stagnant corners hold particles for decades longer.
                 log_y: true,
+                scatter: false,
             });
         }
         out.charts.push((

@@ -58,6 +58,7 @@ impl ScoreFamily for StreamlineScores {
                 series,
                 log_x: false,
                 log_y: false,
+                scatter: false,
             }
             .to_svg(),
         ));

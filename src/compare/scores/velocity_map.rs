@@ -506,6 +506,7 @@ fn charts(
             series,
             log_x: true,
             log_y: true,
+            scatter: true,
         }
         .to_svg(),
     ));

@@ -31,6 +31,9 @@ pub struct Chart {
     pub log_x: bool,
     /// Logarithmic y axis.
     pub log_y: bool,
+    /// A scatter: every marker of a markers-only series is drawn (each point is a datum),
+    /// not about 25 of them.
+    pub scatter: bool,
 }
 
 /// Page width (pixels).
@@ -339,8 +342,8 @@ impl Chart {
     }
 
     /// Each series' line through its shown points (unless markers only) and a marker on every
-    /// point, or, on a line, on every k-th so that about 25 are drawn (a scatter of markers
-    /// only shows every point: each is a datum).
+    /// point, or on every k-th so that about 25 are drawn (a scatter's markers-only series
+    /// show every point).
     fn write_series(&self, out: &mut String, axes: &Axes) {
         for s in &self.series {
             let visible: Vec<(f64, f64)> =
@@ -366,7 +369,7 @@ impl Chart {
                     s.style.dash
                 );
             }
-            let every = if s.markers_only {
+            let every = if s.markers_only && self.scatter {
                 1
             } else {
                 (visible.len() / 25).max(1)
