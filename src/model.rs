@@ -246,6 +246,21 @@ pub struct View<'a> {
     pub step_duration: f64,
 }
 
+impl<'a> View<'a> {
+    /// A view of `particles` alone, with this step's `moves` and `drained` volume: no field,
+    /// no tracers (for probes driven by hand, in tests and checks).
+    pub fn of_particles(particles: &'a dyn ParticleSet, moves: &'a [Move], drained: f64) -> Self {
+        View {
+            drained,
+            field: None,
+            tracers: &[],
+            moves,
+            particles: Some(particles),
+            step_duration: 1.0,
+        }
+    }
+}
+
 /// The index of the point nearest `seed` among `count` points given by `position` (the
 /// first on ties): how particle models pick the particle a tracer seed follows.
 pub fn nearest(

@@ -167,14 +167,7 @@ impl ParticleSet for Column {
 }
 
 fn view<'a>(set: &'a dyn ParticleSet, moves: &'a [Move], drained: f64) -> View<'a> {
-    View {
-        drained,
-        field: None,
-        tracers: &[],
-        moves,
-        particles: Some(set),
-        step_duration: 1.0,
-    }
+    View::of_particles(set, moves, drained)
 }
 
 #[test]

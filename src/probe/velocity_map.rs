@@ -392,14 +392,7 @@ mod tests {
     }
 
     fn view<'a>(set: &'a Set, moves: &'a [Move]) -> View<'a> {
-        View {
-            drained: 0.0,
-            field: None,
-            tracers: &[],
-            moves,
-            particles: Some(set),
-            step_duration: 1.0,
-        }
+        View::of_particles(set, moves, 0.0)
     }
 
     /// A uniform translation (every particle moved by the same step, the moves of one step

@@ -245,14 +245,7 @@ mod tests {
     #[test]
     fn the_probe_takes_its_snapshots_by_index() {
         let set = Fixed(fcc([3, 3, 3], FCC_SPACING, [0.5; 3]));
-        let view = |drained: f64| View {
-            drained,
-            field: None,
-            tracers: &[],
-            moves: &[],
-            particles: Some(&set),
-            step_duration: 1.0,
-        };
+        let view = |drained: f64| View::of_particles(&set, &[], drained);
         // Target 4 particle volumes, 4 snapshots: 1, 2, 3 due at 1, 2, 3; 4 is the end.
         let mut probe = PackingProbe::new(
             PackingBox {
