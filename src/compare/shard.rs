@@ -172,6 +172,8 @@ impl Codec for JobOutcome {
             predicts_particles,
             slab_columns,
             packing,
+            map,
+            residence,
         } = self;
         model.put(out);
         replica.put(out);
@@ -184,6 +186,8 @@ impl Codec for JobOutcome {
         predicts_particles.put(out);
         slab_columns.put(out);
         packing.put(out);
+        map.put(out);
+        residence.put(out);
     }
     fn take(r: &mut Reader) -> Result<Self, DecodeError> {
         Ok(JobOutcome {
@@ -198,6 +202,8 @@ impl Codec for JobOutcome {
             predicts_particles: Codec::take(r)?,
             slab_columns: Codec::take(r)?,
             packing: Codec::take(r)?,
+            map: Codec::take(r)?,
+            residence: Codec::take(r)?,
         })
     }
 }
@@ -215,6 +221,7 @@ impl Codec for ModelRun {
             cpu_seconds,
             drained,
             stop,
+            files,
         } = self;
         name.put(out);
         kind.put(out);
@@ -226,6 +233,7 @@ impl Codec for ModelRun {
         cpu_seconds.put(out);
         drained.put(out);
         stop.put(out);
+        files.put(out);
     }
     fn take(r: &mut Reader) -> Result<Self, DecodeError> {
         Ok(ModelRun {
@@ -239,6 +247,7 @@ impl Codec for ModelRun {
             cpu_seconds: Codec::take(r)?,
             drained: Codec::take(r)?,
             stop: Codec::take(r)?,
+            files: Codec::take(r)?,
         })
     }
 }

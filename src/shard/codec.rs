@@ -93,6 +93,15 @@ impl Codec for f64 {
     }
 }
 
+impl Codec for u8 {
+    fn put(&self, out: &mut Vec<u8>) {
+        out.push(*self);
+    }
+    fn take(r: &mut Reader) -> Result<Self, DecodeError> {
+        Ok(r.take(1)?[0])
+    }
+}
+
 impl Codec for bool {
     fn put(&self, out: &mut Vec<u8>) {
         out.push(u8::from(*self));

@@ -173,10 +173,14 @@ impl DemModel {
     fn take(&mut self, s: &Snapshot) -> Result<()> {
         let points = self.points(s);
         self.moves.clear();
-        let velocity_moves = self.velocity_moves(s, &points);
         let update = self
             .particles
-            .update(points.into_iter(), self.wrap, self.rise, &mut self.moves)
+            .update(
+                points.iter().copied(),
+                self.wrap,
+                self.rise,
+                &mut self.moves,
+            )
             .map_err(|id| {
                 self.invalid(
                     "dump",
@@ -186,7 +190,7 @@ impl DemModel {
                     ),
                 )
             })?;
-        if let Some(moves) = velocity_moves {
+        if let Some(moves) = self.velocity_moves(s, &points) {
             self.moves = moves;
         }
         if !self.needs.contains(Needs::VELOCITY) {
@@ -200,10 +204,10 @@ impl DemModel {
 
     /// The moves from `s`'s dumped velocities (see the module's rules), when the dump has them,
     /// `timestep` is given and a previous snapshot fixes the time between the two; `points` are
-    /// `s`'s particles in d.
+    /// `s`'s particles in d, already taken in (so every id has its index).
     fn velocity_moves(&self, s: &Snapshot, points: &[(u64, Point3<f64>)]) -> Option<Vec<Move>> {
         let (dt, velocity) = (self.config.timestep?, s.velocity.as_ref()?);
-        if self.particles.count() == 0 {
+        if self.particles.updates() < 2 {
             return None;
         }
         let span = s.timestep.checked_sub(self.last_step)? as f64 * dt / self.diameter;
@@ -212,9 +216,10 @@ impl DemModel {
                 .iter()
                 .zip(velocity)
                 .filter(|((_, p), _)| p.z >= 0.0)
-                .map(|(&(_, p), v)| {
+                .map(|(&(id, p), v)| {
                     let half = nalgebra::Vector3::from(*v) * (0.5 * span);
                     Move {
+                        id: self.particles.index_of(id).expect("taken in") as u32,
                         from: p - half,
                         to: p + half,
                     }
@@ -341,8 +346,13 @@ impl Model for DemModel {
     }
 
     fn provides(&self) -> Needs {
-        let particles =
-            Needs::VELOCITY | Needs::TRACERS | Needs::PATHS | Needs::DIFFUSION | Needs::LAYERS;
+        let particles = Needs::VELOCITY
+            | Needs::TEMPERATURE
+            | Needs::MAP
+            | Needs::TRACERS
+            | Needs::PATHS
+            | Needs::DIFFUSION
+            | Needs::LAYERS;
         match &self.config.data {
             Some(d) if d.radii => particles | Needs::PACKING,
             _ => particles,
@@ -462,6 +472,7 @@ impl Model for DemModel {
             tracers: &self.tracers,
             moves: &self.moves,
             particles: Some(&self.particles),
+            step_duration: 1.0,
         }
     }
 

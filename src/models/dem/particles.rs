@@ -34,6 +34,11 @@ pub struct Particles {
 }
 
 impl Particles {
+    /// Snapshots taken in so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
     /// The dense index of `id`, if it has been seen.
     pub fn index_of(&self, id: u64) -> Option<usize> {
         self.index.get(&id).copied()
@@ -86,7 +91,11 @@ impl Particles {
                 Some(q) => {
                     let jumped = (0..3).any(|a| (p[a] - q[a]).abs() > wrap[a]);
                     if !jumped {
-                        moves.push(Move { from: q, to: p });
+                        moves.push(Move {
+                            id: k as u32,
+                            from: q,
+                            to: p,
+                        });
                     }
                     self.position[k] = Some(p);
                 }
