@@ -64,25 +64,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .map(String::from)
             .to_vec()
     };
-    // The scene with its diffusion window widened, written beside it so relative paths hold.
-    let text = std::fs::read_to_string(&path)?;
-    let mut value: toml::Table = text.parse()?;
-    let compare = value
-        .get_mut("compare")
-        .and_then(|c| c.as_table_mut())
-        .ok_or("the scene has no [compare]")?;
-    let window = compare
-        .get_mut("diffusion")
-        .and_then(|d| d.as_table_mut())
-        .ok_or("the scene has no [compare] diffusion window")?;
-    window.insert("x".into(), toml::Value::try_from(WIDE.to_vec())?);
-    value.insert("name".into(), "drift-removal".into());
-    let wide_path = Path::new(&path).with_file_name(".drift-removal-wide.toml");
-    std::fs::write(&wide_path, toml::to_string(&value)?)?;
-    let scene = Scene::load(&wide_path);
-    std::fs::remove_file(&wide_path)?;
-    let scene = scene?;
-    let d = scene.compare.diffusion.clone().expect("checked above");
+    // The scene with its diffusion window widened (the jobs record the window's particles).
+    let mut scene = Scene::load(Path::new(&path))?;
+    scene
+        .compare
+        .diffusion
+        .as_mut()
+        .ok_or("the scene has no [compare] diffusion window")?
+        .x = WIDE;
+    let d = scene.compare.diffusion.clone().expect("set above");
     let removal = drift_removal(&d);
     let needs = siloflow::compare::scores::needs(&scene);
     let outcomes = jobs::run_all(&scene, scene.seed, 0, ProgressMode::None, needs)?;

@@ -359,9 +359,11 @@ fn data(heights: &[f64], se: f64, mut make: impl FnMut(f64) -> Vec<(f64, f64)>) 
 fn data_chi2_is_chi_squared_for_data_within_their_errors_and_large_otherwise() {
     // The model is the exact profile (one replica: no model error); the data are that
     // profile plus noise of standard deviation se in each of the 60 bins. Then chi^2 is a
-    // chi-squared variable with 60 degrees of freedom (to within the data's flux
-    // normalisation, which moves it by well under 1), and the bounds are its 5e-7 and 1 - 5e-7
-    // quantiles: a false failure is rarer than one seed in a million.
+    // chi-squared variable with 59 degrees of freedom (60 bins less the unit-flux constraint;
+    // the data's flux normalisation moves it by well under 1), and the bounds are its 5e-7 and
+    // 1 - 5e-7 quantiles: a false failure is rarer than one seed in a million. (The model
+    // error term, from several replicas, is not under test here: with few replicas its
+    // estimate makes chi^2 heavier-tailed than chi-squared.)
     use statrs::distribution::{ChiSquared, ContinuousCDF};
     let truth = gaussian(2.0 * 1.3 * 20.0);
     let se = 0.0005;
@@ -381,13 +383,17 @@ fn data_chi2_is_chi_squared_for_data_within_their_errors_and_large_otherwise() {
         "{} not in [{low}, {high}]",
         chi2.value
     );
-    assert!(chi2.note.contains("over 60 bins"), "{}", chi2.note);
+    assert!(
+        chi2.note.contains("on 59 degrees of freedom"),
+        "{}",
+        chi2.note
+    );
     assert!(
         chi2.note.contains("at a height of the data"),
         "{}",
         chi2.note
     );
-    // Data from a flow 20 % wider: far outside.
+    // Data from a flow with 20 % more variance (sigma 9.5 % wider): far outside.
     let wider = gaussian(1.2 * 2.0 * 1.3 * 20.0);
     let off = data(&[20.0], se, |_| noisy(&wider, se, &mut rng));
     let scored = MeanFlow.score(&Outcomes::new(&s, &jobs, Some(&off)));

@@ -31,10 +31,14 @@ pub struct ReferenceData {
     pub diffusion_se: Option<Vec<f64>>,
 }
 
+/// Heights (d) closer than this are the same height: data rows grouped into one profile, and a
+/// probe height matched by the data.
+const SAME_HEIGHT: f64 = 1e-6;
+
 /// How the data were matched to a probe height.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum HeightMatch {
-    /// The data have this height (within 1e-6 d).
+    /// The data have this height (within [`SAME_HEIGHT`]).
     Exact,
     /// Interpolated linearly in height between the data's profiles at these heights (d).
     Interpolated(f64, f64),
@@ -208,7 +212,7 @@ impl ReferenceData {
                 let at = data
                     .profiles
                     .iter()
-                    .position(|p| (p.height - row[0]).abs() < 1e-9);
+                    .position(|p| (p.height - row[0]).abs() < SAME_HEIGHT);
                 let k = at.unwrap_or_else(|| {
                     data.profiles.push(DataProfile {
                         height: row[0],
@@ -248,7 +252,10 @@ impl ReferenceData {
     /// the data's heights (the data are never extrapolated).
     pub fn match_height(&self, height: f64) -> Option<(usize, usize, HeightMatch)> {
         let p = &self.profiles;
-        if let Some(k) = p.iter().position(|d| (d.height - height).abs() < 1e-6) {
+        if let Some(k) = p
+            .iter()
+            .position(|d| (d.height - height).abs() < SAME_HEIGHT)
+        {
             return Some((k, k, HeightMatch::Exact));
         }
         let k = p.partition_point(|d| d.height < height);

@@ -31,7 +31,7 @@ def main():
         in_slot = abs(x - centre) < a.slot / 2.0
         for j in range(T):
             atoms.append((3 if in_slot else 2, 1.0, x, j + 0.5, -0.5))
-    # Flowing particles: layers A (29 columns) and B (28 columns, offset by half a column and
+    # Flowing particles: layers A (36 columns at W = 40) and B (35, offset by half a column and
     # half a row); rows 4/3 d apart in y (3 rows in a 4 d thickness), layers 0.7 d apart:
     # nearest centres 1.1 d apart, so diameters up to 1.1 d never overlap.
     dx, ny = 1.1, 3

@@ -2,7 +2,7 @@
 # The DEM reference of comparisons/dem-silo.toml, from scratch: installs Debian's LAMMPS if it
 # is missing, builds the initial packing, runs the steady drainage of tools/dem/silo.in in a
 # scratch folder, and writes the committed sample (tools/dem/subsample.py) with its
-# provenance to data/dem-silo/ (or the folder given as $1). About 15 minutes on one core.
+# provenance to data/dem-silo/ (or the folder given as $1). About 13 minutes on one core.
 #
 #   bash tools/dem/run.sh [OUT]
 #   DEM_WORK=DIR bash tools/dem/run.sh [OUT]   # sample an earlier run in DIR (its dump/ and
@@ -26,6 +26,8 @@ else
         -var seed $seed)
 fi
 wall="$(sed -n 's/^Total wall time: //p' "$work/log.lammps" | tail -1)"
+# Flowing particles: the atoms of type 1 in the initial packing (the floor and plug are 2, 3).
+flowing="$(awk '/^Atoms/ {on = 1; next} on && NF == 7 && $2 == 1 {n++} END {print n}' "$work/silo.data")"
 mkdir -p "$out"
 rm -f "$out"/dump.*.gz
 python3 "$here/subsample.py" "$work/dump" "$out" --every $keep --zcut 50 --digits 3
@@ -36,22 +38,30 @@ cat > "$out/PROVENANCE.md" <<MD
 
 Made by \`bash tools/dem/run.sh\` on $(date -u +%Y-%m-%d) ($(uname -m), $(nproc) cores; one core used).
 
-- Code: LAMMPS ${version:-unknown} (Debian package \`lammps\`), GRANULAR and COMPRESS packages.
+- Code: LAMMPS ${version:-unknown} (Debian package \`lammps\`), its GRANULAR package.
 - Deck: \`tools/dem/silo.in\`; initial packing \`tools/dem/make_packing.py\` (defaults); sample
   \`tools/dem/subsample.py --every $keep --zcut 50 --digits 3\`.
 - Silo: W = 40 d across x (frictional flat walls at x = 0 and 40 d), thickness 4 d periodic in
   y, a rough floor of frozen d = 1 particles (top at z = 0) with a 6 d slot from x = 17 to 23 d.
-- Particles: 7,273 flowing, diameters uniform in [0.9, 1.1] d, density 1 (mass pi/6 d^3 for
+- Particles: ${flowing} flowing, diameters uniform in [0.9, 1.1] d, density 1 (mass pi/6 d^3 for
   d = 1), g = 1; lengths in d, time in tau = sqrt(d/g).
-- Contacts: Hookean with tangential history (\`gran/hooke/history\`), kn = 2e4 m g/d, kt = 2/7
-  kn, normal damping 40 /tau (restitution about 0.8), tangential damping half of it, friction
-  0.5 (particles and walls); time step 4e-4 tau (the contact time is about 0.011 tau).
+- Contacts: Hookean with tangential history (\`gran/hooke/history\`), kn = 2e4 in lj units
+  (mass unit times g/d; 3.8e4 m_p g/d with m_p = pi/6 the mass of a d = 1 sphere), kt = 2/7 kn,
+  normal damping 40 /tau, tangential damping half of it, friction 0.5 (particles and walls);
+  restitution about 0.80 between particles; time step 4e-4 tau, the contact time over 28
+  (0.0114 tau for two d = 1 spheres, 0.0097 tau for two of 0.9 d: over 24).
+- Known shortcomings (the deck as run): the floor and plug particles are held by not being
+  integrated, not by \`fix freeze\`, so LAMMPS takes the effective mass of a floor contact
+  as half the particle's (restitution about 0.85 against the floor; 0.72 against the
+  \`wall/gran\` side walls); and the refill keeps its fall speed, so it reaches the surface at
+  about 7 sqrt(g d) and loosens the top few d of the packing (near 38 d). Both are far from
+  the heights the comparison scores (profiles to 20 d, diffusion starting below 30 d).
 - Run: settle ${settle} tau with the slot plugged, open, ${transient} tau to a steady flow, then
   ${window} tau dumped every ${every} tau. Particles that fall below z = -3 d are lifted 65 d back
   on top in five lanes across the width, with their ids and velocities.
 - Sample: every ${keep}th dumped snapshot (every $(python3 -c "print($keep*$every)") tau), particles above z = 50 d left out
   (in free fall after a lift), 3 decimals; columns \`id radius x y z vx vy vz\`.
-- Cost: ${wall:-unknown} wall (h:mm:ss, LAMMPS's own total) for the whole run, ${steps} time steps of 7,273
+- Cost: ${wall:-unknown} wall (h:mm:ss, LAMMPS's own total) for the whole run, ${steps} time steps of ${flowing}
   flowing particles on one core of this machine, which other work shared.
 MD
 echo "sample and provenance in $out"

@@ -57,8 +57,10 @@ def main():
             for r in rows:
                 values = [r[at[0]]] + [fmt % float(r[c]) for c in at[1:]]
                 text.append(" ".join(values) + "\n")
-            with gzip.open(os.path.join(a.out, f"dump.{step}.gz"), "wt", compresslevel=9) as g:
-                g.write("".join(text))
+            # mtime = 0: the same sample gives the same bytes whenever it is made.
+            name = os.path.join(a.out, f"dump.{step}.gz")
+            with gzip.GzipFile(name, "wb", compresslevel=9, mtime=0) as g:
+                g.write("".join(text).encode())
             kept += 1
     print(f"{kept} snapshots of {len(files)} written to {a.out}")
 

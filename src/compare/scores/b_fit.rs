@@ -23,7 +23,7 @@ use crate::scene::Scene;
 pub struct BFit;
 
 /// A profile narrower than this many standard deviations from the orifice's centre to the
-/// nearer wall has not met the walls (1.2 % of a Gaussian lies beyond 2.5 sigma).
+/// nearer wall has not met the walls (0.6 % of a Gaussian lies beyond 2.5 sigma on one side).
 const WALL_SIGMAS: f64 = 2.5;
 
 /// The heights b is fitted from, and how they were chosen (for the notes).
@@ -104,8 +104,8 @@ struct Kinematic<'a> {
 }
 
 /// Points of the log-spaced scan that brackets the least-squares minimum over `[B_MIN,
-/// b_max]`, and golden-section steps after it (each shrinks the bracket by 0.618: 60 steps
-/// take a bracket of one scan interval to 1e-13 of itself).
+/// b_max]`, and golden-section steps after it (each shrinks the bracket, two scan intervals,
+/// by 0.618: 60 steps take it to 3e-13 of itself).
 const SCAN: usize = 32;
 const GOLDEN_STEPS: usize = 60;
 
@@ -137,15 +137,21 @@ impl<'a> Kinematic<'a> {
         if profiles.is_empty() {
             return f64::NAN;
         }
+        // Each height's squared residual relative to its exact profile's squared norm, as
+        // mean_flow_l2 weighs them: profiles scale as 1 / sigma, so unweighted sums would let
+        // the lowest, least kinematic height decide b.
         let cost = |ln_b: f64| -> f64 {
             profiles
                 .iter()
                 .map(|(h, bins)| {
-                    self.profile(ln_b.exp(), *h)
+                    let exact = self.profile(ln_b.exp(), *h);
+                    let norm: f64 = exact.iter().map(|c| c * c).sum();
+                    exact
                         .iter()
                         .zip(bins.iter())
                         .map(|(c, m)| (m.1 - c).powi(2))
                         .sum::<f64>()
+                        / norm
                 })
                 .sum()
         };
@@ -154,10 +160,15 @@ impl<'a> Kinematic<'a> {
             crate::models::ckm::settings::b_max(&self.o.scene.silo).ln(),
         );
         let step = (hi - lo) / (SCAN - 1) as f64;
-        let best = (0..SCAN)
+        let (best, lowest) = (0..SCAN)
             .map(|k| (k, cost(lo + step * k as f64)))
             .min_by(|a, b| a.1.total_cmp(&b.1))
-            .map_or(0, |(k, _)| k);
+            .expect("SCAN > 0");
+        // No fit: a profile with a NaN bin, or a minimum at the edge of the range (the best b
+        // may lie beyond it, and the edge would only look like a fit).
+        if !lowest.is_finite() || best == 0 || best == SCAN - 1 {
+            return f64::NAN;
+        }
         let (mut a, mut b) = (
             lo + step * best.saturating_sub(1) as f64,
             lo + step * (best + 1).min(SCAN - 1) as f64,

@@ -149,9 +149,11 @@ fn height(o: &Outcomes, k: usize, table: &mut Table, out: &mut Scored) -> (Strin
 
 /// The reduced chi-squared of the replica-mean profile of `replicas` against the data `bins`
 /// with standard errors `se` (both per bin, flux-normalised): `sum (m - d)^2 / (se_d^2 +
-/// se_m^2) / n` over the n bins where the data have an error, `se_m` the standard error of the
-/// replica mean (zero with one replica); and its note with n and the p-value of chi^2 with n
-/// degrees of freedom (the bins taken as independent).
+/// se_m^2) / (n - 1)` over the n bins where the data give a positive error, `se_m` the
+/// standard error of the replica mean (zero with one replica), n - 1 degrees of freedom
+/// because both profiles are normalised to unit flux (one linear constraint); and its note
+/// with chi^2, n and the p-value (the bins taken as independent; at an interpolated height the
+/// interpolation's own error is not in the budget).
 fn chi_squared(replicas: &[&[(f64, f64)]], bins: &[(f64, f64)], se: &[f64]) -> (f64, String) {
     let n = replicas.len() as f64;
     let (mut chi2, mut dof) = (0.0, 0usize);
@@ -163,25 +165,26 @@ fn chi_squared(replicas: &[&[(f64, f64)]], bins: &[(f64, f64)], se: &[f64]) -> (
         } else {
             0.0
         };
-        let var = e * e + model_var;
-        if e.is_finite() && var > 0.0 {
-            chi2 += (mean - d).powi(2) / var;
+        if e.is_finite() && e > 0.0 {
+            chi2 += (mean - d).powi(2) / (e * e + model_var);
             dof += 1;
         }
     }
+    // Unit flux on both sides ties the bins by one constraint.
+    let dof = dof.saturating_sub(1);
     if dof == 0 {
         return (
             f64::NAN,
-            "reduced chi-squared: no bin where the data give a positive error".into(),
+            "reduced chi-squared: fewer than two bins where the data give a positive error".into(),
         );
     }
     let p = statrs::distribution::ChiSquared::new(dof as f64)
-        .map(|c| 1.0 - statrs::distribution::ContinuousCDF::cdf(&c, chi2))
+        .map(|c| statrs::distribution::ContinuousCDF::sf(&c, chi2))
         .unwrap_or(f64::NAN);
     (
         chi2 / dof as f64,
         format!(
-            "reduced chi-squared of the expected v_z / Q against the data's standard errors and the replica mean's: chi^2 = {chi2:.4} over {dof} bins, p = {p:.3e}"
+            "reduced chi-squared of the expected v_z / Q against the data's standard errors and the replica mean's: chi^2 = {chi2:.4} on {dof} degrees of freedom (bins less one for the flux), p = {p:.3e}"
         ),
     )
 }

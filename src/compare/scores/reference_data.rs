@@ -8,7 +8,10 @@ use crate::model::Needs;
 use crate::scene::Scene;
 
 /// The slope of the straight line through `points` weighted by their standard errors `se`
-/// (all positive), and the slope's standard error: `1 / sum w (x - x_w)^2` with `w = 1 / se^2`.
+/// (all positive), and the slope's standard error `1 / sqrt(sum w (x - x_w)^2)` with
+/// `w = 1 / se^2`, which takes the points as independent (points of one cumulative diffusion
+/// curve are correlated, and then the interval is too narrow); NaN where the drops do not
+/// spread.
 fn weighted_slope(points: &[(f64, f64)], se: &[f64]) -> (f64, f64) {
     let w: Vec<f64> = se.iter().map(|e| 1.0 / (e * e)).collect();
     let total: f64 = w.iter().sum();
@@ -24,7 +27,11 @@ fn weighted_slope(points: &[(f64, f64)], se: &[f64]) -> (f64, f64) {
         .zip(&w)
         .map(|(p, w)| w * (p.0 - mx) * (p.1 - my))
         .sum();
-    (sxy / sxx, (1.0 / sxx).sqrt())
+    if sxx > 0.0 {
+        (sxy / sxx, (1.0 / sxx).sqrt())
+    } else {
+        (f64::NAN, f64::NAN)
+    }
 }
 
 /// The reference-data family.
@@ -86,7 +93,7 @@ impl ScoreFamily for ReferenceDataFits {
                         slope / 2.0,
                         Some(1.96 * slope_se / 2.0),
                         &format!(
-                            "d, from the reference data over {range}, weighted by variance_se (interval from those errors)"
+                            "d, from the reference data over {range}, weighted by variance_se (interval from those errors, the points taken as independent)"
                         ),
                     );
                 }

@@ -13,7 +13,8 @@
 //!   the count and top of the packing in the window's first snapshot (see [`packing_top`]:
 //!   particles in free fall above it are not counted), as the other particle models convert
 //!   theirs; with `flow_rate`, that many particles per snapshot instead.
-//! - Velocities: with `timestep` and a dump holding `vx vy vz`, each particle in the packing
+//! - Velocities: only the packing moves (particles above its top, [`packing_top`], are falling
+//!   onto it and are left out). With `timestep` and a dump holding `vx vy vz`, each particle
 //!   moves by its dumped velocity times the time since the previous snapshot, centred on its
 //!   position (one [`Move`]; the velocity-profile probe bins them): instantaneous velocities,
 //!   as DEM analyses average them. Otherwise each particle's displacement between
@@ -193,6 +194,11 @@ impl DemModel {
         if let Some(moves) = self.velocity_moves(s, &points) {
             self.moves = moves;
         }
+        // Only the packing moves as a granular flow: particles falling onto its surface (a
+        // DEM's refill) are left out of the profiles and maps.
+        let heights: Vec<f64> = points.iter().map(|p| p.1.z).filter(|z| *z >= 0.0).collect();
+        let top = packing_top(&heights).1;
+        self.moves.retain(|m| m.from.z < top && m.to.z < top);
         if !self.needs.contains(Needs::VELOCITY) {
             self.moves.clear();
         }
@@ -207,7 +213,7 @@ impl DemModel {
     /// `s`'s particles in d, already taken in (so every id has its index).
     fn velocity_moves(&self, s: &Snapshot, points: &[(u64, Point3<f64>)]) -> Option<Vec<Move>> {
         let (dt, velocity) = (self.config.timestep?, s.velocity.as_ref()?);
-        if self.particles.updates() < 2 {
+        if self.particles.snapshots() < 2 {
             return None;
         }
         let span = s.timestep.checked_sub(self.last_step)? as f64 * dt / self.diameter;
@@ -311,7 +317,6 @@ impl DemModel {
 /// ends at the first slab above the median height that holds under half the median count of
 /// the slabs below the median (the bulk); without such a slab every particle is in it.
 pub fn packing_top(z: &[f64]) -> (usize, f64) {
-    let top_of = |zs: &mut dyn Iterator<Item = f64>| zs.fold(0.0, f64::max) + 0.5;
     if z.is_empty() {
         return (0, 0.5);
     }
@@ -327,13 +332,12 @@ pub fn packing_top(z: &[f64]) -> (usize, f64) {
     let mut bulk: Vec<usize> = counts[..below.max(1)].to_vec();
     bulk.sort_unstable();
     let bulk = bulk[bulk.len() / 2];
-    match (below + 1..slabs).find(|&s| 2 * counts[s] < bulk) {
-        Some(cut) => {
-            let kept: Vec<f64> = sorted.into_iter().filter(|&h| h < cut as f64).collect();
-            (kept.len(), top_of(&mut kept.iter().copied()))
-        }
-        None => (sorted.len(), top_of(&mut sorted.iter().copied())),
-    }
+    let n = (below + 1..slabs)
+        .find(|&s| 2 * counts[s] < bulk)
+        .map_or(sorted.len(), |cut| {
+            sorted.partition_point(|&h| h < cut as f64)
+        });
+    (n, sorted[n - 1].max(0.0) + 0.5)
 }
 
 impl Model for DemModel {

@@ -35,7 +35,7 @@ pub struct Particles {
 
 impl Particles {
     /// Snapshots taken in so far.
-    pub fn updates(&self) -> u64 {
+    pub fn snapshots(&self) -> u64 {
         self.updates
     }
 
