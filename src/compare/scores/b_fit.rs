@@ -115,9 +115,15 @@ impl<'a> Kinematic<'a> {
         let silo = &o.scene.silo;
         ExactField::of_silo(silo, 1.0)?;
         let (heights, bin) = crate::compare::jobs::heights(o.scene);
+        // A slot's flow does not vary through the thickness: averaging through it (as the
+        // probe does for any field) would only repeat the same values, at many times the cost.
+        let thickness = match silo.orifice() {
+            crate::silo::Orifice::Slot { .. } => None,
+            _ => silo.thickness(),
+        };
         Some(Self {
             o,
-            probe: VelocityProfile::new(heights, silo.width(), silo.thickness(), bin),
+            probe: VelocityProfile::new(heights, silo.width(), thickness, bin),
         })
     }
 
