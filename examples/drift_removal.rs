@@ -15,7 +15,7 @@
 
 use siloflow::Scene;
 use siloflow::compare::jobs;
-use siloflow::compare::scores::diffusion::{diffusion, drift_removal};
+use siloflow::compare::scores::diffusion::{MIN_GROUP, diffusion, drift_removal};
 use siloflow::compare::stats::fit_line;
 use siloflow::driver::ProgressMode;
 use siloflow::probe::diffusion::DiffusionSample;
@@ -36,7 +36,7 @@ fn without_drift_removal(snapshots: &[Vec<DiffusionSample>], fit: [f64; 2], abov
                 .filter(|p| p.drop >= 0.0 && p.z0 - p.drop >= above)
                 .collect();
             let n = kept.len() as f64;
-            if kept.len() < 6 {
+            if kept.len() < MIN_GROUP {
                 return None;
             }
             let drop = kept.iter().map(|p| p.drop).sum::<f64>() / n;

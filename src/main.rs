@@ -247,80 +247,18 @@ fn compare_threads(
 
 fn execute(command: Command) -> Result<ExitCode, Error> {
     match command {
-        Command::Run { common } => {
-            let (scene, _) = common.load()?;
-            let seed = common.seed.unwrap_or(scene.seed);
-            let progress = common.progress();
-            let runs = driver::run_scene(&scene, seed, progress)?;
-            let dir = driver::write_outputs(&scene, seed, &runs, &common.out)?;
-            if progress != ProgressMode::None {
-                for r in &runs {
-                    eprintln!(
-                        "{:>10}: drained {} V_p in {} steps, {:.3} s ({:?})",
-                        r.name,
-                        r.drained,
-                        r.work.steps,
-                        r.setup_seconds + r.run_seconds,
-                        r.stop
-                    );
-                }
-            }
-            println!("{}", dir.display());
-            Ok(ExitCode::SUCCESS)
-        }
+        Command::Run { common } => run_command(common),
         Command::Compare {
             common,
             threads,
             shard: Some(shard),
-        } => {
-            let slice = Shard::parse(&shard, "--shard")?;
-            let (scene, budget) = common.load()?;
-            let seed = common.seed.unwrap_or(scene.seed);
-            let jobs = slice.jobs(compare::jobs::job_list(&scene).len()).len();
-            let threads = compare_threads(&scene, threads, &budget, jobs, "this shard's")?;
-            let file =
-                compare::shard::run(&scene, seed, slice, threads, common.progress(), &common.out)?;
-            println!("{}", file.display());
-            Ok(ExitCode::SUCCESS)
-        }
+        } => compare_shard(common, threads, shard),
         Command::Compare {
             common,
             threads,
             shard: None,
-        } => {
-            let (scene, budget) = common.load()?;
-            let seed = common.seed.unwrap_or(scene.seed);
-            let jobs = compare::jobs::job_list(&scene).len();
-            let threads = compare_threads(&scene, threads, &budget, jobs, "the scene's")?;
-            let progress = common.progress();
-            let comparison = compare::compare(&scene, seed, threads, progress)?;
-            let dir = compare::write(&scene, seed, &comparison, &common.out)?;
-            if progress != ProgressMode::None {
-                for v in comparison.band_violations(&scene) {
-                    eprintln!("band not met: {v}");
-                }
-            }
-            println!("{}", dir.display());
-            Ok(ExitCode::SUCCESS)
-        }
-        Command::Merge { dir } => {
-            // `merge .` from inside the scene's folder: its name is needed.
-            let dir = match dir.file_name() {
-                Some(_) => dir,
-                None => std::path::absolute(&dir).map_err(|e| Error::io(&dir, e))?,
-            };
-            let (scene, seed, comparison) = compare::shard::merge(&dir)?;
-            let base = dir
-                .parent()
-                .filter(|p| !p.as_os_str().is_empty())
-                .unwrap_or(Path::new("."));
-            let written = compare::write(&scene, seed, &comparison, base)?;
-            for v in comparison.band_violations(&scene) {
-                eprintln!("band not met: {v}");
-            }
-            println!("{}", written.display());
-            Ok(ExitCode::SUCCESS)
-        }
+        } => compare_all(common, threads),
+        Command::Merge { dir } => merge_command(dir),
         Command::Slurm {
             scene,
             tasks,
@@ -328,73 +266,158 @@ fn execute(command: Command) -> Result<ExitCode, Error> {
             time,
             cpus,
             out,
-        } => {
-            slurm::check_options(tasks, partition.as_deref(), time.as_deref(), cpus)?;
-            // The nodes hold the scene to their own limits; here it only has to be valid.
-            let loaded = Scene::load_with(&scene, &Budget::unlimited())?;
-            driver::check_writable(&loaded, &out)?;
-            let jobs = compare::jobs::job_list(&loaded).len();
-            if tasks > jobs {
-                eprintln!(
-                    "siloflow: --tasks {tasks} is more than the scene's {jobs} jobs: using {jobs}"
-                );
-            }
-            let absolute = |p: &Path| {
-                std::path::absolute(p)
-                    .map(|a| a.display().to_string())
-                    .map_err(|e| Error::io(p, e))
-            };
-            let program = std::env::current_exe().map_err(|e| Error::io("siloflow", e))?;
-            let plan = slurm::Plan {
-                program: absolute(&program)?,
-                scene_file: absolute(&scene)?,
-                scene_name: loaded.name.clone(),
-                out: absolute(&out)?,
-                jobs,
-                tasks: tasks.min(jobs.max(1)),
-                partition,
-                time,
-                cpus,
-            };
-            let submit = slurm::write(&plan)?;
-            println!("bash {}", slurm::quote(&submit.display().to_string()));
-            Ok(ExitCode::SUCCESS)
-        }
-        Command::Bench { name, model, out } => {
-            let text = match name.as_str() {
-                "ladder" => siloflow::bench::ladder(&model, &out)?,
-                "skipping" => siloflow::bench::skipping(&out)?,
-                other => {
-                    return Err(Error::Invalid(InvalidField::new(
-                        "bench",
-                        format!("unknown benchmark {other:?}: available: ladder, skipping"),
-                    )));
-                }
-            };
-            print!("{text}");
-            Ok(ExitCode::SUCCESS)
-        }
-        Command::Check { name } => {
-            let report = match name.as_str() {
-                "ckm" => check::ckm::run(false).0,
-                "lattices" => check::lattices::run(),
-                "walks" => check::walks::run(),
-                "vm-limit" => check::vm_limit::run(),
-                other => {
-                    return Err(Error::Invalid(InvalidField::new(
-                        "check",
-                        format!(
-                            "unknown check {other:?}: available: ckm, lattices, walks, vm-limit"
-                        ),
-                    )));
-                }
-            };
-            print!("{}", report.text);
-            Ok(if report.passed {
-                ExitCode::SUCCESS
-            } else {
-                ExitCode::FAILURE
-            })
+        } => slurm_command(scene, tasks, partition, time, cpus, out),
+        Command::Bench { name, model, out } => bench_command(&name, &model, &out),
+        Command::Check { name } => check_command(&name),
+    }
+}
+
+/// `siloflow run`: every model of the scene, observed by its probes, written to `run/`.
+fn run_command(common: Common) -> Result<ExitCode, Error> {
+    let (scene, _) = common.load()?;
+    let seed = common.seed.unwrap_or(scene.seed);
+    let progress = common.progress();
+    let runs = driver::run_scene(&scene, seed, progress)?;
+    let dir = driver::write_outputs(&scene, seed, &runs, &common.out)?;
+    if progress != ProgressMode::None {
+        for r in &runs {
+            eprintln!(
+                "{:>10}: drained {} V_p in {} steps, {:.3} s ({:?})",
+                r.name,
+                r.drained,
+                r.work.steps,
+                r.setup_seconds + r.run_seconds,
+                r.stop
+            );
         }
     }
+    println!("{}", dir.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `siloflow compare --shard K/N`: one slice of the jobs, its outcomes written as a shard file.
+fn compare_shard(common: Common, threads: Option<usize>, shard: String) -> Result<ExitCode, Error> {
+    let slice = Shard::parse(&shard, "--shard")?;
+    let (scene, budget) = common.load()?;
+    let seed = common.seed.unwrap_or(scene.seed);
+    let jobs = slice.jobs(compare::jobs::job_list(&scene).len()).len();
+    let threads = compare_threads(&scene, threads, &budget, jobs, "this shard's")?;
+    let file = compare::shard::run(&scene, seed, slice, threads, common.progress(), &common.out)?;
+    println!("{}", file.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `siloflow compare`: every job, scored and written to `compare/`.
+fn compare_all(common: Common, threads: Option<usize>) -> Result<ExitCode, Error> {
+    let (scene, budget) = common.load()?;
+    let seed = common.seed.unwrap_or(scene.seed);
+    let jobs = compare::jobs::job_list(&scene).len();
+    let threads = compare_threads(&scene, threads, &budget, jobs, "the scene's")?;
+    let progress = common.progress();
+    let comparison = compare::compare(&scene, seed, threads, progress)?;
+    let dir = compare::write(&scene, seed, &comparison, &common.out)?;
+    if progress != ProgressMode::None {
+        for v in comparison.band_violations(&scene) {
+            eprintln!("band not met: {v}");
+        }
+    }
+    println!("{}", dir.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `siloflow merge DIR/NAME`: the shards put back together, written as `compare` writes.
+fn merge_command(dir: PathBuf) -> Result<ExitCode, Error> {
+    // `merge .` from inside the scene's folder: its name is needed.
+    let dir = match dir.file_name() {
+        Some(_) => dir,
+        None => std::path::absolute(&dir).map_err(|e| Error::io(&dir, e))?,
+    };
+    let (scene, seed, comparison) = compare::shard::merge(&dir)?;
+    let base = dir
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let written = compare::write(&scene, seed, &comparison, base)?;
+    for v in comparison.band_violations(&scene) {
+        eprintln!("band not met: {v}");
+    }
+    println!("{}", written.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `siloflow slurm`: the sbatch scripts of a job array and its merge.
+fn slurm_command(
+    scene: PathBuf,
+    tasks: usize,
+    partition: Option<String>,
+    time: Option<String>,
+    cpus: usize,
+    out: PathBuf,
+) -> Result<ExitCode, Error> {
+    slurm::check_options(tasks, partition.as_deref(), time.as_deref(), cpus)?;
+    // The nodes hold the scene to their own limits; here it only has to be valid.
+    let loaded = Scene::load_with(&scene, &Budget::unlimited())?;
+    driver::check_writable(&loaded, &out)?;
+    let jobs = compare::jobs::job_list(&loaded).len();
+    if tasks > jobs {
+        eprintln!("siloflow: --tasks {tasks} is more than the scene's {jobs} jobs: using {jobs}");
+    }
+    let absolute = |p: &Path| {
+        std::path::absolute(p)
+            .map(|a| a.display().to_string())
+            .map_err(|e| Error::io(p, e))
+    };
+    let program = std::env::current_exe().map_err(|e| Error::io("siloflow", e))?;
+    let plan = slurm::Plan {
+        program: absolute(&program)?,
+        scene_file: absolute(&scene)?,
+        scene_name: loaded.name.clone(),
+        out: absolute(&out)?,
+        jobs,
+        tasks: tasks.min(jobs.max(1)),
+        partition,
+        time,
+        cpus,
+    };
+    let submit = slurm::write(&plan)?;
+    println!("bash {}", slurm::quote(&submit.display().to_string()));
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `siloflow bench NAME`: a benchmark's table.
+fn bench_command(name: &str, model: &str, out: &Path) -> Result<ExitCode, Error> {
+    let text = match name {
+        "ladder" => siloflow::bench::ladder(model, out)?,
+        "skipping" => siloflow::bench::skipping(out)?,
+        other => {
+            return Err(Error::Invalid(InvalidField::new(
+                "bench",
+                format!("unknown benchmark {other:?}: available: ladder, skipping"),
+            )));
+        }
+    };
+    print!("{text}");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `siloflow check NAME`: a check's report, failing the exit status when it fails.
+fn check_command(name: &str) -> Result<ExitCode, Error> {
+    let report = match name {
+        "ckm" => check::ckm::run(false).0,
+        "lattices" => check::lattices::run(),
+        "walks" => check::walks::run(),
+        "vm-limit" => check::vm_limit::run(),
+        other => {
+            return Err(Error::Invalid(InvalidField::new(
+                "check",
+                format!("unknown check {other:?}: available: ckm, lattices, walks, vm-limit"),
+            )));
+        }
+    };
+    print!("{}", report.text);
+    Ok(if report.passed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }

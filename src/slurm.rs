@@ -184,10 +184,10 @@ mod tests {
 
     fn plan() -> Plan {
         Plan {
-            program: "/opt/siloflow/bin/siloflow".into(),
-            scene_file: "/home/me/scenes/it's here.toml".into(),
+            program: "siloflow-install/bin/siloflow".into(),
+            scene_file: "scenes/it's here.toml".into(),
             scene_name: "diffusion".into(),
-            out: "/scratch/me/out".into(),
+            out: "scratch/out".into(),
             jobs: 21,
             tasks: 4,
             partition: Some("short".into()),
@@ -209,7 +209,7 @@ mod tests {
                     r#"#!/bin/bash
 # siloflow {v}: the 21 (model, replica) jobs of scene diffusion as 4 shards, one per
 # array task: job i (0-based, in the scene's order) runs in shard i mod 4 + 1. Each task
-# writes /scratch/me/out/diffusion/shards/shard-K-of-4.shard. submit.sh submits this and the merge.
+# writes scratch/out/diffusion/shards/shard-K-of-4.shard. submit.sh submits this and the merge.
 # To rerun shard K alone (from this folder): sbatch --array=K shards.sbatch
 #SBATCH --job-name=siloflow-diffusion
 #SBATCH --array=1-4
@@ -219,8 +219,8 @@ mod tests {
 #SBATCH --time=0-01:00:00
 #SBATCH --output=logs/shard-%a.log
 set -euo pipefail
-SILOFLOW=${{SILOFLOW:-'/opt/siloflow/bin/siloflow'}}
-exec "$SILOFLOW" compare '/home/me/scenes/it'\''s here.toml' --out '/scratch/me/out' \
+SILOFLOW=${{SILOFLOW:-'siloflow-install/bin/siloflow'}}
+exec "$SILOFLOW" compare 'scenes/it'\''s here.toml' --out 'scratch/out' \
     --shard "$SLURM_ARRAY_TASK_ID/4" --threads "${{SLURM_CPUS_PER_TASK:-1}}" --progress plain
 "#
                 )
@@ -232,7 +232,7 @@ exec "$SILOFLOW" compare '/home/me/scenes/it'\''s here.toml' --out '/scratch/me/
                 "merge.sbatch",
                 format!(
                     r#"#!/bin/bash
-# siloflow {v}: merges the 4 shards of scene diffusion into /scratch/me/out/diffusion/compare/, the files a
+# siloflow {v}: merges the 4 shards of scene diffusion into scratch/out/diffusion/compare/, the files a
 # single-machine compare writes. submit.sh queues it to start once every shard has succeeded.
 #SBATCH --job-name=siloflow-diffusion-merge
 #SBATCH --ntasks=1
@@ -241,8 +241,8 @@ exec "$SILOFLOW" compare '/home/me/scenes/it'\''s here.toml' --out '/scratch/me/
 #SBATCH --time=0-01:00:00
 #SBATCH --output=logs/merge.log
 set -euo pipefail
-SILOFLOW=${{SILOFLOW:-'/opt/siloflow/bin/siloflow'}}
-exec "$SILOFLOW" merge '/scratch/me/out/diffusion'
+SILOFLOW=${{SILOFLOW:-'siloflow-install/bin/siloflow'}}
+exec "$SILOFLOW" merge 'scratch/out/diffusion'
 "#
                 )
             )

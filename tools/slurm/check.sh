@@ -20,7 +20,7 @@ t0=$(date +%s.%N)
 since() { awk -v a="$1" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }'; }
 say() { printf '[%6s s] %s\n' "$(since "$t0")" "$*"; }
 
-tmp=$(mktemp -d /tmp/siloflow-slurm.XXXXXX)
+tmp=$(mktemp -d -t siloflow-slurm.XXXXXX)
 chmod 755 "$tmp"
 started=()
 ok=0

@@ -29,7 +29,7 @@ pub struct DriftRemoval {
 }
 
 /// Fewest particles in a (snapshot, start cell) group for it to give a point.
-const MIN_GROUP: usize = 6;
+pub const MIN_GROUP: usize = 6;
 
 /// The drift-free lateral variance of one group of particles that started in one cell:
 /// least squares of `dx` on start x and drop (the mean flow's displacement varies with both
