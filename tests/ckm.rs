@@ -20,6 +20,8 @@ fn config(b: BLaw, method: CkmMethod, source: CkmSource) -> CkmConfig {
         b,
         method,
         source,
+        source_width: None,
+        source_depth: 0.0,
         cells_x: None,
         cells_y: None,
         dz: None,
@@ -318,4 +320,82 @@ fn field_is_mirror_symmetric_in_a_centred_silo() {
         assert_relative_eq!(a.horizontal[0], -b.horizontal[0], max_relative = 1e-10);
     }
     let _: &dyn SteadyField = f;
+}
+
+/// The field's downward speed at `n` points across the width at height `z` (d), per unit flux.
+fn profile_at(model: &CkmModel, width: f64, z: f64, n: usize) -> Vec<f64> {
+    let f = model.view().field.unwrap();
+    (0..n)
+        .map(|i| {
+            f.sample(Point3::new((i as f64 + 0.5) * width / n as f64, 0.0, z))
+                .down
+        })
+        .collect()
+}
+
+fn set_up(cfg: CkmConfig, silo: &Silo, heights: Vec<f64>) -> CkmModel {
+    let mut m = CkmModel::new(cfg);
+    let request = Request {
+        needs: Needs::VELOCITY,
+        top_of_interest: heights.iter().copied().fold(0.0, f64::max),
+        heights,
+        ..Request::default()
+    };
+    m.setup(silo, &request, &mut rng::stream(1, 0, 0)).unwrap();
+    m
+}
+
+#[test]
+fn a_sunken_or_narrower_source_is_the_same_flow_seen_higher_or_through_a_narrower_slot() {
+    // With constant b, a source D below the floor gives at z the field the floor's source
+    // gives at z + D (the same diffusion time b (z + D)); a source of width w is the silo
+    // with an orifice of width w. Exact fields agree to round-off; the finite differences
+    // started from the sunken source's exact data converge to the exact field at second order.
+    let silo = slot_silo(40.0, 6.0);
+    let b = BLaw::Constant(1.1);
+    let sunken = CkmConfig {
+        source_depth: 2.5,
+        ..config(b.clone(), CkmMethod::Exact, CkmSource::Point)
+    };
+    let floor = config(b.clone(), CkmMethod::Exact, CkmSource::Point);
+    let (a, c) = (
+        set_up(sunken.clone(), &silo, vec![4.0]),
+        set_up(floor, &silo, vec![6.5]),
+    );
+    let (pa, pc) = (
+        profile_at(&a, 40.0, 4.0, 200),
+        profile_at(&c, 40.0, 6.5, 200),
+    );
+    assert!(relative_l2(&pa, &pc) < 1e-12, "{}", relative_l2(&pa, &pc));
+    let fd_error = |cells: usize, dz: f64| {
+        let fd = CkmConfig {
+            cells_x: Some(cells),
+            dz: Some(dz),
+            method: CkmMethod::Fd(FdMethod::CrankNicolson),
+            ..sunken.clone()
+        };
+        relative_l2(
+            &profile_at(&set_up(fd, &silo, vec![4.0]), 40.0, 4.0, 200),
+            &pa,
+        )
+    };
+    let (coarse, fine) = (fd_error(400, 0.1), fd_error(800, 0.05));
+    let order = (coarse / fine).log2();
+    assert!(
+        (order - 2.0).abs() < 0.2 && fine < 4e-5,
+        "finite differences from the sunken source: errors {coarse:e}, {fine:e} (order {order})"
+    );
+    let narrow = CkmConfig {
+        source_width: Some(3.0),
+        ..config(b.clone(), CkmMethod::Exact, CkmSource::Orifice)
+    };
+    let slot3 = config(b, CkmMethod::Exact, CkmSource::Orifice);
+    let pn = profile_at(&set_up(narrow, &silo, vec![5.0]), 40.0, 5.0, 200);
+    let p3 = profile_at(
+        &set_up(slot3, &slot_silo(40.0, 3.0), vec![5.0]),
+        40.0,
+        5.0,
+        200,
+    );
+    assert!(relative_l2(&pn, &p3) < 1e-12, "{}", relative_l2(&pn, &p3));
 }

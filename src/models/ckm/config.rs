@@ -53,6 +53,10 @@ pub struct CkmConfig {
     pub method: CkmMethod,
     /// Floor data.
     pub source: CkmSource,
+    /// Width (d) of an orifice source's uniform speed across x, when not the orifice's own.
+    pub source_width: Option<f64>,
+    /// Depth (d) of the source below the floor (0: at the floor).
+    pub source_depth: f64,
     /// Cells across the width (finite differences); `None` picks a default.
     pub cells_x: Option<usize>,
     /// Cells through the thickness (3D finite differences); `None` picks a default.
@@ -69,6 +73,14 @@ pub struct CkmConfig {
     pub packing_fraction: f64,
     /// Drained volume per step (particle volumes).
     pub drain_per_step: f64,
+}
+
+impl CkmConfig {
+    /// Diffusion time (d^2) the flow has had at height `z` (d): `int_0^z b dz'`, plus
+    /// `b(0) * source_depth` spent below the floor by a sunken source.
+    pub fn tau(&self, z: f64) -> f64 {
+        self.b.tau(z) + self.b.at(0.0) * self.source_depth
+    }
 }
 
 /// Length tolerance (d) of tracer and streamline integration per step.

@@ -2,7 +2,7 @@
 //! ([`ExactField`]) and one interpolated from finite-difference levels ([`GridField`]).
 
 use super::blaw::BLaw;
-use super::config::CkmSource;
+use super::config::{CkmConfig, CkmSource};
 use super::exact::{ExactProfile, Source1d};
 use super::fd::Grid;
 use crate::model::{FieldSample, SteadyField};
@@ -18,12 +18,33 @@ pub struct ExactField {
     b: BLaw,
     /// The silo, for the orifice at the floor.
     silo: Silo,
+    /// Diffusion time (d^2) the flow has at the floor: a sunken source's `b(0) * depth`.
+    tau_at_floor: f64,
+    /// The source's extent `(lo, hi)` across x (d) where it is not the orifice's own.
+    source_x: Option<(f64, f64)>,
 }
 
 impl ExactField {
-    /// The field of `profile` with `b(z)` on `silo`.
+    /// The field of `profile` with `b(z)` on `silo`, the source at the floor.
     pub(super) fn new(profile: ExactProfile, b: BLaw, silo: Silo) -> Self {
-        Self { profile, b, silo }
+        Self {
+            profile,
+            b,
+            silo,
+            tau_at_floor: 0.0,
+            source_x: None,
+        }
+    }
+
+    /// The exact field of the CKM configured by `cfg` on `silo` (its source's width and
+    /// depth included), or `None` where no exact solution exists (a disc orifice).
+    pub(super) fn of_config(cfg: &CkmConfig, silo: &Silo) -> Option<Self> {
+        let (profile, source_x) = source_profile(cfg, silo)?;
+        Some(Self {
+            tau_at_floor: cfg.tau(0.0),
+            source_x,
+            ..Self::new(profile, cfg.b.clone(), silo.clone())
+        })
     }
 
     /// The exact field of `silo` with constant `b` (d), the orifice as its source; `None` where
@@ -41,9 +62,17 @@ impl ExactField {
 
 impl SteadyField for ExactField {
     fn sample(&self, p: Point3<f64>) -> FieldSample {
-        let tau = self.b.tau(p.z.max(0.0));
+        let tau = self.b.tau(p.z.max(0.0)) + self.tau_at_floor;
         if tau <= 0.0 {
-            let open = self.silo.orifice_contains(p.x, p.y);
+            let open = match self.source_x {
+                Some((lo, hi)) => {
+                    (lo..=hi).contains(&p.x)
+                        && self
+                            .silo
+                            .orifice_contains(self.silo.orifice().center().0, p.y)
+                }
+                None => self.silo.orifice_contains(p.x, p.y),
+            };
             return FieldSample {
                 down: if open { self.profile.scale } else { 0.0 },
                 horizontal: [0.0; 2],
@@ -56,6 +85,22 @@ impl SteadyField for ExactField {
             horizontal: [b * grad[0], b * grad[1]],
         }
     }
+}
+
+/// The exact solution for the CKM of `cfg` on `silo`, with the source's width across x where
+/// it is not the orifice's (returned as `(lo, hi)` in d), or `None` where none exists.
+pub(super) fn source_profile(
+    cfg: &CkmConfig,
+    silo: &Silo,
+) -> Option<(ExactProfile, Option<(f64, f64)>)> {
+    let mut profile = exact_profile(silo, cfg.source)?;
+    let Some(width) = cfg.source_width else {
+        return Some((profile, None));
+    };
+    let cx = silo.orifice().center().0;
+    let (lo, hi) = (cx - width / 2.0, cx + width / 2.0);
+    profile.x = Source1d::Interval { lo, hi };
+    Some((profile, Some((lo, hi))))
 }
 
 /// The exact solution for `source` on `silo`, or `None` where none exists (disc orifice).

@@ -113,7 +113,16 @@ impl Model for CkmModel {
             .collect();
         let particle_volume = if silo.is_3d() { PI / 6.0 } else { PI / 4.0 };
         let flux = match cfg.source {
-            CkmSource::Orifice => silo.orifice_measure(),
+            // A source of another width carries its own flux at unit speed.
+            CkmSource::Orifice => match (cfg.source_width, silo.orifice()) {
+                (Some(w), crate::silo::Orifice::Slot { half_width, .. }) => {
+                    silo.orifice_measure() * w / (2.0 * half_width)
+                }
+                (Some(w), crate::silo::Orifice::Rect { half_x, .. }) => {
+                    silo.orifice_measure() * w / (2.0 * half_x)
+                }
+                _ => silo.orifice_measure(),
+            },
             CkmSource::Point => silo.thickness().filter(|_| !silo.is_3d()).unwrap_or(1.0),
         };
         self.drain_rate = cfg.packing_fraction * flux / particle_volume;

@@ -31,6 +31,15 @@ pub struct CkmSpec {
     /// `orifice` (uniform speed on the orifice) or `point` (a point source at its centre).
     #[serde(default = "default_source")]
     pub source: String,
+    /// Width (d) across x of the source's uniform speed, centred on the orifice, instead of
+    /// the orifice's own: the effective orifice (DEM and experiments flow narrower than the
+    /// opening). Slot and rectangular orifices only.
+    pub source_width: Option<f64>,
+    /// Depth (d) below the floor at which the source sits: the floor then sees the source
+    /// already spread by `b(0) * source_depth` of diffusion time (a virtual point source
+    /// below the orifice, Nedderman's picture). 0 by default.
+    #[serde(default)]
+    pub source_depth: f64,
     /// Cells across the width (finite differences); 8 per d by default.
     pub cells: Option<usize>,
     /// Cells through the thickness (3D finite differences); 8 per d by default.
@@ -111,6 +120,7 @@ impl ModelTable for CkmSpec {
             &c.source,
             &[("orifice", CkmSource::Orifice), ("point", CkmSource::Point)],
         )?;
+        let (source_width, source_depth) = source_shape(c, path, silo, source)?;
         // Close packing of discs (2D) or spheres (3D) unless the scene says otherwise.
         let packing_fraction = c.packing_fraction.unwrap_or(if silo.is_3d() {
             std::f64::consts::PI / (3.0 * 2f64.sqrt())
@@ -131,6 +141,8 @@ impl ModelTable for CkmSpec {
             b,
             method,
             source,
+            source_width,
+            source_depth,
             cells_x: c.cells,
             cells_y: c.cells_y,
             dz: c.dz,
@@ -141,6 +153,43 @@ impl ModelTable for CkmSpec {
             drain_per_step: c.drain_per_step,
         })
     }
+}
+
+/// The source's width (d) and depth below the floor (d), checked: a width only for an
+/// orifice source on a slot or rectangle, no wider than the silo; a depth of at most the
+/// silo's height.
+fn source_shape(
+    c: &CkmSpec,
+    path: &str,
+    silo: &Silo,
+    source: CkmSource,
+) -> Result<(Option<f64>, f64), InvalidField> {
+    if let Some(w) = c.source_width {
+        let name = field(path, "source_width");
+        if source == CkmSource::Point || matches!(silo.orifice(), Orifice::Disc { .. }) {
+            return Err(bad(
+                name,
+                "applies to an orifice source on a slot or rectangular orifice (this is a point source or a disc)",
+            ));
+        }
+        positive_as(&name, w, "a positive width in d")?;
+        let (cx, _) = silo.orifice().center();
+        let room = 2.0 * cx.min(silo.width() - cx);
+        within(
+            &name,
+            w,
+            (DZ_MIN, room),
+            " d (the silo's width about the orifice's centre)",
+        )?;
+    }
+    let depth = c.source_depth;
+    if !(depth.is_finite() && (0.0..=silo.height()).contains(&depth)) {
+        return Err(bad(
+            field(path, "source_depth"),
+            format!("must lie in [0, {}] d (got {})", silo.height(), num(depth)),
+        ));
+    }
+    Ok((c.source_width, depth))
 }
 
 /// `b(z)` from `b` (and `b_slope`) or `b_table`, exactly one of the two, checked positive

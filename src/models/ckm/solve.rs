@@ -4,7 +4,7 @@
 
 use super::config::{CkmConfig, CkmMethod, CkmSource};
 use super::fd::{FdMethod, Grid, Marcher};
-use super::field::{ExactField, GridField, exact_profile};
+use super::field::{ExactField, GridField, source_profile};
 use crate::error::Result;
 use crate::model::SteadyField;
 use crate::silo::{Orifice, Silo};
@@ -20,10 +20,10 @@ pub(super) fn solve(
     top: f64,
     every_step: bool,
 ) -> Result<(Box<dyn SteadyField>, String, u64)> {
-    let exact = exact_profile(silo, cfg.source);
+    let exact = ExactField::of_config(cfg, silo);
     let solved: (Box<dyn SteadyField>, String, u64) = match (cfg.method, exact) {
-        (CkmMethod::Auto | CkmMethod::Exact, Some(profile)) => (
-            Box::new(ExactField::new(profile, cfg.b.clone(), silo.clone())),
+        (CkmMethod::Auto | CkmMethod::Exact, Some(field)) => (
+            Box::new(field),
             "exact (image sum / cosine series)".to_string(),
             0,
         ),
@@ -119,14 +119,17 @@ fn solve_fd(
     every_step: bool,
 ) -> Result<(GridField, u64)> {
     let z0 = cfg.start_height;
-    let mut v = if z0 > 0.0 {
-        let exact = exact_profile(silo, cfg.source).ok_or_else(|| {
+    // A sunken source or a source narrower than the orifice starts from the exact solution
+    // even at the floor (there it is smooth, or the orifice's cell averages are not its data).
+    let exact_start = z0 > 0.0 || cfg.source_depth > 0.0 || cfg.source_width.is_some();
+    let mut v = if exact_start {
+        let (exact, _) = source_profile(cfg, silo).ok_or_else(|| {
             cfg.invalid(
                 "start_height",
                 "starting above the floor needs the exact solution, which a disc orifice lacks",
             )
         })?;
-        let tau = cfg.b.tau(z0);
+        let tau = cfg.tau(z0);
         let mut v = vec![0.0; grid.len()];
         for j in 0..grid.ny {
             for i in 0..grid.nx {
