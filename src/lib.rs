@@ -12,6 +12,7 @@ pub mod compare;
 pub mod driver;
 pub mod dump;
 pub mod error;
+pub mod fit;
 pub mod model;
 pub mod models;
 pub mod probe;

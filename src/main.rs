@@ -124,6 +124,15 @@ enum Command {
         #[arg(long, value_name = "K/N")]
         shard: Option<String>,
     },
+    /// Fit a model's parameters to the scene's reference by its `[fit]` table and write the
+    /// fitted scene, every evaluation and a report to DIR/<scene name>/fit/.
+    Fit {
+        #[command(flatten)]
+        common: Common,
+        /// Worker threads per evaluation (one per core by default; at most one per replica).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// Merge the shards in DIR/<scene name>/shards/ into DIR/<scene name>/compare/, the files
     /// a single-machine compare writes.
     Merge {
@@ -258,6 +267,7 @@ fn execute(command: Command) -> Result<ExitCode, Error> {
             threads,
             shard: None,
         } => compare_all(common, threads),
+        Command::Fit { common, threads } => fit_command(common, threads),
         Command::Merge { dir } => merge_command(dir),
         Command::Slurm {
             scene,
@@ -321,6 +331,27 @@ fn compare_all(common: Common, threads: Option<usize>) -> Result<ExitCode, Error
             eprintln!("band not met: {v}");
         }
     }
+    println!("{}", dir.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `siloflow fit`: the `[fit]` table's model fitted, written to `fit/`.
+fn fit_command(common: Common, threads: Option<usize>) -> Result<ExitCode, Error> {
+    let (scene, budget) = common.load()?;
+    let Some(spec) = &scene.fit else {
+        return Err(Error::SceneInvalid {
+            file: scene.file.clone(),
+            source: InvalidField::new("fit", "missing: siloflow fit needs a [fit] table"),
+        });
+    };
+    let seed = common.seed.unwrap_or(scene.seed);
+    let replicas = spec
+        .replicas
+        .unwrap_or(scene.compare.replicas)
+        .max(spec.confirm_replicas);
+    let threads = compare_threads(&scene, threads, &budget, replicas, "the fit's")?;
+    let result = siloflow::fit::fit(&scene, seed, threads, &budget, common.progress())?;
+    let dir = siloflow::fit::write(&scene, seed, &result, &common.out)?;
     println!("{}", dir.display());
     Ok(ExitCode::SUCCESS)
 }

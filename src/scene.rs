@@ -56,6 +56,8 @@ pub struct SceneFile {
     pub run: RunSpec,
     /// What `siloflow compare` scores, against what, with which bands.
     pub compare: Option<CompareSpec>,
+    /// What `siloflow fit` fits, to what.
+    pub fit: Option<crate::fit::FitSpec>,
 }
 
 /// `[silo]`: the box, in particle diameters d.
@@ -300,6 +302,8 @@ pub struct Scene {
     /// Each model's estimated cost per job, in the models' order (held to the budget the
     /// scene was loaded with).
     pub footprints: Vec<Footprint>,
+    /// The `[fit]` table, checked against the models and the comparison.
+    pub fit: Option<crate::fit::FitSpec>,
 }
 
 /// Converts a byte offset into 1-based line and column.
@@ -431,6 +435,13 @@ impl Scene {
             ..CompareSpec::default()
         });
         compare.validate(&models, &silo)?;
+        if let Some(fit) = &raw.fit {
+            let heights = raw.probes.iter().find_map(|p| match p {
+                ProbeSpec::VelocityProfile { heights, .. } => Some(heights.as_slice()),
+                _ => None,
+            });
+            fit.validate(&models, &compare, heights.unwrap_or(&[]))?;
+        }
         positive_as(
             "run.drained",
             raw.run.drained,
@@ -448,6 +459,7 @@ impl Scene {
         );
         let footprints = estimate::check(&models, &silo, &raw.probes, &compare, &plan, budget)?;
         Ok(Scene {
+            fit: raw.fit,
             footprints,
             name,
             seed: raw.seed,

@@ -269,6 +269,10 @@ pub fn overall(o: &Outcomes, m: usize) -> f64 {
 }
 
 impl ScoreFamily for BFit {
+    fn names(&self) -> &'static [&'static str] {
+        &["b_fit"]
+    }
+
     fn needs(&self, scene: &Scene) -> Needs {
         super::mean_flow::MeanFlow.needs(scene)
     }

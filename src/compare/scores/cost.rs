@@ -8,6 +8,10 @@ use crate::scene::Scene;
 pub struct Cost;
 
 impl ScoreFamily for Cost {
+    fn names(&self) -> &'static [&'static str] {
+        &["cpu_seconds"]
+    }
+
     fn needs(&self, _scene: &Scene) -> Needs {
         Needs::NONE
     }

@@ -142,6 +142,10 @@ fn plug_flow(scene: &Scene) -> bool {
 }
 
 impl ScoreFamily for Diffusion {
+    fn names(&self) -> &'static [&'static str] {
+        &["b_p", "b_p_ratio"]
+    }
+
     fn needs(&self, scene: &Scene) -> Needs {
         if scene.compare.diffusion.is_some() {
             Needs::DIFFUSION

@@ -25,6 +25,10 @@ pub const LITERATURE: [(&str, &str, f64, &str); 3] = [
 pub struct Literature;
 
 impl ScoreFamily for Literature {
+    fn names(&self) -> &'static [&'static str] {
+        &["b", "b_p_ratio"]
+    }
+
     fn needs(&self, _scene: &Scene) -> Needs {
         Needs::NONE
     }

@@ -14,6 +14,10 @@ use crate::scene::Scene;
 pub struct MeanFlow;
 
 impl ScoreFamily for MeanFlow {
+    fn names(&self) -> &'static [&'static str] {
+        &["mean_flow_l2", "data_l2", "data_chi2"]
+    }
+
     fn needs(&self, scene: &Scene) -> Needs {
         if crate::compare::jobs::heights(scene).0.is_empty() {
             Needs::NONE

@@ -118,6 +118,10 @@ pub fn interfaces(
 }
 
 impl ScoreFamily for Mixing {
+    fn names(&self) -> &'static [&'static str] {
+        &["interface_thickness", "layers_distinguishable"]
+    }
+
     fn needs(&self, scene: &Scene) -> Needs {
         if scene.compare.layer_thickness.is_some() {
             Needs::LAYERS

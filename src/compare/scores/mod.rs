@@ -29,6 +29,8 @@ pub trait ScoreFamily: Sync {
     fn needs(&self, scene: &Scene) -> Needs;
     /// The family's scores, tables and charts.
     fn score(&self, outcomes: &Outcomes) -> Scored;
+    /// The names of the scores it may write (`scores.csv`'s `score` column).
+    fn names(&self) -> &'static [&'static str];
 }
 
 /// Every family, in the order of the score table, the CSV files and the figures.
@@ -195,8 +197,18 @@ impl<'a> Outcomes<'a> {
 
 /// Every family's output, concatenated in [`FAMILIES`] order.
 pub fn score_all(outcomes: &Outcomes) -> Scored {
+    score_families(outcomes, |_| true)
+}
+
+/// The output of the families that write any of the scores `wanted` (a fit's objective
+/// needs no charts, packing or maps it does not name).
+pub fn score_only(outcomes: &Outcomes, wanted: &[&str]) -> Scored {
+    score_families(outcomes, |f| f.names().iter().any(|n| wanted.contains(n)))
+}
+
+fn score_families(outcomes: &Outcomes, take: impl Fn(&dyn ScoreFamily) -> bool) -> Scored {
     let mut all = Scored::default();
-    for family in FAMILIES {
+    for family in FAMILIES.into_iter().filter(|f| take(*f)) {
         let mut part = family.score(outcomes);
         all.scores.append(&mut part.scores);
         all.tables.append(&mut part.tables);
@@ -204,4 +216,20 @@ pub fn score_all(outcomes: &Outcomes) -> Scored {
         all.captions.append(&mut part.captions);
     }
     all
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FAMILIES;
+    use crate::scene::SCORE_NAMES;
+
+    #[test]
+    fn the_families_name_every_score_and_only_those() {
+        let named: std::collections::BTreeSet<&str> = FAMILIES
+            .iter()
+            .flat_map(|f| f.names().iter().copied())
+            .collect();
+        let known: std::collections::BTreeSet<&str> = SCORE_NAMES.iter().copied().collect();
+        assert_eq!(named, known);
+    }
 }

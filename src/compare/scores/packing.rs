@@ -74,6 +74,19 @@ struct MapCells {
 }
 
 impl ScoreFamily for PackingScores {
+    fn names(&self) -> &'static [&'static str] {
+        &[
+            "badness",
+            "badness_start",
+            "close_pairs",
+            "close_pairs_start",
+            "kept",
+            "solid_fraction",
+            "solid_fraction_start",
+            "g_max_below_0.99",
+        ]
+    }
+
     fn needs(&self, scene: &Scene) -> Needs {
         if scene.compare.packing.is_some() {
             Needs::PACKING

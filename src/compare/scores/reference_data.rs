@@ -38,6 +38,10 @@ fn weighted_slope(points: &[(f64, f64)], se: &[f64]) -> (f64, f64) {
 pub struct ReferenceDataFits;
 
 impl ScoreFamily for ReferenceDataFits {
+    fn names(&self) -> &'static [&'static str] {
+        &["b_fit", "b_p"]
+    }
+
     fn needs(&self, _scene: &Scene) -> Needs {
         // The data's profiles are read on the models' bins, which the mean-flow family asks for.
         Needs::NONE

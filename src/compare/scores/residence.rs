@@ -19,6 +19,10 @@ use crate::scene::Scene;
 pub struct ResidenceTimes;
 
 impl ScoreFamily for ResidenceTimes {
+    fn names(&self) -> &'static [&'static str] {
+        &[]
+    }
+
     fn needs(&self, scene: &Scene) -> Needs {
         if scene.compare.residence.is_some() {
             Needs::TRACERS | Needs::MAP

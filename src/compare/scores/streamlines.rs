@@ -23,6 +23,10 @@ pub struct StreamlineScores;
 type MeanPath = Vec<(f64, f64)>;
 
 impl ScoreFamily for StreamlineScores {
+    fn names(&self) -> &'static [&'static str] {
+        &["parabola_spread", "streamline_distance"]
+    }
+
     fn needs(&self, scene: &Scene) -> Needs {
         match &scene.compare.streamline_seeds {
             Some(seeds) if !seeds.is_empty() => Needs::PATHS,

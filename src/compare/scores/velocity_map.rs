@@ -38,6 +38,14 @@ type Cell = [f64; 5];
 type Scatter = (usize, Vec<(f64, f64)>, Option<(f64, f64)>);
 
 impl ScoreFamily for VelocityMaps {
+    fn names(&self) -> &'static [&'static str] {
+        &[
+            "velocity_map_l2",
+            "temperature_slope",
+            "temperature_linear_slope",
+        ]
+    }
+
     fn needs(&self, scene: &Scene) -> Needs {
         if scene.compare.velocity_map.is_some() {
             Needs::VELOCITY | Needs::MAP | Needs::TEMPERATURE
