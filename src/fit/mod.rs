@@ -103,6 +103,8 @@ struct Search<'p, 'a> {
     /// Objectives already evaluated, by the points' bits: the searches ask for some points
     /// twice (a gradient at the line search's accepted point), which costs nothing twice.
     seen: RefCell<std::collections::HashMap<Vec<u64>, f64>>,
+    /// The objective given where the model cannot run: far above the start's.
+    wall: f64,
 }
 
 impl Objective for Search<'_, '_> {
@@ -126,8 +128,15 @@ impl Objective for Search<'_, '_> {
             .evaluate(&values, "search", self.replicas, self.problem.seed, false)
         {
             Ok(Some((e, _))) => {
-                self.seen.borrow_mut().insert(key, e.objective);
-                Some(e.objective)
+                // A point the model refuses (a law negative somewhere) is made a high wall,
+                // not an infinity, which the line search would stop on.
+                let v = if e.objective.is_finite() {
+                    e.objective
+                } else {
+                    self.wall
+                };
+                self.seen.borrow_mut().insert(key, v);
+                Some(v)
             }
             Ok(None) => None,
             Err(e) => {
@@ -166,6 +175,7 @@ pub fn fit(
         replicas,
         failure: RefCell::new(None),
         seen: RefCell::new(std::collections::HashMap::new()),
+        wall: 1e3 * (1.0 + start.objective),
     };
     let x0: Vec<f64> = problem.params.iter().map(|p| p.unit_box(p.start)).collect();
     let iterations = spec.budget as u64;
