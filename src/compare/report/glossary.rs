@@ -78,7 +78,7 @@ pub const GLOSSARY: [Entry; 23] = [
         unit: "d",
         judge: Judge::NearTarget,
         direction: "nearer the reference's fitted b is better",
-        meaning: "The diffusion length b read from the mean flow: the profile variances fitted as sigma^2 = 2 b z + c over the heights (per height: (sigma^2(h) - c) / 2h). It is a fit, not the model's parameter: walls and orifice bias it, so read a model against the reference's own b_fit, and the literature b only loosely",
+        meaning: "The diffusion length b read from the mean flow: the constant b whose exact kinematic profiles on this silo (walls and orifice included) are nearest the model's in least squares over the heights below the plug flow, and per height the b of that height alone (a disc orifice: sigma^2 = 2 b z + c). The CKM at b reports b; a model whose b grows with height or whose flow starts narrower than the orifice reads between its values",
     },
     Entry {
         score: "b_p",
