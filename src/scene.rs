@@ -68,6 +68,10 @@ pub struct SiloSpec {
     pub height: f64,
     /// Thickness across y (d); present for a 3D silo.
     pub thickness: Option<f64>,
+    /// Whether y is periodic with period `thickness` (a DEM's slab); walls front and back
+    /// otherwise.
+    #[serde(default)]
+    pub periodic_y: bool,
     /// The orifice.
     pub orifice: OrificeSpec,
 }
@@ -543,7 +547,7 @@ impl SiloSpec {
                 }
             }
         };
-        Silo::new(s.width, s.thickness, s.height, orifice)
+        Silo::new(s.width, s.thickness, s.height, orifice)?.with_periodic_y(s.periodic_y)
     }
 }
 

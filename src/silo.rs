@@ -3,6 +3,13 @@
 //! Lengths are in particle diameters `d`. `x` runs across the width, `y` through the thickness
 //! (3D only) and `z` up from the floor. A 2D silo has no thickness; a 3D silo with a slot orifice
 //! is quasi-2D (the slot spans the whole thickness).
+//!
+//! A 3D silo may be periodic through its thickness (`[silo] periodic_y = true`), as DEM silos
+//! usually are: `y` then lives on a circle of circumference `T`, the front and back walls are
+//! gone, and every model sees the images of the silo at `y + k T`. The orifice still lies
+//! inside one period `0..T` (a rect of depth `T` spans it, as a slot does), and the period is
+//! at least 2 d so that a particle can touch at most one image of another (the particle
+//! models' relaxation and the void lattices' up-edges rely on it).
 
 use crate::error::InvalidField;
 
@@ -69,7 +76,13 @@ pub struct Silo {
     thickness: Option<f64>,
     height: f64,
     orifice: Orifice,
+    /// Whether `y` is periodic with period `thickness` (3D only).
+    periodic_y: bool,
 }
+
+/// The smallest periodic thickness (d): with `T >= 2 d` a particle overlaps at most one image
+/// of another, so nearest-image distances are the only contacts.
+pub const MIN_PERIODIC_THICKNESS: f64 = 2.0;
 
 fn positive(field: &str, value: f64) -> Result<(), InvalidField> {
     if value.is_finite() && value > 0.0 {
@@ -186,7 +199,32 @@ impl Silo {
             thickness,
             height,
             orifice,
+            periodic_y: false,
         })
+    }
+
+    /// The same silo, periodic through its thickness when `periodic` (`silo.periodic_y`).
+    /// Errors: a 2D silo (no `y`), a period below [`MIN_PERIODIC_THICKNESS`].
+    pub fn with_periodic_y(mut self, periodic: bool) -> Result<Self, InvalidField> {
+        if periodic {
+            let Some(t) = self.thickness else {
+                return Err(InvalidField::new(
+                    "silo.periodic_y",
+                    "a 2D silo has no y to be periodic in (give silo.thickness)",
+                ));
+            };
+            if t < MIN_PERIODIC_THICKNESS {
+                return Err(InvalidField::new(
+                    "silo.thickness",
+                    format!(
+                        "a periodic thickness must be at least {MIN_PERIODIC_THICKNESS} d, so that a particle touches at most one image of another (got {} d)",
+                        crate::settings::num(t)
+                    ),
+                ));
+            }
+        }
+        self.periodic_y = periodic;
+        Ok(self)
     }
 
     /// Width across `x` (d).
@@ -204,6 +242,26 @@ impl Silo {
     /// The orifice.
     pub fn orifice(&self) -> Orifice {
         self.orifice
+    }
+    /// Whether `y` is periodic (with period [`Silo::thickness`]).
+    pub fn periodic_y(&self) -> bool {
+        self.periodic_y
+    }
+    /// The period in `y` (d): the thickness of a periodic silo, `None` otherwise.
+    pub fn period_y(&self) -> Option<f64> {
+        if self.periodic_y {
+            self.thickness
+        } else {
+            None
+        }
+    }
+    /// `y` (d) brought into one period `[0, T)` of a periodic silo; unchanged otherwise.
+    #[inline]
+    pub fn wrap_y(&self, y: f64) -> f64 {
+        match self.period_y() {
+            Some(t) => wrap(y, t),
+            None => y,
+        }
     }
     /// Whether the silo is 3D (has a thickness).
     pub fn is_3d(&self) -> bool {
@@ -255,9 +313,50 @@ impl Silo {
     }
 }
 
+/// `v` (d) brought into `[0, period)`: `rem_euclid`, with the one value it can round up to
+/// (`period` itself, for a tiny negative `v`) folded back to 0.
+#[inline]
+pub fn wrap(v: f64, period: f64) -> f64 {
+    let w = v.rem_euclid(period);
+    if w >= period { 0.0 } else { w }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn slot(width: f64) -> Orifice {
+        Orifice::Slot {
+            center_x: width / 2.0,
+            half_width: 1.0,
+        }
+    }
+
+    #[test]
+    fn periodic_y_needs_a_thickness_of_at_least_two_diameters() {
+        let err = Silo::new(10.0, None, 20.0, slot(10.0))
+            .unwrap()
+            .with_periodic_y(true)
+            .unwrap_err();
+        assert_eq!(err.field, "silo.periodic_y");
+        let err = Silo::new(10.0, Some(1.5), 20.0, slot(10.0))
+            .unwrap()
+            .with_periodic_y(true)
+            .unwrap_err();
+        assert_eq!(err.field, "silo.thickness");
+        assert!(err.problem.contains("at least 2 d"), "{}", err.problem);
+        let s = Silo::new(10.0, Some(4.0), 20.0, slot(10.0))
+            .unwrap()
+            .with_periodic_y(true)
+            .unwrap();
+        assert_eq!(s.period_y(), Some(4.0));
+        assert_eq!(s.wrap_y(-0.5), 3.5);
+        assert_eq!(s.wrap_y(4.25), 0.25);
+        assert_eq!(s.wrap_y(-1e-300), 0.0);
+        // Off by default, and then nothing wraps.
+        let walled = Silo::new(10.0, Some(4.0), 20.0, slot(10.0)).unwrap();
+        assert_eq!((walled.period_y(), walled.wrap_y(-0.5)), (None, -0.5));
+    }
 
     #[test]
     fn orifice_wider_than_silo_is_named() {

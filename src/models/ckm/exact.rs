@@ -7,6 +7,12 @@
 //! evaluation uses whichever converges faster and truncates it when the next term is below
 //! machine precision. `erf` is libm's (musl's, within an ulp): statrs' is only good to
 //! about 1e-10, which would cap every error measured against these solutions.
+//!
+//! A periodic axis (a silo periodic through its thickness, `silo.periodic_y`) has no walls to
+//! mirror in: the floor data repeats with period `T` and so does the solution, the image sum
+//! running over the translates at `+ k T` alone (no mirrored images) and the series over
+//! `cos` and `sin` of `2 pi k y / T`. Both are the same heat kernel on a circle, so they agree
+//! to round-off, and an interval spanning the whole period gives `v = 1` (the slot).
 
 use libm::{erf, erfc};
 use std::f64::consts::PI;
@@ -28,6 +34,18 @@ pub enum Source1d {
     },
     /// Uniform in this axis (`v = 1`): the thickness direction of a slot in a 3D silo.
     Uniform,
+    /// `v = 1` on `lo < x < hi` repeated with the axis's period (a periodic axis), in d.
+    PeriodicInterval {
+        /// Lower edge (d).
+        lo: f64,
+        /// Upper edge (d).
+        hi: f64,
+    },
+    /// A point source of unit integral per period at `at` (d), repeated with the period.
+    PeriodicPoint {
+        /// Position (d).
+        at: f64,
+    },
 }
 
 /// `erf(u) - erf(w)` without cancellation in the tails.
@@ -56,6 +74,14 @@ impl Source1d {
         let spread = (4.0 * tau).sqrt();
         match *self {
             Source1d::Uniform => (1.0, 0.0),
+            // `extent` is the period here: the same limit, against the period's length.
+            Source1d::PeriodicInterval { .. } | Source1d::PeriodicPoint { .. } => {
+                if spread < IMAGE_SPREAD_LIMIT * extent {
+                    self.periodic_images(x, spread, extent)
+                } else {
+                    self.periodic_series(x, tau, extent)
+                }
+            }
             _ if spread < IMAGE_SPREAD_LIMIT * extent => self.images(x, spread, extent),
             _ => self.cosine_series(x, tau, extent),
         }
@@ -85,7 +111,64 @@ impl Source1d {
                         dv += -2.0 * s / spread * g;
                     }
                 }
-                Source1d::Uniform => unreachable!("handled in eval"),
+                Source1d::Uniform
+                | Source1d::PeriodicInterval { .. }
+                | Source1d::PeriodicPoint { .. } => unreachable!("handled in eval"),
+            }
+        }
+        (v, dv)
+    }
+
+    /// The periodic image sum: the translates by `k * period` only, no mirror images.
+    fn periodic_images(&self, x: f64, spread: f64, period: f64) -> (f64, f64) {
+        let kmax = ((IMAGE_CUTOFF_SPREADS * spread + period) / period).ceil() as i64;
+        let (mut v, mut dv) = (0.0, 0.0);
+        let gauss = |s: f64| (-(s * s)).exp() / (spread * PI.sqrt());
+        for k in -kmax..=kmax {
+            let shift = k as f64 * period;
+            match *self {
+                Source1d::PeriodicInterval { lo, hi } => {
+                    let (u, w) = ((x - lo - shift) / spread, (x - hi - shift) / spread);
+                    v += 0.5 * erf_diff(u, w);
+                    dv += gauss(u) - gauss(w);
+                }
+                Source1d::PeriodicPoint { at } => {
+                    let s = (x - at - shift) / spread;
+                    let g = gauss(s);
+                    v += g;
+                    dv += -2.0 * s / spread * g;
+                }
+                _ => unreachable!("periodic sources only"),
+            }
+        }
+        (v, dv)
+    }
+
+    /// The periodic Fourier series: `q = 2 pi k / period`, each mode decaying as
+    /// `exp(-q^2 tau)`; an interval's mode is `(sin q (hi - x) - sin q (lo - x)) / (pi k)`.
+    fn periodic_series(&self, x: f64, tau: f64, period: f64) -> (f64, f64) {
+        // exp(-q^2 tau) < 1e-18 once k > period sqrt(41.5) / (2 pi sqrt(tau)).
+        let kmax = (period * 41.5f64.sqrt() / (2.0 * PI * tau.sqrt())).ceil() as usize + 1;
+        let (mut v, mut dv) = match *self {
+            Source1d::PeriodicInterval { lo, hi } => ((hi - lo) / period, 0.0),
+            Source1d::PeriodicPoint { .. } => (1.0 / period, 0.0),
+            _ => unreachable!("periodic sources only"),
+        };
+        for k in 1..=kmax {
+            let q = 2.0 * PI * k as f64 / period;
+            let decay = (-q * q * tau).exp();
+            match *self {
+                Source1d::PeriodicInterval { lo, hi } => {
+                    let c = decay / (PI * k as f64);
+                    v += c * ((q * (hi - x)).sin() - (q * (lo - x)).sin());
+                    dv -= c * q * ((q * (hi - x)).cos() - (q * (lo - x)).cos());
+                }
+                Source1d::PeriodicPoint { at } => {
+                    let c = 2.0 / period * decay;
+                    v += c * (q * (x - at)).cos();
+                    dv -= c * q * (q * (x - at)).sin();
+                }
+                _ => unreachable!("periodic sources only"),
             }
         }
         (v, dv)
@@ -97,7 +180,7 @@ impl Source1d {
         let (mut v, mut dv) = match *self {
             Source1d::Interval { lo, hi } => ((hi - lo) / extent, 0.0),
             Source1d::Point { .. } => (1.0 / extent, 0.0),
-            Source1d::Uniform => unreachable!("handled in eval"),
+            _ => unreachable!("handled in eval"),
         };
         for k in 1..=kmax {
             let wave = k as f64 * PI / extent;
@@ -106,7 +189,7 @@ impl Source1d {
                     2.0 / (k as f64 * PI) * ((wave * hi).sin() - (wave * lo).sin())
                 }
                 Source1d::Point { at } => 2.0 / extent * (wave * at).cos(),
-                Source1d::Uniform => unreachable!("handled in eval"),
+                _ => unreachable!("handled in eval"),
             };
             let decay = (-wave * wave * tau).exp();
             v += coefficient * decay * (wave * x).cos();
@@ -125,7 +208,7 @@ pub struct ExactProfile {
     pub y: Source1d,
     /// Silo width (d).
     pub width: f64,
-    /// Silo thickness (d); unused when `y` is `Uniform`.
+    /// Silo thickness (d), the period of a periodic `y`; unused when `y` is `Uniform`.
     pub thickness: f64,
     /// Velocity scale: the speed on the orifice for interval sources, the flux for point sources.
     pub scale: f64,
@@ -187,6 +270,54 @@ mod tests {
                 .map(|i| slot.eval((i as f64 + 0.5) * dx, tau, 40.0).0 * dx)
                 .sum();
             assert_relative_eq!(total, 6.0, max_relative = 1e-10);
+        }
+    }
+
+    #[test]
+    fn periodic_images_and_series_agree_and_conserve() {
+        // Both forms of the heat kernel on a circle of circumference 4 (the DEM slab), for
+        // an interval crossing no seam and a point, at spreads on both sides of the switch.
+        let period = 4.0;
+        for source in [
+            Source1d::PeriodicInterval { lo: 0.7, hi: 2.2 },
+            Source1d::PeriodicPoint { at: 3.1 },
+        ] {
+            for &tau in &[0.3f64, 1.0, 4.0, 40.0] {
+                let spread = (4.0 * tau).sqrt();
+                for &x in &[0.0, 0.7, 1.3, 3.9, -0.5, 5.2] {
+                    let (a, da) = source.periodic_images(x, spread, period);
+                    let (b, db) = source.periodic_series(x, tau, period);
+                    assert_relative_eq!(a, b, epsilon = 1e-14, max_relative = 1e-13);
+                    assert_relative_eq!(da, db, epsilon = 1e-13, max_relative = 1e-11);
+                    // Periodic in x.
+                    let (c, _) = source.eval(x + period, tau, period);
+                    assert_relative_eq!(c, source.eval(x, tau, period).0, epsilon = 1e-14);
+                }
+                // The flux per period is the interval's length (or 1), by the midpoint rule,
+                // spectrally accurate for a smooth periodic function.
+                let n = 2000;
+                let h = period / n as f64;
+                let total: f64 = (0..n)
+                    .map(|i| source.eval((i as f64 + 0.5) * h, tau, period).0 * h)
+                    .sum();
+                let want = match source {
+                    Source1d::PeriodicInterval { lo, hi } => hi - lo,
+                    _ => 1.0,
+                };
+                assert_relative_eq!(total, want, max_relative = 1e-12);
+            }
+        }
+        // The whole period open is the slot: v = 1 everywhere, flat.
+        let whole = Source1d::PeriodicInterval {
+            lo: 0.0,
+            hi: period,
+        };
+        for &tau in &[0.01, 0.5, 30.0] {
+            for &x in &[0.0, 1.1, 3.99] {
+                let (v, dv) = whole.eval(x, tau, period);
+                assert_relative_eq!(v, 1.0, max_relative = 1e-14);
+                assert!(dv.abs() < 1e-13, "{dv}");
+            }
         }
     }
 

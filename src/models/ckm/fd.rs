@@ -5,6 +5,12 @@
 //! Each step marches in `tau = int b dz` (exactly, through [`BLaw::tau`]), so a height-varying
 //! `b` adds no error of its own. Implicit solves are Thomas sweeps with the factorisation
 //! computed once per coefficient and reused while it does not change.
+//!
+//! A silo periodic through its thickness makes the y-direction a ring: the ghost rows are the
+//! opposite rows instead of mirrors, `L_y` is the circulant Laplacian (still zero column
+//! sums, so still conservative), and its implicit solves are cyclic tridiagonal, done by
+//! Sherman-Morrison on a Thomas factorisation ([`CyclicImplicit1d`]). Across the width the
+//! walls stay.
 
 use super::blaw::BLaw;
 use crate::error::InvalidField;
@@ -216,6 +222,164 @@ fn explicit_columns(v: &[f64], out: &mut [f64], nx: usize, e: f64) {
     }
 }
 
+/// `out <- v + e L_y v` across rows of a row-major `nx`-wide array, `y` periodic: the row
+/// below the first is the last and the row above the last the first.
+fn explicit_columns_periodic(v: &[f64], out: &mut [f64], nx: usize, e: f64) {
+    let ny = v.len() / nx;
+    for j in 0..ny {
+        let below = &v[((j + ny - 1) % ny) * nx..][..nx];
+        let here = &v[j * nx..][..nx];
+        let above = &v[((j + 1) % ny) * nx..][..nx];
+        for (((o, b), h), a) in out[j * nx..][..nx]
+            .iter_mut()
+            .zip(below)
+            .zip(here)
+            .zip(above)
+        {
+            *o = h + e * (b - 2.0 * h + a);
+        }
+    }
+}
+
+/// `I - c L` for the 1D periodic Laplacian `L` (times `dx^2`, the circulant `1, -2, 1`) on
+/// `n >= 2` cells: cyclic tridiagonal, solved by Sherman-Morrison. Writing the matrix as
+/// `B + u w^T` with `u = (g, 0, ..., 0, -c)`, `w = (1, 0, ..., 0, -c / g)` and `g = -(1 + 2c)`
+/// leaves `B` tridiagonal (its corners absorbed into the first and last diagonal entries);
+/// `B` is factorised once for Thomas sweeps and `z = B^-1 u` kept, so a solve is one Thomas
+/// sweep plus `x - z (w.x) / (1 + w.z)`. `n = 2` is the 2 x 2 matrix `[[1+2c, -2c], [-2c,
+/// 1+2c]]` (both neighbours of a cell are the other one), for which the same formula holds.
+/// Like [`Implicit1d`] it applies steps in increment form, so the flux is kept to round-off
+/// (the circulant `L` has zero column sums, and so has `(I - cL)^-1 - I`).
+#[derive(Debug, Clone)]
+pub struct CyclicImplicit1d {
+    coef: f64,
+    upper: Vec<f64>,
+    inv_pivot: Vec<f64>,
+    /// The subdiagonal entry of `B` (the same `-c` in every row), for the forward sweep.
+    lower: f64,
+    /// `B^-1 u`.
+    z: Vec<f64>,
+    /// `w_last = -c / g`, the last component of `w`.
+    w_last: f64,
+    /// `1 / (1 + w.z)`.
+    inv_denominator: f64,
+}
+
+impl CyclicImplicit1d {
+    /// Factorises `I - coef L_periodic` on `n >= 2` cells.
+    pub fn new(n: usize, coef: f64) -> Self {
+        assert!(n >= 2, "a periodic direction needs at least 2 cells");
+        let c = coef;
+        let g = -(1.0 + 2.0 * c);
+        // Off-diagonals of the periodic matrix (n = 2: both neighbours are the one other cell,
+        // so the single off-diagonal is -2c, of which -c is B's and -c the corner's).
+        let (off, corner) = (-c, -c);
+        let mut diag = vec![1.0 + 2.0 * c; n];
+        diag[0] -= g;
+        diag[n - 1] -= corner * corner / g;
+        let mut upper = vec![0.0; n];
+        let mut inv_pivot = vec![0.0; n];
+        let mut prev_upper = 0.0;
+        for i in 0..n {
+            let sub = if i == 0 { 0.0 } else { off };
+            let sup = if i + 1 == n { 0.0 } else { off };
+            let pivot = diag[i] - sub * prev_upper;
+            inv_pivot[i] = 1.0 / pivot;
+            upper[i] = sup / pivot;
+            prev_upper = upper[i];
+        }
+        let mut solver = Self {
+            coef,
+            upper,
+            inv_pivot,
+            lower: off,
+            z: Vec::new(),
+            w_last: corner / g,
+            inv_denominator: 0.0,
+        };
+        let mut z = vec![0.0; n];
+        z[0] = g;
+        z[n - 1] = corner;
+        solver.solve_b(&mut z);
+        solver.inv_denominator = 1.0 / (1.0 + z[0] + solver.w_last * z[n - 1]);
+        solver.z = z;
+        solver
+    }
+
+    /// Solves `B x = d` in place (the Thomas sweep).
+    fn solve_b(&self, d: &mut [f64]) {
+        let n = d.len();
+        let mut prev = 0.0;
+        for (di, inv) in d.iter_mut().zip(&self.inv_pivot) {
+            prev = (*di - self.lower * prev) * inv;
+            *di = prev;
+        }
+        for i in (0..n - 1).rev() {
+            d[i] -= self.upper[i] * d[i + 1];
+        }
+    }
+
+    /// Solves `(I - coef L_periodic) x = d` in place.
+    pub fn solve(&self, d: &mut [f64]) {
+        self.solve_b(d);
+        let n = d.len();
+        let f = (d[0] + self.w_last * d[n - 1]) * self.inv_denominator;
+        for (x, z) in d.iter_mut().zip(&self.z) {
+            *x -= f * z;
+        }
+    }
+
+    /// `v <- v + (I - coef L)^-1 (explicit L v)` in place along the slow index of a row-major
+    /// `nx`-wide array (every column at once). `scratch` holds `v.len()` values.
+    pub fn apply_columns(&self, v: &mut [f64], nx: usize, explicit: f64, scratch: &mut [f64]) {
+        let ny = v.len() / nx;
+        let scratch = &mut scratch[..v.len()];
+        // The right-hand side is the increment `explicit L v` alone (summing to zero).
+        for j in 0..ny {
+            let below = &v[((j + ny - 1) % ny) * nx..][..nx];
+            let here = &v[j * nx..][..nx];
+            let above = &v[((j + 1) % ny) * nx..][..nx];
+            for (((o, b), h), a) in scratch[j * nx..][..nx]
+                .iter_mut()
+                .zip(below)
+                .zip(here)
+                .zip(above)
+            {
+                *o = explicit * (b - 2.0 * h + a);
+            }
+        }
+        // Forward and backward Thomas sweeps of B, row by row.
+        for j in 0..ny {
+            let inv = self.inv_pivot[j];
+            if j == 0 {
+                for s in &mut scratch[..nx] {
+                    *s *= inv;
+                }
+            } else {
+                let (done, rest) = scratch.split_at_mut(j * nx);
+                let prev = &done[(j - 1) * nx..];
+                for (s, p) in rest[..nx].iter_mut().zip(prev) {
+                    *s = (*s - self.lower * p) * inv;
+                }
+            }
+        }
+        for j in (0..ny - 1).rev() {
+            let up = self.upper[j];
+            let (head, tail) = scratch.split_at_mut((j + 1) * nx);
+            for (s, n) in head[j * nx..].iter_mut().zip(&tail[..nx]) {
+                *s -= up * n;
+            }
+        }
+        // The Sherman-Morrison correction, column by column, and the update.
+        for i in 0..nx {
+            let f = (scratch[i] + self.w_last * scratch[(ny - 1) * nx + i]) * self.inv_denominator;
+            for j in 0..ny {
+                v[j * nx + i] += scratch[j * nx + i] - f * self.z[j];
+            }
+        }
+    }
+}
+
 /// Work done by a march.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct MarchWork {
@@ -233,6 +397,10 @@ pub struct Marcher {
     rannacher_steps: usize,
     solver_x: Option<Implicit1d>,
     solver_y: Option<Implicit1d>,
+    /// The cyclic solver of a periodic y-direction (used instead of `solver_y`).
+    cyclic_y: Option<CyclicImplicit1d>,
+    /// Whether the y-direction is periodic.
+    periodic_y: bool,
     scratch: Vec<f64>,
 }
 
@@ -262,8 +430,46 @@ impl Marcher {
             rannacher_steps,
             solver_x: None,
             solver_y: None,
+            cyclic_y: None,
+            periodic_y: false,
             scratch: vec![0.0; grid.len()],
         })
+    }
+
+    /// The same marcher with the y-direction periodic (period: the grid's thickness) when
+    /// `periodic`: circulant `L_y`, cyclic implicit solves.
+    pub fn with_periodic_y(mut self, periodic: bool) -> Self {
+        self.periodic_y = periodic;
+        self
+    }
+
+    /// `out <- v + e L_y v` with the marcher's y boundary (mirrored or periodic).
+    fn explicit_y(&self, v: &[f64], out: &mut [f64], e: f64) {
+        if self.periodic_y {
+            explicit_columns_periodic(v, out, self.grid.nx, e);
+        } else {
+            explicit_columns(v, out, self.grid.nx, e);
+        }
+    }
+
+    /// `v <- v + (I - coef L_y)^-1 explicit L_y v` with the marcher's y boundary; keeps the
+    /// factorisation for the next step with the same `coef`.
+    fn implicit_y(&mut self, v: &mut [f64], coef: f64, explicit: f64) {
+        let g = self.grid;
+        if self.periodic_y {
+            if self.cyclic_y.as_ref().is_none_or(|s| s.coef != coef) {
+                self.cyclic_y = Some(CyclicImplicit1d::new(g.ny, coef));
+            }
+            let solver = self.cyclic_y.as_ref().expect("set just above");
+            solver.apply_columns(v, g.nx, explicit, &mut self.scratch);
+        } else {
+            Self::solver(&mut self.solver_y, g.ny, coef).apply_columns(
+                v,
+                g.nx,
+                explicit,
+                &mut self.scratch,
+            );
+        }
     }
 
     /// The grid.
@@ -358,7 +564,9 @@ impl Marcher {
             FdMethod::BackwardEuler => self.backward_euler(v, dtau),
             FdMethod::Explicit if !g.is_3d() => explicit_row(v, rx),
             FdMethod::Explicit => {
-                explicit_columns(v, &mut self.scratch, g.nx, ry);
+                let mut scratch = std::mem::take(&mut self.scratch);
+                self.explicit_y(v, &mut scratch, ry);
+                self.scratch = scratch;
                 for (row, tmp) in v
                     .chunks_exact_mut(g.nx)
                     .zip(self.scratch.chunks_exact(g.nx))
@@ -381,6 +589,24 @@ impl Marcher {
                 // Peaceman-Rachford: implicit in x, explicit in y; then the other way round.
                 // Each half-step is (I - a L_x)^-1 (I + a' L_y) in increment form.
                 Self::solver(&mut self.solver_x, g.nx, 0.5 * rx);
+                if self.periodic_y {
+                    // The same two half-steps, with the y-direction's explicit and implicit
+                    // parts on the ring.
+                    let sx = self.solver_x.take().expect("set above");
+                    let mut scratch = std::mem::take(&mut self.scratch);
+                    self.explicit_y(v, &mut scratch, 0.5 * ry);
+                    v.copy_from_slice(&scratch);
+                    for row in v.chunks_exact_mut(g.nx) {
+                        sx.apply(row, sx.coef, &mut scratch);
+                    }
+                    for row in v.chunks_exact_mut(g.nx) {
+                        explicit_row(row, sx.coef);
+                    }
+                    self.scratch = scratch;
+                    self.implicit_y(v, 0.5 * ry, 0.5 * ry);
+                    self.solver_x = Some(sx);
+                    return;
+                }
                 Self::solver(&mut self.solver_y, g.ny, 0.5 * ry);
                 let (sx, sy) = (self.solver_x.take(), self.solver_y.take());
                 let (sx, sy) = (sx.expect("set above"), sy.expect("set above"));
@@ -419,12 +645,7 @@ impl Marcher {
         }
         if g.is_3d() {
             let cy = dtau / (g.dy * g.dy);
-            Self::solver(&mut self.solver_y, g.ny, cy).apply_columns(
-                v,
-                g.nx,
-                cy,
-                &mut self.scratch,
-            );
+            self.implicit_y(v, cy, cy);
         }
     }
 }
@@ -499,6 +720,55 @@ mod tests {
             x[r] = (a[r][n] - s) / a[r][r];
         }
         x
+    }
+
+    /// `(I - coef L_periodic) x` on `n` cells, directly.
+    fn periodic_matvec(coef: f64, x: &[f64]) -> Vec<f64> {
+        let n = x.len();
+        (0..n)
+            .map(|i| {
+                let (l, r) = (x[(i + n - 1) % n], x[(i + 1) % n]);
+                x[i] - coef * (l - 2.0 * x[i] + r)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn cyclic_solve_inverts_the_periodic_matrix() {
+        // n = 2 (both neighbours the same cell) and n = 3 (corners next to the diagonal) are
+        // the edge cases of Sherman-Morrison's split; 16 the ordinary one.
+        for n in [2usize, 3, 4, 16] {
+            for coef in [0.05, 1.0, 37.0] {
+                let d: Vec<f64> = (0..n).map(|i| ((i * 7) % 5) as f64 - 1.3).collect();
+                let mut x = d.clone();
+                CyclicImplicit1d::new(n, coef).solve(&mut x);
+                for (a, b) in periodic_matvec(coef, &x).iter().zip(&d) {
+                    assert_relative_eq!(*a, *b, epsilon = 1e-12, max_relative = 1e-12);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cyclic_increment_form_is_backward_euler_on_the_ring_and_conserves() {
+        // Columns of a 3-wide array: v + A^-1 c L v = A^-1 v, column by column.
+        let (nx, ny, coef) = (3, 9, 0.7);
+        let v: Vec<f64> = (0..nx * ny)
+            .map(|k| (k as f64 * 0.37).sin() + 1.0)
+            .collect();
+        let solver = CyclicImplicit1d::new(ny, coef);
+        let mut cols = v.clone();
+        solver.apply_columns(&mut cols, nx, coef, &mut vec![0.0; nx * ny]);
+        for i in 0..nx {
+            let mut column: Vec<f64> = (0..ny).map(|j| v[j * nx + i]).collect();
+            let total: f64 = column.iter().sum();
+            solver.solve(&mut column);
+            for j in 0..ny {
+                assert_relative_eq!(cols[j * nx + i], column[j], max_relative = 1e-13);
+            }
+            let after: f64 = (0..ny).map(|j| cols[j * nx + i]).sum();
+            assert_relative_eq!(after, total, max_relative = 1e-15);
+        }
     }
 
     #[test]

@@ -63,7 +63,7 @@ impl SteadyField for ExactField {
 pub fn exact_profile(silo: &Silo, source: CkmSource) -> Option<ExactProfile> {
     let thickness = silo.thickness().unwrap_or(1.0);
     let (cx, cy) = silo.orifice().center();
-    let (x, y) = match (source, silo.orifice()) {
+    let (x, mut y) = match (source, silo.orifice()) {
         (CkmSource::Point, _) => (
             Source1d::Point { at: cx },
             if silo.is_3d() {
@@ -91,6 +91,14 @@ pub fn exact_profile(silo: &Silo, source: CkmSource) -> Option<ExactProfile> {
         ),
         (CkmSource::Orifice, Orifice::Disc { .. }) => return None,
     };
+    if silo.periodic_y() {
+        // Periodic images in y (the translates by k T) instead of the walls' mirror images.
+        y = match y {
+            Source1d::Interval { lo, hi } => Source1d::PeriodicInterval { lo, hi },
+            Source1d::Point { at } => Source1d::PeriodicPoint { at },
+            other => other,
+        };
+    }
     Some(ExactProfile {
         x,
         y,
@@ -113,6 +121,8 @@ pub struct GridField {
     pub(super) data: Vec<Vec<f64>>,
     /// The kinematic parameter `b(z)` (d), for the horizontal velocity `b grad v`.
     pub(super) b: BLaw,
+    /// Whether `y` is periodic (the grid's rows wrap instead of mirroring at the walls).
+    pub(super) periodic_y: bool,
 }
 
 /// Catmull-Rom weights and their derivatives at `t` in `[0, 1)`.
@@ -149,6 +159,16 @@ fn stencil(x: f64, h: f64, n: usize) -> ([usize; 4], f64) {
     ([mirror(i - 1), mirror(i), mirror(i + 1), mirror(i + 2)], t)
 }
 
+/// [`stencil`] on a periodic axis: `x` (d) taken modulo the period `n h`, the indices wrapped.
+fn periodic_stencil(x: f64, h: f64, n: usize) -> ([usize; 4], f64) {
+    let s = (x / h - 0.5).rem_euclid(n as f64);
+    let i = s.floor();
+    let t = s - i;
+    let wrap = |k: i64| k.rem_euclid(n as i64) as usize;
+    let i = i as i64;
+    ([wrap(i - 1), wrap(i), wrap(i + 1), wrap(i + 2)], t)
+}
+
 impl GridField {
     /// The value and horizontal gradient at `(x, y)` (d) of one level's `data`.
     fn level_sample(&self, data: &[f64], x: f64, y: f64) -> (f64, [f64; 2]) {
@@ -163,7 +183,11 @@ impl GridField {
             }
             return (v, [dv / g.dx, 0.0]);
         }
-        let (iy, ty) = stencil(y, g.dy, g.ny);
+        let (iy, ty) = if self.periodic_y {
+            periodic_stencil(y, g.dy, g.ny)
+        } else {
+            stencil(y, g.dy, g.ny)
+        };
         let (wy, dwy) = catmull_rom(ty);
         let (mut v, mut dvx, mut dvy) = (0.0, 0.0, 0.0);
         for a in 0..4 {

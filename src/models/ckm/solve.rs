@@ -143,7 +143,8 @@ fn solve_fd(
         orifice_cell_averages(silo, grid)
     };
     let mut marcher = Marcher::new(grid, method, cfg.rannacher_steps)
-        .map_err(|e| cfg.invalid(&e.field, e.problem))?;
+        .map_err(|e| cfg.invalid(&e.field, e.problem))?
+        .with_periodic_y(silo.periodic_y() && grid.is_3d());
     let mut levels = vec![z0];
     let mut data = vec![v.clone()];
     let mut targets: Vec<f64> = heights.iter().copied().filter(|&h| h > z0).collect();
@@ -183,6 +184,7 @@ fn solve_fd(
             levels,
             data,
             b: cfg.b.clone(),
+            periodic_y: silo.periodic_y(),
         },
         updates,
     ))
