@@ -213,3 +213,164 @@ fn ckm_periodic_exact_conserves_and_a_rect_spanning_the_period_is_the_slot() {
         assert!((a - b).abs() < 5e-3, "grid {a} vs exact {b} at ({x}, {y})");
     }
 }
+
+use siloflow::models::void::lattice::{Lattice, LatticeKind};
+use siloflow::models::void::{Regime, VoidState};
+use statrs::distribution::{ChiSquared, ContinuousCDF};
+
+/// A slab `t` d thick, 12 d wide and 16 d high with a 4 d slot, periodic in y or walled.
+fn void_slab(t: f64, periodic: bool) -> Silo {
+    Silo::new(
+        12.0,
+        Some(t),
+        16.0,
+        Orifice::Slot {
+            center_x: 6.0,
+            half_width: 2.0,
+        },
+    )
+    .unwrap()
+    .with_periodic_y(periodic)
+    .unwrap()
+}
+
+/// The thickness (d) of `periods` lattice periods in y.
+fn periods(kind: LatticeKind, periods: f64) -> f64 {
+    periods * kind.y_period().unwrap()
+}
+
+#[test]
+fn periodic_lattices_give_every_site_its_full_up_neighbours() {
+    for (kind, full) in [
+        (LatticeKind::Fcc111, 3),
+        (LatticeKind::Fcc001, 4),
+        (LatticeKind::Bcc001, 4),
+    ] {
+        let t = periods(kind, 3.0);
+        let lattice = Lattice::build(kind, &void_slab(t, true), "model[0]").unwrap();
+        let top = lattice.layer_start[lattice.layer_start.len() - 2];
+        let mut checked = 0;
+        for s in 0..top {
+            let p = lattice.positions[s as usize];
+            assert!((0.0..t).contains(&p[1]), "{}: y = {}", kind.name(), p[1]);
+            // Away from the side walls (x) every site below the top layer has all its
+            // up-neighbours, at distance 1 d through the seam or not, none twice.
+            if p[0] < 1.5 || p[0] > 10.5 {
+                continue;
+            }
+            let ups = lattice.up(s);
+            assert_eq!(ups.len(), full, "{} site {s} at {p:?}", kind.name());
+            for &q in ups {
+                let h = lattice.displacement(p, lattice.positions[q as usize]);
+                let r = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
+                assert_relative_eq!(r, 1.0, max_relative = 1e-9);
+                assert!(h[2] > 0.0);
+            }
+            checked += 1;
+        }
+        assert!(checked > 100, "{}: {checked}", kind.name());
+        // Every row of a layer is a row of the unbounded lattice: the geometric b over all
+        // complete sites is the unbounded lattice's.
+        assert_relative_eq!(
+            lattice.b_from_graph(),
+            kind.b_geometric(),
+            max_relative = 1e-12
+        );
+        // Three periods hold three times the sites of one period's rows: per layer, the
+        // count is the same for 3 periods wrapped as a walled box cannot give.
+        let per_layer = |k: usize| lattice.layer_start[k + 1] - lattice.layer_start[k];
+        assert_eq!(per_layer(0) % 3, 0, "{}", kind.name());
+    }
+}
+
+#[test]
+fn a_thickness_of_fractional_lattice_periods_is_refused_naming_the_nearest() {
+    let err = Lattice::build(LatticeKind::Bcc001, &void_slab(4.0, true), "model[1]").unwrap_err();
+    assert_eq!(err.field, "silo.thickness");
+    assert_eq!(
+        err.problem,
+        "4 d is not a whole number (at least 2) of the bcc001 lattice's periods in y (1.1547 d) of model[1], which a periodic thickness needs; the nearest that are: 3.4641 d or 4.6188 d"
+    );
+    let err = Lattice::build(LatticeKind::Fcc111, &void_slab(2.5, true), "model[1]").unwrap_err();
+    assert!(err.problem.ends_with("3.4641 d or more"), "{}", err.problem);
+    // The DEM's 4 d is four fcc001 periods; the 2D lattice does not care.
+    Lattice::build(LatticeKind::Fcc001, &void_slab(4.0, true), "m").unwrap();
+    Lattice::build(LatticeKind::Triangular, &void_slab(4.0, true), "m").unwrap();
+}
+
+/// Drops into layer `layer` counted by the y of the site the void arrives at, for dilute
+/// voids (one every `kappa` steps, about one in flight) in a steady slab.
+fn drops_by_row(kind: LatticeKind, silo: &Silo, layer: usize, voids: u64) -> Vec<u64> {
+    let lattice = Lattice::build(kind, silo, "m").unwrap();
+    let kappa = lattice.layer_start.len() as u64;
+    let mut rows: Vec<f64> = (lattice.layer_start[layer]..lattice.layer_start[layer + 1])
+        .map(|s| lattice.positions[s as usize][1])
+        .collect();
+    rows.sort_by(f64::total_cmp);
+    rows.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+    let mut counts = vec![0u64; rows.len()];
+    let mut state = VoidState::full(lattice, Regime::Steady);
+    let mut rng = rng::stream(11, 0, 0);
+    let range = state.lattice.layer_start[layer]..state.lattice.layer_start[layer + 1];
+    let mut arrivals = Vec::new();
+    for _ in 0..voids * kappa {
+        arrivals.clear();
+        state.step(&mut rng, kappa, |_, above, _| arrivals.push(above));
+        for &site in &arrivals {
+            if range.contains(&site) {
+                let y = state.lattice.positions[site as usize][1];
+                counts[rows.iter().position(|r| (r - y).abs() < 1e-9).unwrap()] += 1;
+            }
+        }
+    }
+    counts
+}
+
+#[test]
+fn a_periodic_slab_drains_alike_at_every_y() {
+    // A slot spans the thickness, so on the ring the flow at any height is the same at every
+    // y: the voids that reach a layer are spread evenly over its rows, and dilute voids are
+    // independent, so the counts are multinomial. A chi-squared above its 1e-6 quantile fails
+    // a correct model once in a million. The walled slab (rows at the walls with fewer
+    // up-neighbours, a different number of rows in alternate layers) must fail the same test,
+    // so it has the power to see a wall.
+    let layer = 12;
+    for kind in [LatticeKind::Fcc001, LatticeKind::Bcc001] {
+        let t = periods(kind, 4.0);
+        let chi2 = |counts: &[u64]| {
+            let total: u64 = counts.iter().sum();
+            let expected = total as f64 / counts.len() as f64;
+            let chi2: f64 = counts
+                .iter()
+                .map(|&c| (c as f64 - expected).powi(2) / expected)
+                .sum();
+            let limit = ChiSquared::new((counts.len() - 1) as f64)
+                .unwrap()
+                .inverse_cdf(1.0 - 1e-6);
+            (chi2, limit, total)
+        };
+        let periodic = drops_by_row(kind, &void_slab(t, true), layer, 20_000);
+        let (c, limit, total) = chi2(&periodic);
+        eprintln!(
+            "{} periodic: {periodic:?}, chi2 {c:.1} (limit {limit:.1})",
+            kind.name()
+        );
+        assert!(
+            total >= 19_000,
+            "{total} of 20000 voids reached layer {layer}"
+        );
+        assert!(
+            c < limit,
+            "{}: {periodic:?} chi2 {c} >= {limit}",
+            kind.name()
+        );
+        let walled = drops_by_row(kind, &void_slab(t, false), layer, 20_000);
+        let (c, limit, _) = chi2(&walled);
+        eprintln!("{} walled: {walled:?}, chi2 {c:.1}", kind.name());
+        assert!(
+            c > limit,
+            "{}: walled {walled:?} chi2 {c} < {limit}",
+            kind.name()
+        );
+    }
+}

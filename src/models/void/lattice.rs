@@ -5,6 +5,15 @@
 //! the void model needs exactly "the up-neighbours of site s" as a contiguous slice, which CSR
 //! gives with one offset lookup and no per-node allocation. Sites are numbered layer by layer,
 //! row by row, so a site's up-neighbours lie close to it in memory.
+//!
+//! In a silo periodic through its thickness (`silo.periodic_y`) a 3D lattice wraps: its
+//! sites fill `0 <= y < T` (no wall clearance in y) and up-edges cross the seam to the
+//! nearest image, so every site away from the side walls has its full set of up-neighbours
+//! and no void is lost or deflected at a front or back wall. That needs the thickness to be a
+//! whole number of the lattice's periods in y (at least two, so that a site's up-neighbours
+//! are distinct sites): [`LatticeKind::y_period`]; other thicknesses are refused, naming the
+//! nearest valid ones. A 2D lattice in a periodic slab is unchanged (one mid-plane layer:
+//! nothing in it depends on y).
 
 use crate::error::InvalidField;
 use crate::silo::Silo;
@@ -88,6 +97,18 @@ impl LatticeKind {
         }
     }
 
+    /// The lattice's period through the thickness (d): the triangular net's rectangular cell
+    /// `sqrt 3` for fcc111 (the ABC stacking shifts every row alike), the square side for
+    /// fcc001 and bcc001; `None` for the 2D lattice.
+    pub fn y_period(self) -> Option<f64> {
+        match self {
+            LatticeKind::Triangular => None,
+            LatticeKind::Fcc111 => Some(3f64.sqrt()),
+            LatticeKind::Fcc001 => Some(1.0),
+            LatticeKind::Bcc001 => Some(2.0 / 3f64.sqrt()),
+        }
+    }
+
     /// The spacing of the integer generator in x and y (d), to bound index ranges.
     fn generator_spacing(self) -> (f64, f64) {
         match self {
@@ -124,6 +145,8 @@ pub struct Lattice {
     pub up: Csr<(), (), petgraph::Directed, u32>,
     /// Bottom-layer sites over the orifice.
     pub orifice_sites: Vec<u32>,
+    /// The period in y (d) when the lattice wraps there (a 3D lattice in a periodic silo).
+    pub period_y: Option<f64>,
 }
 
 /// Tolerance (d) when matching neighbour distances and wall clearances: far below any lattice
@@ -146,10 +169,17 @@ impl Lattice {
             ));
         }
         let (w, t) = (silo.width(), silo.thickness().unwrap_or(1.0));
+        let period_y = if kind.is_3d() { silo.period_y() } else { None };
+        if let Some(t) = period_y {
+            check_whole_periods(kind, t, field)?;
+        }
         let inside = |x: f64, y: f64| {
-            x >= 0.5 - EPS
-                && x <= w - 0.5 + EPS
-                && (!kind.is_3d() || (y >= 0.5 - EPS && y <= t - 0.5 + EPS))
+            let inside_y = match period_y {
+                // One period, half open: the site at y = T is the image of the one at 0.
+                Some(t) => y >= -EPS && y < t - EPS,
+                None => !kind.is_3d() || (y >= 0.5 - EPS && y <= t - 0.5 + EPS),
+            };
+            x >= 0.5 - EPS && x <= w - 0.5 + EPS && inside_y
         };
         let mid_plane = silo.thickness().map_or(0.0, |t| t / 2.0);
         let dz = kind.layer_spacing();
@@ -179,6 +209,8 @@ impl Lattice {
                     // Shift so the first column sits at x = 1/2 (and y = 1/2).
                     let (x, y) = (x + 0.5, if kind.is_3d() { y + 0.5 } else { mid_plane });
                     if inside(x, y) {
+                        // A periodic row within EPS below 0 is the row at 0.
+                        let y = if period_y.is_some() { y.max(0.0) } else { y };
                         positions.push([x, y, z]);
                     }
                 }
@@ -198,24 +230,34 @@ impl Lattice {
                 let p = positions[s as usize];
                 grid.entry(cell(p[0], p[1])).or_default().push(s);
             }
+            // The images of a site to look from: itself, and across the seam when periodic
+            // (with two periods or more a neighbour is found through one image only).
+            let shifts: &[f64] = match period_y {
+                Some(t) => &[-t, 0.0, t],
+                None => &[0.0],
+            };
             for s in layer_start[k]..layer_start[k + 1] {
-                let p = positions[s as usize];
-                let (cx, cy) = cell(p[0], p[1]);
+                let p0 = positions[s as usize];
                 let mut ups = Vec::new();
-                for gy in cy - 1..=cy + 1 {
-                    for gx in cx - 1..=cx + 1 {
-                        for &q in grid.get(&(gx, gy)).map_or(&[][..], |v| v.as_slice()) {
-                            let r = positions[q as usize];
-                            let d2 = (r[0] - p[0]).powi(2)
-                                + (r[1] - p[1]).powi(2)
-                                + (r[2] - p[2]).powi(2);
-                            if (d2 - 1.0).abs() < 1e-6 {
-                                ups.push(q);
+                for &shift in shifts {
+                    let p = [p0[0], p0[1] + shift, p0[2]];
+                    let (cx, cy) = cell(p[0], p[1]);
+                    for gy in cy - 1..=cy + 1 {
+                        for gx in cx - 1..=cx + 1 {
+                            for &q in grid.get(&(gx, gy)).map_or(&[][..], |v| v.as_slice()) {
+                                let r = positions[q as usize];
+                                let d2 = (r[0] - p[0]).powi(2)
+                                    + (r[1] - p[1]).powi(2)
+                                    + (r[2] - p[2]).powi(2);
+                                if (d2 - 1.0).abs() < 1e-6 {
+                                    ups.push(q);
+                                }
                             }
                         }
                     }
                 }
                 ups.sort_unstable();
+                debug_assert!(ups.windows(2).all(|w| w[0] != w[1]), "an up-edge twice");
                 edges.extend(ups.into_iter().map(|q| (s, q)));
             }
         }
@@ -244,7 +286,19 @@ impl Lattice {
             layer_start,
             up,
             orifice_sites,
+            period_y,
         })
+    }
+
+    /// `to - from` (d) between two points of the lattice's box, across the seam to the nearest
+    /// image when the lattice wraps in y.
+    #[inline]
+    pub fn displacement(&self, from: [f64; 3], to: [f64; 3]) -> [f64; 3] {
+        let mut d = [to[0] - from[0], to[1] - from[1], to[2] - from[2]];
+        if let Some(t) = self.period_y {
+            d[1] -= t * (d[1] / t).round();
+        }
+        d
     }
 
     /// Number of sites.
@@ -283,14 +337,43 @@ impl Lattice {
             }
             let p = self.positions[s as usize];
             for &q in ups {
-                let r = self.positions[q as usize];
-                sum += (r[0] - p[0]).powi(2) + (r[1] - p[1]).powi(2);
+                let h = self.displacement(p, self.positions[q as usize]);
+                sum += h[0] * h[0] + h[1] * h[1];
                 count += 1;
             }
         }
         let dh = if self.kind.is_3d() { 2.0 } else { 1.0 };
         sum / count as f64 / (2.0 * dh * self.kind.layer_spacing())
     }
+}
+
+/// Refuses a periodic thickness `t` (d) that is not a whole number (at least 2) of `kind`'s
+/// periods in y, naming the nearest thicknesses that are.
+fn check_whole_periods(kind: LatticeKind, t: f64, field: &str) -> Result<(), InvalidField> {
+    let Some(p) = kind.y_period() else {
+        return Ok(());
+    };
+    let n = t / p;
+    let whole = n.round();
+    if whole >= 2.0 && (n - whole).abs() < 1e-9 * n.max(1.0) {
+        return Ok(());
+    }
+    let below = n.floor().max(2.0);
+    let above = (below + 1.0).max(n.ceil());
+    let nearest = if n.floor() >= 2.0 && below != above {
+        format!("{:.4} d or {:.4} d", below * p, above * p)
+    } else {
+        format!("{:.4} d or more", 2.0 * p)
+    };
+    Err(InvalidField::new(
+        "silo.thickness",
+        format!(
+            "{} d is not a whole number (at least 2) of the {} lattice's periods in y ({:.4} d) of {field}, which a periodic thickness needs; the nearest that are: {nearest}",
+            crate::settings::num(t),
+            kind.name(),
+            p
+        ),
+    ))
 }
 
 #[cfg(test)]
