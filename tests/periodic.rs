@@ -374,3 +374,345 @@ fn a_periodic_slab_drains_alike_at_every_y() {
         );
     }
 }
+
+use rand::RngExt;
+use siloflow::models::ckm::exact::Source1d;
+use siloflow::models::spot::walk::{Calibration, Walk, WalkKind};
+use siloflow::models::spot::{
+    Influence, Packing, RelaxConfig, Relaxation, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
+};
+use statrs::distribution::StudentsT;
+
+fn spot_config(radius: f64, alpha: f64, walk: Walk, influence: Influence) -> SpotConfig {
+    SpotConfig {
+        name: "spot".into(),
+        field_path: "model[0]".into(),
+        packing: Packing::Lattice(LatticeKind::Fcc001),
+        radius,
+        alpha,
+        kappa: 1,
+        walk: SpotWalk::Free(walk),
+        influence,
+        constant_occupancy: None,
+        timing: Timing::Midpoint,
+        walls: WallRule::Truncate { buffer: 1.0 },
+        regime: Regime::Steady,
+        frozen: false,
+        planar: false,
+        relax: RelaxConfig::OFF,
+        retire_early: true,
+    }
+}
+
+/// `a - b` (d) with y taken to the nearest image in a period `t` (d).
+fn nearest(a: [f64; 3], b: [f64; 3], t: f64) -> [f64; 3] {
+    let mut d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    d[1] -= t * (d[1] / t).round();
+    d
+}
+
+#[test]
+fn a_periodic_spot_moves_each_particle_by_its_images_and_conserves_volume() {
+    // The DEM's slab, 4 d thick, and r_s = 2.6 d: every spot overlaps its own images. The
+    // shift is checked against a direct sum over images written here, and the particles'
+    // displacements (measured from their positions, across the seam) sum to -alpha d_s.
+    let t = 4.0;
+    let silo = Silo::new(
+        16.0,
+        Some(t),
+        16.0,
+        Orifice::Slot {
+            center_x: 8.0,
+            half_width: 3.0,
+        },
+    )
+    .unwrap()
+    .with_periodic_y(true)
+    .unwrap();
+    let walk = Walk::calibrated(WalkKind::Bn, 1.0, 0.1, Calibration::LongRun, 2);
+    let alpha = 0.18;
+    for influence in [Influence::Step, Influence::Bump { cutoff: 3.9 }] {
+        let weight = |r2: f64| match influence {
+            Influence::Step => (r2 <= (2.6f64 * (1.0 + 1e-9)).powi(2)) as u8 as f64,
+            Influence::Bump { cutoff } => (1.0 - r2 / (cutoff * cutoff)).max(0.0).powi(2),
+        };
+        let mut state = SpotState::new(
+            spot_config(2.6, alpha, walk, influence),
+            &silo,
+            None,
+            &mut rng::stream(0, 0, 0),
+        )
+        .unwrap();
+        let n = state.origins.len() as u32;
+        let mut rng = rng::stream(4, 0, 0);
+        let mut shared = 0;
+        for _ in 0..400 {
+            let centre = [
+                5.0 + 6.0 * rng.random::<f64>(),
+                t * rng.random::<f64>(),
+                5.0 + 6.0 * rng.random::<f64>(),
+            ];
+            let d_s = [
+                0.3 * (rng.random::<f64>() - 0.5),
+                0.3 * (rng.random::<f64>() - 0.5),
+                0.1,
+            ];
+            let before: Vec<[f64; 3]> = (0..n).map(|id| state.position(id).unwrap()).collect();
+            // The images within reach of the box, and each particle's summed weight.
+            let weights: Vec<f64> = before
+                .iter()
+                .map(|p| {
+                    (-3..=3)
+                        .map(|k| {
+                            let c = [centre[0], centre[1] + k as f64 * t, centre[2]];
+                            weight((0..3).map(|a| (p[a] - c[a]).powi(2)).sum())
+                        })
+                        .sum()
+                })
+                .collect();
+            shared += weights.iter().filter(|&&w| w > 1.0 + 1e-12).count();
+            let total: f64 = weights.iter().sum();
+            let mut seen = vec![[0.0; 3]; n as usize];
+            state.shift(centre, d_s, |id, from, to| {
+                for a in 0..3 {
+                    seen[id as usize][a] += to[a] - from[a];
+                }
+            });
+            let mut sum = [0.0; 3];
+            for id in 0..n as usize {
+                let now = state.position(id as u32).unwrap();
+                assert!(
+                    (0.0..t).contains(&now[1]),
+                    "y = {} outside the period",
+                    now[1]
+                );
+                let moved = nearest(now, before[id], t);
+                for a in 0..3 {
+                    let want = -alpha * weights[id] * d_s[a] / total;
+                    assert!(
+                        (seen[id][a] - want).abs() < 1e-14 && (moved[a] - want).abs() < 1e-13,
+                        "particle {id} axis {a}: shifted {} moved {} want {want}",
+                        seen[id][a],
+                        moved[a]
+                    );
+                    sum[a] += moved[a];
+                }
+            }
+            for (total, d) in sum.iter().zip(d_s) {
+                // Round-off: ~10^3 positions near 10 d, each off by ~1e-15 d.
+                assert!(
+                    (total - (-alpha * d)).abs() <= 1e-11,
+                    "{total} vs {}",
+                    -alpha * d
+                );
+            }
+        }
+        // The test has to have seen particles in two images' range at once.
+        assert!(shared > 1000, "{shared} particle shares from two images");
+    }
+}
+
+#[test]
+fn periodic_particles_stay_in_the_period_with_relaxation_and_repeat_bit_for_bit() {
+    let t = 4.0;
+    let silo = Silo::new(
+        12.0,
+        Some(t),
+        14.0,
+        Orifice::Slot {
+            center_x: 6.0,
+            half_width: 2.0,
+        },
+    )
+    .unwrap()
+    .with_periodic_y(true)
+    .unwrap();
+    let walk = Walk::calibrated(WalkKind::Bn, 1.0, 0.2, Calibration::LongRun, 2);
+    let run = || {
+        let mut state = SpotState::new(
+            SpotConfig {
+                relax: RelaxConfig {
+                    when: Relaxation::Every,
+                    push: 0.8,
+                },
+                ..spot_config(2.6, 0.3, walk, Influence::Step)
+            },
+            &silo,
+            None,
+            &mut rng::stream(0, 0, 0),
+        )
+        .unwrap();
+        let mut rng = rng::stream(8, 0, 0);
+        let mut crossed = 0;
+        for _ in 0..400 {
+            state.step(&mut rng, |_, from, to| {
+                crossed += (to[1] < 0.0 || to[1] >= t) as usize;
+                let _ = from;
+            });
+            for spot in &state.spots {
+                assert!((0.0..t).contains(&spot.position[1]), "spot {spot:?}");
+            }
+            for p in (0..state.origins.len() as u32).filter_map(|id| state.position(id)) {
+                assert!(p.iter().all(|c| c.is_finite()));
+                assert!(
+                    (0.5..=11.5).contains(&p[0]) && (0.0..t).contains(&p[1]) && p[2] >= 0.0,
+                    "{p:?}"
+                );
+            }
+        }
+        let present = (0..state.origins.len() as u32)
+            .filter(|&id| state.present(id))
+            .count();
+        assert_eq!(present + state.waiting.len(), state.origins.len());
+        assert!(state.drained > 50, "drained {}", state.drained);
+        assert!(crossed > 100, "{crossed} shifts across the seam");
+        assert!(state.relaxations > 1000);
+        (0..state.origins.len() as u32)
+            .map(|id| state.position(id).unwrap_or([f64::NAN; 3]))
+            .collect::<Vec<_>>()
+    };
+    let (a, b) = (run(), run());
+    assert!(
+        a.iter()
+            .zip(&b)
+            .all(|(x, y)| x.iter().zip(y).all(|(u, v)| u.to_bits() == v.to_bits()))
+    );
+}
+
+/// Frozen flow in a slab `t` d thick, 40 d wide, slot 6 d: the downward displacements
+/// summed per batch into 1 d bins across x at `height` +- 0.5 d, and into `y_bins` bins
+/// through the thickness (all x) in the same layer.
+fn frozen_flow(
+    t: f64,
+    periodic: bool,
+    height: f64,
+    y_bins: usize,
+    batches: usize,
+) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let silo = Silo::new(
+        40.0,
+        Some(t),
+        height + 6.0,
+        Orifice::Slot {
+            center_x: 20.0,
+            half_width: 3.0,
+        },
+    )
+    .unwrap()
+    .with_periodic_y(periodic)
+    .unwrap();
+    let (b, dz) = (0.8, 0.1);
+    let walk = Walk::calibrated(WalkKind::Bn, b, dz, Calibration::LongRun, 2);
+    let cfg = SpotConfig {
+        frozen: true,
+        ..spot_config(2.6, 0.5, walk, Influence::Step)
+    };
+    let mut state =
+        SpotState::new(cfg, &silo, Some(height + 0.5), &mut rng::stream(0, 0, 0)).unwrap();
+    let mut rng = rng::stream(12, 0, 0);
+    for _ in 0..(height / dz) as usize + 40 {
+        state.step(&mut rng, |_, _, _| {});
+    }
+    let mut across = vec![vec![0.0; 40]; batches];
+    let mut through = vec![vec![0.0; y_bins]; batches];
+    for k in 0..batches {
+        for _ in 0..400 {
+            state.step(&mut rng, |_, from, to| {
+                let mid = [0, 1, 2].map(|a| 0.5 * (from[a] + to[a]));
+                if (mid[2] - height).abs() < 0.5 {
+                    let drop = from[2] - to[2];
+                    across[k][mid[0] as usize] += drop;
+                    let y = if periodic {
+                        silo.wrap_y(mid[1])
+                    } else {
+                        mid[1]
+                    };
+                    through[k][((y / t * y_bins as f64) as usize).min(y_bins - 1)] += drop;
+                }
+            });
+        }
+    }
+    (across, through)
+}
+
+/// Per-batch fractions of each bin: their means and standard errors over the batches.
+fn fractions(batches: &[Vec<f64>]) -> Vec<(f64, f64)> {
+    let n = batches.len() as f64;
+    let norm: Vec<Vec<f64>> = batches
+        .iter()
+        .map(|b| {
+            let total: f64 = b.iter().sum();
+            b.iter().map(|v| v / total).collect()
+        })
+        .collect();
+    (0..batches[0].len())
+        .map(|i| {
+            let mean = norm.iter().map(|b| b[i]).sum::<f64>() / n;
+            let var = norm.iter().map(|b| (b[i] - mean).powi(2)).sum::<f64>() / (n - 1.0);
+            (mean, (var / n).sqrt())
+        })
+        .collect()
+}
+
+#[test]
+fn periodic_frozen_flow_is_even_in_y_and_the_ckm_convolved_with_the_whole_spot() {
+    // Spots spread evenly in y on the ring, so the mean flow is the same at every y: each
+    // y-bin's share of the layer's flow is 1 / bins. Batches of 400 steps are nearly
+    // independent (a spot crosses the layer in about 10 steps of its 200-step rise), so each
+    // bin's t over the 20 batches is Student-t with 19 degrees of freedom; |t| beyond the
+    // quantile for 1e-6 / bins (two-sided, Bonferroni over the bins) fails a correct model
+    // less than once in a million. The walled slab (spots kept 1 d off the walls) fails it.
+    let (height, batches, y_bins) = (8.0, 20, 4);
+    let student = StudentsT::new(0.0, 1.0, (batches - 1) as f64).unwrap();
+    let limit = student.inverse_cdf(1.0 - 1e-6 / (2.0 * y_bins as f64));
+    let worst_t = |through: &[Vec<f64>]| {
+        fractions(through)
+            .iter()
+            .map(|(m, se)| ((m - 1.0 / y_bins as f64) / se).abs())
+            .fold(0.0, f64::max)
+    };
+    let mut profiles = Vec::new();
+    for t in [4.0, 12.0] {
+        let (across, through) = frozen_flow(t, true, height, y_bins, batches);
+        let worst = worst_t(&through);
+        eprintln!(
+            "T = {t}: y-shares {:?}, worst |t| {worst:.2} (limit {limit:.2})",
+            fractions(&through)
+        );
+        assert!(worst < limit, "T = {t}: |t| = {worst} in y");
+        profiles.push(fractions(&across));
+    }
+    let (_, walled) = frozen_flow(4.0, false, height, y_bins, batches);
+    let worst = worst_t(&walled);
+    eprintln!(
+        "walled T = 4: y-shares {:?}, worst |t| {worst:.2}",
+        fractions(&walled)
+    );
+    assert!(
+        worst > limit,
+        "the walled slab looks even in y: |t| = {worst}"
+    );
+    // Across x: the CKM convolved with the whole ball, tau = b z + r_s^2 / 10, in the slab
+    // thinner than the spot (T = 4 < 2 r_s, each spot overlapping its images) as in the
+    // thick one (T = 12 > 2 r_s + 2 d, no image within reach); the nearest image alone would
+    // cut the ball to the slab in the thin one. The criterion of tests/spot.rs's frozen-flow
+    // test: chi-squared per bin below 4 over the bins with flow.
+    let tau = 0.8 * height + 2.6f64 * 2.6 / 10.0;
+    let slot = Source1d::Interval { lo: 17.0, hi: 23.0 };
+    for (profile, t) in profiles.iter().zip([4.0, 12.0]) {
+        let (mut chi2, mut dof) = (0.0, 0);
+        for (i, (mean, se)) in profile.iter().enumerate() {
+            let ckm: f64 = (0..8)
+                .map(|q| slot.eval(i as f64 + (q as f64 + 0.5) / 8.0, tau, 40.0).0 / 8.0)
+                .sum::<f64>()
+                / 6.0;
+            if ckm > 2e-3 {
+                chi2 += ((mean - ckm) / se).powi(2);
+                dof += 1;
+            }
+        }
+        let reduced = chi2 / dof as f64;
+        eprintln!("T = {t}: chi2/dof = {reduced:.2} over {dof} bins against the CKM");
+        assert!(reduced < 4.0, "T = {t}: chi2/dof = {reduced:.2}");
+    }
+}

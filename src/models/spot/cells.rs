@@ -10,6 +10,11 @@
 //! components); once that exceeds [`SKIN`] it is re-binned. Queries widen their cell pruning
 //! by the skin, so they stay exact, and a spot-model shift (~1e-3 d) costs one add instead
 //! of a cell computation. Nothing is ever rebuilt wholesale.
+//!
+//! In a slab periodic in y the particles are stored wrapped into `0 <= y < T`, and the
+//! `*_images` queries look from every image `p + k T y` of the query point whose range
+//! reaches the box: a particle within range of two images (a slab thinner than twice the
+//! range) is found once through each, with its distance to that image.
 
 /// Largest distance (d, per axis) a particle may stray outside its cell before re-binning.
 pub const SKIN: f64 = 0.05;
@@ -173,6 +178,46 @@ impl CellList {
     /// the skin allows). `out` is scratch: it only grows, and entries past `count` are junk.
     #[inline]
     pub fn query(&self, p: [f64; 3], range: f64, out: &mut Vec<Found>) -> usize {
+        self.query_into(p, range, out, 0)
+    }
+
+    /// The images `y + k period` of a query at height `y` (d) whose range (d) reaches the box
+    /// `0 <= y < period`, as shifts `k period` (d).
+    fn image_shifts(y: f64, range: f64, period: f64) -> impl Iterator<Item = f64> {
+        let lo = ((-range - y) / period).floor() as i64;
+        let hi = ((period + range - y) / period).ceil() as i64;
+        (lo..=hi)
+            .map(move |k| k as f64 * period)
+            .filter(move |&shift| y + shift + range >= 0.0 && y + shift - range <= period)
+    }
+
+    /// [`CellList::query`] in a box periodic in y with `period` (d): every (particle, image of
+    /// `p`) pair within `range`, so a particle near two images of `p` is found twice, each
+    /// time with its squared distance to that image. Returns the count.
+    pub fn query_images(
+        &self,
+        p: [f64; 3],
+        range: f64,
+        period: f64,
+        out: &mut Vec<Found>,
+    ) -> usize {
+        let mut count = 0;
+        for shift in Self::image_shifts(p[1], range, period) {
+            count = self.query_into([p[0], p[1] + shift, p[2]], range, out, count);
+        }
+        count
+    }
+
+    /// [`CellList::first_within`] in a box periodic in y with `period` (d).
+    pub fn first_within_images(&self, p: [f64; 3], range: f64, period: f64) -> Option<u32> {
+        Self::image_shifts(p[1], range + SKIN, period)
+            .find_map(|shift| self.first_within([p[0], p[1] + shift, p[2]], range))
+    }
+
+    /// [`CellList::query`] appending after the first `start` entries of `out`; returns the
+    /// new count.
+    #[inline]
+    fn query_into(&self, p: [f64; 3], range: f64, out: &mut Vec<Found>, start: usize) -> usize {
         let range2 = range * range;
         let reach = range + SKIN;
         let prune2 = (range + 3f64.sqrt() * SKIN).powi(2);
@@ -194,7 +239,7 @@ impl CellList {
             };
             d * d
         };
-        let mut count = 0;
+        let mut count = start;
         for cz in lo[2]..=hi[2] {
             let gz = gap(cz, p[2], 2);
             for cy in lo[1]..=hi[1] {

@@ -16,6 +16,29 @@
 //! The configuration is in `config.rs`, the state and its construction in `state.rs`, the step
 //! (insertion, spot moves) in `step.rs`, the particle shift and relaxation in `shift.rs` and
 //! the [`Model`](crate::model::Model) in `model.rs`; their items are re-exported here.
+//!
+//! # A slab periodic in y (`silo.periodic_y`)
+//! The periodic model is the free model in the infinite slab tiled by the silo's images at
+//! `y + k T`, with every spot repeated in every image: each image of a spot moves by the same
+//! `d_s` at the same time, so a particle is moved by the superposition of all the images'
+//! influence,
+//! `d_p(i) = -alpha d_s sum_k w(|r_i - c - k T y|) / sum_j sum_k w(|r_j - c - k T y|)`,
+//! the normalisation running over every (particle, image) pair. Why the sum and not the
+//! nearest image: the spot is one packet of free volume `alpha` per period, and the sum is
+//! what makes the periodic model the same as a free model whose spots happen to be arranged
+//! periodically. It keeps `sum_i d_p(i) = -alpha d_s` exactly, it makes the mean flow of
+//! spots spread evenly in y independent of `T` (each axis's marginal of the influence is the
+//! whole ball's, so the frozen mean flow is still the CKM convolved with the whole spot,
+//! `tau = b z + r_s^2 / 10`), and for `T > 2 r_s` it is the nearest image. The nearest image
+//! alone would cut the spot into a slab `T` thick whenever `T < 2 r_s` (the DEM's 4 d against
+//! `r_s` about 2.6 d): a spot whose shape depended on the box. A particle within range of two
+//! images thus takes two shares (in the lens where the ball meets its image). Spots and
+//! particles wrap into `0 <= y < T`; walks take whole steps in y (no wall there), entry is
+//! uniform over the orifice across the whole period, drained particles return uniformly over
+//! it, and the relaxation (which needs `T >= 2 d`, so a pair overlaps through one image at
+//! most) pushes pairs along their nearest image's line of centres, with no front and back
+//! walls. The lattice walk hops to the nearest image of its up-neighbour site. A random
+//! packing, compacted between front and back walls, is refused in a periodic slab.
 
 pub mod cells;
 mod config;

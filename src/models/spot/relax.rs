@@ -150,6 +150,114 @@ impl Relaxer {
             moves.push(m);
         }
     }
+
+    /// [`Relaxer::pass`] in a box periodic in y with `period` (d, at least 2 d, so a pair
+    /// overlaps through one image at most): `points` have `0 <= y < period`, pairs are taken
+    /// at their nearest image, and the local grid's rows in y tile the period (at least 1 d
+    /// each) with the first and last rows neighbours. `wall` should push in x and z only.
+    pub fn pass_periodic_y(
+        &mut self,
+        points: &[[f64; 3]],
+        mobile: usize,
+        push: f64,
+        period: f64,
+        wall: impl Fn([f64; 3]) -> [f64; 3],
+        moves: &mut Vec<[f64; 3]>,
+    ) {
+        moves.clear();
+        self.largest_overlap = 0.0;
+        if points.is_empty() {
+            return;
+        }
+        let (mut lo, mut hi) = (points[0], points[0]);
+        for p in points {
+            for a in [0, 2] {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+        let ny = ((period / D).floor() as usize).max(1);
+        let row_size = period / ny as f64;
+        let dims = [
+            ((hi[0] - lo[0]) / D) as usize + 1,
+            ny,
+            ((hi[2] - lo[2]) / D) as usize + 1,
+        ];
+        let coord = |p: &[f64; 3], a: usize| match a {
+            1 => ((p[1] / row_size) as usize).min(ny - 1),
+            _ => (((p[a] - lo[a]) / D) as usize).min(dims[a] - 1),
+        };
+        let cells = dims[0] * dims[1] * dims[2];
+        self.start.clear();
+        self.start.resize(cells + 1, 0);
+        self.cell_of.clear();
+        for p in points {
+            let cell = (coord(p, 2) * dims[1] + coord(p, 1)) * dims[0] + coord(p, 0);
+            self.cell_of.push(cell as u32);
+            self.start[cell + 1] += 1;
+        }
+        for c in 0..cells {
+            self.start[c + 1] += self.start[c];
+        }
+        let n = points.len();
+        for v in [&mut self.xs, &mut self.ys, &mut self.zs, &mut self.share] {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.start[..cells]);
+        for (i, p) in points.iter().enumerate() {
+            let c = self.cell_of[i] as usize;
+            let k = self.fill[c] as usize;
+            self.fill[c] += 1;
+            self.xs[k] = p[0];
+            self.ys[k] = p[1];
+            self.zs[k] = p[2];
+            self.share[k] = if i < mobile { 0.5 } else { 1.0 };
+        }
+        // The neighbouring rows in y, each once (with one or two rows, all of them).
+        let rows_near = |cy: usize| -> ([usize; 3], usize) {
+            match ny {
+                1 => ([0, 0, 0], 1),
+                2 => ([0, 1, 0], 2),
+                _ => ([(cy + ny - 1) % ny, cy, (cy + 1) % ny], 3),
+            }
+        };
+        for (i, p) in points[..mobile].iter().enumerate() {
+            let c = self.cell_of[i] as usize;
+            let cx = c % dims[0];
+            let cy = (c / dims[0]) % dims[1];
+            let cz = c / (dims[0] * dims[1]);
+            let (x0, x1) = (cx.saturating_sub(1), (cx + 1).min(dims[0] - 1));
+            let (rows, nrows) = rows_near(cy);
+            let mut m = wall(*p);
+            let mut largest = self.largest_overlap;
+            for z in cz.saturating_sub(1)..=(cz + 1).min(dims[2] - 1) {
+                for &y in &rows[..nrows] {
+                    let row = (z * dims[1] + y) * dims[0];
+                    let run = self.start[row + x0] as usize..self.start[row + x1 + 1] as usize;
+                    for j in run {
+                        let dx = p[0] - self.xs[j];
+                        let mut dy = p[1] - self.ys[j];
+                        dy -= period * (dy / period).round();
+                        let dz = p[2] - self.zs[j];
+                        let r2 = dx * dx + dy * dy + dz * dz;
+                        // r2 == 0 is the point itself (or an exact duplicate).
+                        if r2 < D * D && r2 > 0.0 {
+                            let r = r2.sqrt();
+                            let f = push * self.share[j] * (D - r) / r;
+                            largest = largest.max(D - r);
+                            m[0] += f * dx;
+                            m[1] += f * dy;
+                            m[2] += f * dz;
+                        }
+                    }
+                }
+            }
+            self.largest_overlap = largest;
+            moves.push(m);
+        }
+    }
 }
 
 /// The walls' push on a particle centred at `p` (d): `push` times its overlap with each side

@@ -1,5 +1,13 @@
 //! The particle shift of a spot move and the relaxation after it: the hot loop of the spot
 //! model.
+//!
+//! In a slab periodic in y the shift sums over the spot's images (the module docs of
+//! [`super`] say why): the query finds every (particle, image) pair in range, a particle
+//! near two images takes both shares, and the normalisation counts every pair. Shifted
+//! particles wrap back into `0 <= y < T` (and are re-binned when they do). The relaxation
+//! finds its neighbourhood through the images too, keeps each particle once (mobile if any
+//! image of the centre has it in the mobile range) and pushes pairs apart along the nearest
+//! image's line of centres, with no front and back walls.
 
 use super::SpotState;
 use super::cells::Found;
@@ -36,7 +44,12 @@ impl SpotState {
         mut on_shift: impl FnMut(u32, [f64; 3], [f64; 3]),
     ) -> ShiftStats {
         let mut scratch = std::mem::take(&mut self.found);
-        let count = self.cells.query(centre, self.range(), &mut scratch);
+        let count = match self.period_y {
+            Some(t) => self
+                .cells
+                .query_images(centre, self.range(), t, &mut scratch),
+            None => self.cells.query(centre, self.range(), &mut scratch),
+        };
         let found = &scratch[..count];
         let mut stats = ShiftStats {
             particles: count,
@@ -78,13 +91,21 @@ impl SpotState {
     /// Moves the found entry of particle `id` by `d` to `to` (d), confined; a particle that
     /// leaves through the orifice or outgrows its cell is queued for [`Self::settle_moved`].
     #[inline(always)]
-    fn place(&mut self, f: &Found, id: u32, to: [f64; 3], d: [f64; 3]) {
+    fn place(&mut self, f: &Found, id: u32, mut to: [f64; 3], d: [f64; 3]) {
+        // Across the seam of a periodic slab: back into the period, and into the cell there.
+        let mut wrapped = false;
+        if let Some(t) = self.period_y
+            && !(0.0..t).contains(&to[1])
+        {
+            to[1] = crate::silo::wrap(to[1], t);
+            wrapped = true;
+        }
         let (to, leaves) = self.confine(to);
         if leaves {
             self.leaving.push(id);
         }
         let step = d[0].abs().max(d[1].abs()).max(d[2].abs());
-        if self.cells.set_position(f, to, step) {
+        if self.cells.set_position(f, to, step) || wrapped {
             self.rebin.push(id);
         }
     }
@@ -97,6 +118,10 @@ impl SpotState {
         }
         let leaving = std::mem::take(&mut self.leaving);
         for &id in &leaving {
+            // A particle shifted through two images of a spot is queued twice: drain it once.
+            if self.cells.position(id).is_none() {
+                continue;
+            }
             self.cells.remove(id);
             self.drained += 1;
             if self.config.regime == Regime::Steady {
@@ -119,8 +144,22 @@ impl SpotState {
         };
         let mobile_range = shifted + 1.0;
         let mut found = std::mem::take(&mut self.relax_found);
-        let count = self.cells.query(centre, mobile_range + 1.0, &mut found);
+        let count = match self.period_y {
+            Some(t) => self
+                .cells
+                .query_images(centre, mobile_range + 1.0, t, &mut found),
+            None => self.cells.query(centre, mobile_range + 1.0, &mut found),
+        };
         found.truncate(count);
+        if self.period_y.is_some() {
+            // Each particle once, at its distance to the nearest image of the centre.
+            found.sort_unstable_by(|a, b| {
+                (a.cell, a.index, a.r2)
+                    .partial_cmp(&(b.cell, b.index, b.r2))
+                    .expect("finite distances")
+            });
+            found.dedup_by(|later, first| (later.cell, later.index) == (first.cell, first.index));
+        }
         // Mobile particles first: the pass moves the first `mobile` points.
         let mut mobile = 0;
         for k in 0..found.len() {
@@ -136,13 +175,13 @@ impl SpotState {
         let push = self.config.relax.push;
         let silo = &self.silo;
         let mut moves = std::mem::take(&mut self.relax_moves);
-        self.relaxer.pass(
-            &points,
-            mobile,
-            push,
-            |p| relax::wall_push(p, w, t, push, |x, y| silo.orifice_contains(x, y)),
-            &mut moves,
-        );
+        let wall = |p| relax::wall_push(p, w, t, push, |x, y| silo.orifice_contains(x, y));
+        match self.period_y {
+            Some(period) => self
+                .relaxer
+                .pass_periodic_y(&points, mobile, push, period, wall, &mut moves),
+            None => self.relaxer.pass(&points, mobile, push, wall, &mut moves),
+        }
         for (k, &d) in moves.iter().enumerate() {
             if d == [0.0; 3] {
                 continue;

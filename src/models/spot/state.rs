@@ -66,8 +66,12 @@ pub struct SpotState {
     pub(super) retire_above: f64,
     /// Fill height (d): where returning particles are put.
     pub(super) fill_top: f64,
-    /// Width and thickness (d; thickness 0 in 2D), for confinement in the hot loop.
+    /// Width and thickness (d; thickness 0 in 2D), for confinement in the hot loop. A slab
+    /// periodic in y has no front and back walls: thickness 0 here, the period in `period_y`.
     pub(super) walls: [f64; 2],
+    /// The period in y (d) of a periodic slab: particles and spots wrap into `0 <= y < T` and
+    /// every query sees the images (see the module docs of `shift.rs`).
+    pub(super) period_y: Option<f64>,
     /// Steps taken.
     pub steps: u64,
     /// Spots inserted.
@@ -118,7 +122,12 @@ fn entry_has_room(silo: &Silo, margin: f64, planar: bool) -> bool {
         // Spots keep to y = cy (the mid-plane of the orifice), where the orifice spans x.
         return true;
     }
-    let (ylo, yhi) = (margin, t - margin);
+    // No front and back walls in a periodic slab: the whole period is open to spots.
+    let (ylo, yhi) = if silo.periodic_y() {
+        (0.0, t)
+    } else {
+        (margin, t - margin)
+    };
     match silo.orifice() {
         Orifice::Slot { .. } => ylo < yhi,
         Orifice::Rect { half_y, .. } => (cy - half_y).max(ylo) < (cy + half_y).min(yhi),
@@ -181,7 +190,8 @@ fn check_room(config: &SpotConfig, silo: &Silo) -> Result<(), InvalidField> {
             "wall_buffer"
         },
     );
-    if 2.0 * margin >= w || (silo.is_3d() && !config.planar && 2.0 * margin >= t) {
+    let walled_y = silo.is_3d() && !config.planar && !silo.periodic_y();
+    if 2.0 * margin >= w || (walled_y && 2.0 * margin >= t) {
         return Err(InvalidField::new(
             margin_field,
             format!(
@@ -219,6 +229,10 @@ fn fill(
             let positions = lattice.positions.clone();
             Ok((Some(lattice), positions))
         }
+        Packing::Random if silo.periodic_y() => Err(InvalidField::new(
+            config_field(config, "packing"),
+            "the random packing is compacted between front and back walls, which a periodic slab does not have; use a lattice packing (fcc001 fits any whole thickness)",
+        )),
         Packing::Random => {
             let thin = w < 1.0 || silo.height() < 1.0 || (silo.is_3d() && t < 1.0);
             if thin {
@@ -286,7 +300,15 @@ impl SpotState {
             retire_above,
             fill_top,
             clock_volume: crate::model::clock_volume_per_particle(silo, n, fill_top + 0.5),
-            walls: [silo.width(), silo.thickness().unwrap_or(0.0)],
+            walls: [
+                silo.width(),
+                if silo.periodic_y() {
+                    0.0
+                } else {
+                    silo.thickness().unwrap_or(0.0)
+                },
+            ],
+            period_y: silo.period_y(),
             steps: 0,
             spots_inserted: 0,
             drained: 0,
@@ -317,8 +339,16 @@ impl SpotState {
 
     /// Particle at lattice `site`, if one sits within `r_p / 2` of it.
     pub fn occupant_of_site(&self, site: u32) -> Option<u32> {
-        self.cells
-            .first_within(self.sites().positions[site as usize], 0.25)
+        let p = self.sites().positions[site as usize];
+        match self.period_y {
+            Some(t) => self.cells.first_within_images(p, 0.25, t),
+            None => self.cells.first_within(p, 0.25),
+        }
+    }
+
+    /// The period in y (d) of a periodic slab, `None` between walls.
+    pub fn period_y(&self) -> Option<f64> {
+        self.period_y
     }
 
     /// Where particle `id` is (d), if it is in the packing.

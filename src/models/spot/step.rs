@@ -17,10 +17,10 @@ impl SpotState {
         let (w, t) = (self.silo.width(), self.silo.thickness().unwrap_or(0.0));
         while let Some(id) = self.waiting.pop_front() {
             let x = R_P + (w - 2.0 * R_P) * rng.random::<f64>();
-            let y = if self.silo.is_3d() {
-                R_P + (t - 2.0 * R_P) * rng.random::<f64>()
-            } else {
-                0.0
+            let y = match self.period_y {
+                Some(t) => self.silo.wrap_y(t * rng.random::<f64>()),
+                None if self.silo.is_3d() => R_P + (t - 2.0 * R_P) * rng.random::<f64>(),
+                None => 0.0,
             };
             self.put_back(id, [x, y, self.fill_top]);
         }
@@ -76,10 +76,10 @@ impl SpotState {
             let planar_y = if self.silo.is_3d() { t / 2.0 } else { 0.0 };
             let position = loop {
                 let x = x_lo + (x_hi - x_lo) * rng.random::<f64>();
-                let y = if self.silo.is_3d() && !self.config.planar {
-                    margin + (t - 2.0 * margin) * rng.random::<f64>()
-                } else {
-                    planar_y
+                let y = match self.period_y {
+                    _ if !self.silo.is_3d() || self.config.planar => planar_y,
+                    Some(t) => self.silo.wrap_y(t * rng.random::<f64>()),
+                    None => margin + (t - 2.0 * margin) * rng.random::<f64>(),
                 };
                 if self
                     .silo
@@ -159,7 +159,9 @@ impl SpotState {
                         spot.position[2] + walk.dz,
                     ];
                     p[0] = p[0].clamp(margin, w - margin);
-                    if self.silo.is_3d() && !self.config.planar {
+                    // A periodic slab has no front and back walls: the step stays whole (the
+                    // centre is wrapped once the move is made).
+                    if self.silo.is_3d() && !self.config.planar && self.period_y.is_none() {
                         p[1] = p[1].clamp(margin, t - margin);
                     }
                     (p[2] <= self.retire_above).then_some(p)
@@ -187,16 +189,21 @@ impl SpotState {
                 self.spots.swap_remove(k);
                 continue;
             };
-            let d_s = [
+            let mut d_s = [
                 target[0] - spot.position[0],
                 target[1] - spot.position[1],
                 target[2] - spot.position[2],
             ];
+            if let (Some(t), SpotWalk::Lattice) = (self.period_y, self.config.walk) {
+                // A hop across the seam is to the nearest image of the site. (A free walk's
+                // target is its unwrapped position plus the step: its move is the step.)
+                d_s[1] -= t * (d_s[1] / t).round();
+            }
             match self.config.timing {
                 Timing::Midpoint => {
                     let mid = [
                         spot.position[0] + 0.5 * d_s[0],
-                        spot.position[1] + 0.5 * d_s[1],
+                        self.silo.wrap_y(spot.position[1] + 0.5 * d_s[1]),
                         spot.position[2] + 0.5 * d_s[2],
                     ];
                     self.move_particles(mid, d_s, rng, &mut on_shift);
@@ -206,7 +213,7 @@ impl SpotState {
                     self.move_particles(spot.position, late, rng, &mut on_shift);
                 }
             }
-            spot.position = target;
+            spot.position = [target[0], self.silo.wrap_y(target[1]), target[2]];
             spot.last_move = d_s;
             self.spots[k] = spot;
             k += 1;
