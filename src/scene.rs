@@ -419,6 +419,7 @@ impl Scene {
         for m in &mut models {
             if let ModelConfig::Dem(c) = m {
                 c.resolve(dir)?;
+                c.check_periodicity(&silo)?;
             }
         }
         for (k, probe) in raw.probes.iter().enumerate() {

@@ -18,7 +18,7 @@ use std::process::Command;
 use siloflow::compare::timing::mask;
 
 /// (command, scene) pairs: every shipped scene that runs in a second or two.
-const CASES: [(&str, &str); 23] = [
+const CASES: [(&str, &str); 24] = [
     ("run", "comparisons/ckm-disc-3d.toml"),
     ("compare", "comparisons/ckm-disc-3d.toml"),
     ("run", "comparisons/ckm-slot-2d.toml"),
@@ -35,6 +35,7 @@ const CASES: [(&str, &str); 23] = [
     ("run", "tests/scenes/good/ckm-rect-3d.toml"),
     ("compare", "tests/scenes/good/ckm-rect-3d.toml"),
     ("run", "tests/scenes/good/ckm-slot-2d.toml"),
+    ("run", "tests/scenes/good/periodic-slab.toml"),
     ("compare", "tests/scenes/good/compare-data.toml"),
     ("run", "tests/scenes/good/spot-frozen-velocity.toml"),
     ("compare", "tests/scenes/good/spot-frozen-velocity.toml"),

@@ -3,7 +3,7 @@
 //!
 //! - a LAMMPS text dump, `snapshots.dump` (or `snapshots.dump.gz`): per snapshot
 //!   `ITEM: TIMESTEP` (the model's step), `ITEM: NUMBER OF ATOMS`, `ITEM: BOX BOUNDS ff ff ff`
-//!   (the silo in d, walls on every side: no periodic axis; a 2D silo's y is -0.5 to 0.5) and
+//!   (the silo in d, walls on every side, but `pp` in y for a silo periodic there; a 2D silo's y is -0.5 to 0.5) and
 //!   `ITEM: ATOMS id type x y z vx vy vz`, which OVITO, ParaView and `src/dump.rs` read;
 //! - VTK XML PolyData, `snapshots_NNNN.vtp` (one vertex per particle with point data `id`,
 //!   `type`, `radius` and `velocity`), listed with their steps in the time series
@@ -144,8 +144,10 @@ impl Snapshots {
 pub fn lammps(step: u64, silo: &Silo, rows: &[Row]) -> String {
     let (ylo, yhi) = silo.thickness().map_or((-0.5, 0.5), |t| (0.0, t));
     let mut out = format!(
-        "ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{}\nITEM: BOX BOUNDS ff ff ff\n0 {}\n{ylo} {yhi}\n0 {}\nITEM: ATOMS id type x y z vx vy vz\n",
+        "ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{}\nITEM: BOX BOUNDS ff {} ff\n0 {}\n{ylo} {yhi}\n0 {}\nITEM: ATOMS id type x y z vx vy vz\n",
         rows.len(),
+        // A slab periodic in y is a periodic axis to other tools too.
+        if silo.periodic_y() { "pp" } else { "ff" },
         silo.width(),
         silo.height()
     );

@@ -86,10 +86,15 @@ fn setup(scene: &Scene, c: &Comparison) -> String {
     format!(
         "Silo {} d wide{}, {} d high (d: particle diameter); every model run to {} particle volumes drained. Replicas: {}. Intervals are 95 %: Student t over the replicas, a jackknife for pooled fits and distances.",
         number::short(scene.silo.width()),
-        scene
-            .silo
-            .thickness()
-            .map_or(String::new(), |t| format!(", {} d thick", number::short(t))),
+        scene.silo.thickness().map_or(String::new(), |t| format!(
+            ", {} d thick{}",
+            number::short(t),
+            if scene.silo.periodic_y() {
+                " (periodic)"
+            } else {
+                ""
+            }
+        )),
         number::short(scene.silo.height()),
         number::short(scene.drained),
         replicas.join(", ")

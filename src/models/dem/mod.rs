@@ -57,6 +57,9 @@ pub struct DumpInfo {
     pub diameter: f64,
     /// Whether the dump has radii (so the packing measures can be made).
     pub radii: bool,
+    /// Whether the first snapshot's box is periodic in y (`pp`), and its length there
+    /// (dump length units).
+    pub periodic_y: (bool, f64),
 }
 
 /// A DEM model's configuration.
@@ -98,6 +101,8 @@ pub struct DemModel {
     wrap: [f64; 3],
     /// A rise (d) beyond which a particle was re-inserted on top.
     rise: f64,
+    /// Whether the silo is periodic in y (checked against the dump when the scene is read).
+    periodic_y: bool,
     /// Bulk particle volumes one drained particle counts for on the clock.
     volume_per_particle: f64,
     drained: u64,
@@ -124,6 +129,7 @@ impl DemModel {
             diameter: 1.0,
             wrap: [f64::INFINITY; 3],
             rise: f64::INFINITY,
+            periodic_y: false,
             volume_per_particle: 1.0,
             drained: 0,
             steps: 0,
@@ -390,6 +396,7 @@ impl Model for DemModel {
             }
         });
         self.rise = 0.5 * silo.height();
+        self.periodic_y = silo.periodic_y();
         self.needs = request.needs;
         self.take(&first)?;
         self.first_step = first.timestep;
@@ -503,7 +510,11 @@ impl Model for DemModel {
             self.diameter,
             self.start_count,
             self.volume_per_particle
-        )
+        ) + if self.periodic_y {
+            ", periodic in y as the silo"
+        } else {
+            ""
+        }
     }
 }
 

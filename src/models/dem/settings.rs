@@ -187,11 +187,46 @@ impl DemConfig {
                 format!("the dump's mean radius gives no positive diameter (got {diameter})"),
             ));
         }
+        let [ylo, yhi] = first.bounds[1];
         self.data = Some(DumpInfo {
             files,
             diameter,
             radii: radii.is_some(),
+            periodic_y: (first.periodic[1], yhi - ylo),
         });
+        Ok(())
+    }
+
+    /// Holds a silo periodic in y to the dump's box: the DEM must have been periodic there
+    /// too, with the same period (else the models would run another geometry than the DEM's,
+    /// and the replay would wrap with another period). A walled silo against a dump periodic
+    /// in y is allowed: it is the quasi-2D approximation a scene may choose (the manifest's
+    /// description says so). Call after [`DemConfig::resolve`].
+    pub fn check_periodicity(&self, silo: &Silo) -> Result<(), InvalidField> {
+        let (Some(data), Some(t)) = (&self.data, silo.period_y()) else {
+            return Ok(());
+        };
+        let (periodic, length) = data.periodic_y;
+        if !periodic {
+            return Err(bad(
+                "silo.periodic_y",
+                format!(
+                    "the DEM dump {:?} has walls in y (its box is not pp in y), so the silo cannot be periodic there",
+                    self.dump
+                ),
+            ));
+        }
+        let period = length / data.diameter;
+        if (period - t).abs() > 1e-6 * t {
+            return Err(bad(
+                "silo.thickness",
+                format!(
+                    "{} d, but the DEM dump {:?} is periodic in y with a period of {period:.6} d (its box length over diameter): a periodic silo must have the DEM's period",
+                    crate::settings::num(t),
+                    self.dump
+                ),
+            ));
+        }
         Ok(())
     }
 }

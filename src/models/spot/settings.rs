@@ -143,6 +143,18 @@ impl ModelTable for SpotSpec {
     ) -> Result<SpotConfig, InvalidField> {
         let v = self;
         let packing = parse_packing(v, path)?;
+        match (packing, silo.period_y()) {
+            (Packing::Lattice(kind), Some(t)) if kind.is_3d() => {
+                crate::models::void::lattice::check_whole_periods(kind, t, path)?;
+            }
+            (Packing::Random, Some(_)) => {
+                return Err(bad(
+                    field(path, "packing"),
+                    "the random packing is compacted between front and back walls, which a periodic slab does not have; use a lattice packing (fcc001 fits any whole thickness)",
+                ));
+            }
+            _ => {}
+        }
         let radius = positive(field(path, "radius"), v.radius)?;
         if !(v.alpha > 0.0 && v.alpha <= 1.0) {
             return Err(bad(
@@ -439,7 +451,8 @@ fn check_fit(
         return Ok(());
     };
     let mut extents = vec![("width", silo.width())];
-    if let (Some(t), false) = (silo.thickness(), planar) {
+    // A periodic thickness has no walls to fit between (the spot overlaps its images).
+    if let (Some(t), false, false) = (silo.thickness(), planar, silo.periodic_y()) {
         extents.push(("thickness", t));
     }
     for (what, extent) in extents {

@@ -348,8 +348,10 @@ impl Lattice {
 }
 
 /// Refuses a periodic thickness `t` (d) that is not a whole number (at least 2) of `kind`'s
-/// periods in y, naming the nearest thicknesses that are.
-fn check_whole_periods(kind: LatticeKind, t: f64, field: &str) -> Result<(), InvalidField> {
+/// periods in y, naming the nearest thicknesses that are; `field` is the model's table
+/// (`model[k]`). Scene validation calls it (before anything is built) and so does
+/// [`Lattice::build`].
+pub fn check_whole_periods(kind: LatticeKind, t: f64, field: &str) -> Result<(), InvalidField> {
     let Some(p) = kind.y_period() else {
         return Ok(());
     };

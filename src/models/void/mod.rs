@@ -20,6 +20,8 @@
 //! - Regimes: `draining` lets the packing empty (the run stops with `Drained` once nothing can
 //!   enter or move); `steady` puts each drained particle back at the site where a void leaves
 //!   the free surface, so the silo stays full and voids leave from the top layer only.
+//! - A slab periodic in y: the 3D lattice wraps (see [`lattice`]), so a void at any y has the
+//!   same choices; nothing else changes (moves report their sites' positions, inside the period).
 //! - Order of random draws each step: insertion site, then the shuffle, then one draw per void
 //!   with two or more choices (a blocked void or one leaving draws nothing). The spot model's
 //!   void-model limit reproduces exactly this order.

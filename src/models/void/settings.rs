@@ -66,6 +66,9 @@ impl ModelTable for VoidSpec {
             )
         })?;
         lattice_size(lattice, silo, path)?;
+        if let (Some(t), true) = (silo.period_y(), lattice.is_3d()) {
+            super::lattice::check_whole_periods(lattice, t, path)?;
+        }
         let regime = parse_regime(field(path, "regime"), &self.regime)?;
         if self.kappa == 0 {
             return Err(bad(
