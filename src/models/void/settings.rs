@@ -110,6 +110,10 @@ impl ModelTable for VoidSpec {
         })?;
         let spacing = check_spacing(field(path, "spacing"), self.spacing, lattice, silo)?;
         lattice_size(lattice, &silo.in_units_of(spacing), path)?;
+        if let (Some(t), true) = (silo.period_y(), lattice.is_3d()) {
+            // Whole periods of the lattice as built: in units of its spacing.
+            super::lattice::check_whole_periods(lattice, t / spacing, path)?;
+        }
         let regime = parse_regime(field(path, "regime"), &self.regime)?;
         if self.kappa == 0 {
             return Err(bad(
