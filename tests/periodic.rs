@@ -21,6 +21,8 @@ fn ckm_config(method: CkmMethod) -> CkmConfig {
         b: BLaw::Constant(1.3),
         method,
         source: CkmSource::Orifice,
+        source_width: None,
+        source_depth: 0.0,
         cells_x: None,
         cells_y: None,
         dz: None,
