@@ -199,6 +199,76 @@ score = "mean_flow_l2"
 }
 
 #[test]
+fn the_spot_walks_step_is_fitted_back_within_its_interval() {
+    // Synthetic data: Rycroft's spot model with a discrete walk step dx = 0.45 d (8
+    // replicas) as the reference; the fitted one starts at 0.8 d with 4 replicas per
+    // evaluation (common random numbers), its interval from 200 bootstrap refits of the
+    // design's quadratic surface. The step sets the profiles' spread (b ~ dx^2 / 2 dz), so
+    // the objective has a clear minimum. The seeds are fixed, so the run is the same every
+    // time (measured: 0.4445 [0.4372, 0.4548]); the check allows 2.5 half-widths of the
+    // 95 % interval (about 5 standard errors, a miss rarer than one in a million for a
+    // Gaussian estimate at another seed), and the interval must be narrower than 10 % of
+    // the value, so a fit that says nothing cannot pass.
+    let text = r#"
+version = 1
+seed = 11
+[silo]
+width = 16.0
+thickness = 4.0
+height = 30.0
+orifice = { type = "slot", width = 4.0 }
+[[model]]
+preset = "spot-rycroft-2010"
+name = "truth"
+mode = "2d"
+dx = 0.45
+dy = 0.45
+[[model]]
+preset = "spot-rycroft-2010"
+name = "spot"
+mode = "2d"
+dx = 0.8
+dy = 0.8
+[[probe]]
+type = "velocity_profile"
+heights = [4.0, 8.0, 12.0]
+[run]
+drained = 400.0
+[compare]
+reference = "truth"
+replicas = 4
+model_replicas = { truth = 8 }
+[fit]
+model = "spot"
+budget = 16
+confirm_replicas = 8
+design_step = 0.05
+[[fit.parameter]]
+name = "dx"
+min = 0.2
+max = 1.5
+[[fit.objective]]
+score = "mean_flow_l2"
+"#;
+    let scene = Scene::parse(text, "fit.toml", "fit").unwrap();
+    let r = fit(
+        &scene,
+        scene.seed,
+        2,
+        &Budget::default(),
+        ProgressMode::None,
+    )
+    .unwrap();
+    let dx = &r.parameters[0];
+    let (lo, hi) = dx.interval.expect("a bootstrap interval");
+    assert!(
+        (dx.value - 0.45).abs() <= 2.5 * (hi - lo) / 2.0 && hi - lo < 0.1 * dx.value,
+        "dx {} [{lo}, {hi}] against 0.45",
+        dx.value
+    );
+}
+
+#[test]
 fn bad_fit_tables_are_refused_in_one_line() {
     let base = ckm_scene(THREE);
     let cases: [(&str, &str, &str); 8] = [

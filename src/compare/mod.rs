@@ -323,16 +323,7 @@ pub fn write(scene: &Scene, seed: u64, c: &Comparison, base: &Path) -> Result<Pa
             std::fs::write(&path, text).map_err(|e| Error::io(&path, e))?;
             names.push(file.clone());
         }
-        let renderer = crate::report::png::Renderer::new();
-        for (file, svg) in &c.charts {
-            let png = file.replace(".svg", ".png");
-            let path = dir.join(&png);
-            let bytes = renderer
-                .render(svg)
-                .map_err(|e| Error::io(&path, std::io::Error::other(e)))?;
-            std::fs::write(&path, bytes).map_err(|e| Error::io(&path, e))?;
-            names.push(png);
-        }
+        names.extend(crate::report::png::write_all(dir, &c.charts)?);
         let path = dir.join("manifest.toml");
         std::fs::write(&path, driver::manifest(scene, seed, &runs, &names))
             .map_err(|e| Error::io(&path, e))

@@ -60,16 +60,7 @@ pub fn write(scene: &Scene, seed: u64, fit: &FitResult, base: &Path) -> Result<P
             ("report.md".to_string(), report.clone()),
         ];
         files.extend(charts.iter().cloned());
-        let renderer = crate::report::png::Renderer::new();
-        for (file, svg) in &charts {
-            let png = file.replace(".svg", ".png");
-            let path = dir.join(&png);
-            let bytes = renderer
-                .render(svg)
-                .map_err(|e| Error::io(&path, std::io::Error::other(e)))?;
-            std::fs::write(&path, bytes).map_err(|e| Error::io(&path, e))?;
-            names.push(png);
-        }
+        names.extend(crate::report::png::write_all(dir, &charts)?);
         for (file, text) in &files {
             let path = dir.join(file);
             std::fs::write(&path, text).map_err(|e| Error::io(&path, e))?;

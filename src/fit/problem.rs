@@ -8,6 +8,7 @@ use super::spec::{FitSpec, PER_HEIGHT, Residual};
 use crate::budget::Budget;
 use crate::compare::jobs::{self, JobOutcome};
 use crate::compare::scores::{self, Outcomes};
+use crate::compare::stats::debiased_squared_distance;
 use crate::compare::{ReferenceData, Score};
 use crate::driver::ProgressMode;
 use crate::error::{Error, InvalidField, Result};
@@ -472,7 +473,8 @@ impl<'a> Problem<'a> {
         let bins = fitted.first().map_or(Vec::new(), |o| {
             o.profiles.iter().map(|(h, b)| (*h, b.len())).collect()
         });
-        let (terms, residuals, note) = self.objective(&scores, &bins);
+        let squared = self.squared_distances(&outcomes);
+        let (terms, residuals, note) = self.objective(&scores, &squared, &bins);
         let objective = if note.is_empty() {
             terms.iter().sum()
         } else {
@@ -489,9 +491,54 @@ impl<'a> Problem<'a> {
         }
     }
 
-    /// Each term's weighted sum of squared residuals, the number of residuals, and what is
-    /// missing (empty when every score was there).
-    fn objective(&self, scores: &[Score], bins: &[(f64, usize)]) -> (Vec<f64>, usize, String) {
+    /// Per profile height, the debiased squared relative L2 distance of the fitted model's
+    /// expected profile from the reference model's (`mean_flow_l2`) and from the data's
+    /// (`data_l2`), not clipped at zero: the scores report its square root clipped at zero,
+    /// which is flat wherever the noise exceeds the difference, while the unclipped estimate
+    /// is unbiased for the squared distance everywhere, so the search can still tell a
+    /// closer point from a farther one there.
+    fn squared_distances(&self, o: &Outcomes) -> Vec<(&'static str, f64, f64)> {
+        let mut out = Vec::new();
+        let fitted = o.of(self.fitted);
+        for (k, &h) in o.heights.iter().enumerate() {
+            let replicas: Vec<&[(f64, f64)]> =
+                fitted.iter().map(|j| j.profiles[k].1.as_slice()).collect();
+            if replicas.is_empty() {
+                continue;
+            }
+            if let Some(r) = self.reference {
+                let reference: Vec<&[(f64, f64)]> =
+                    o.of(r).iter().map(|j| j.profiles[k].1.as_slice()).collect();
+                out.push((
+                    "mean_flow_l2",
+                    h,
+                    debiased_squared_distance(&replicas, &reference),
+                ));
+            }
+            if let Some(bins) = self
+                .data
+                .as_ref()
+                .and_then(|d| d.profile_on(h, &o.mean_profile(self.fitted, k)))
+            {
+                out.push((
+                    "data_l2",
+                    h,
+                    debiased_squared_distance(&replicas, &[bins.bins.as_slice()]),
+                ));
+            }
+        }
+        out
+    }
+
+    /// Each term's weighted sum of squared residuals (for `mean_flow_l2` and `data_l2` the
+    /// unclipped debiased squared distances), the number of residuals, and what is missing
+    /// (empty when every score was there).
+    fn objective(
+        &self,
+        scores: &[Score],
+        squared: &[(&'static str, f64, f64)],
+        bins: &[(f64, usize)],
+    ) -> (Vec<f64>, usize, String) {
         let model = self.spec.model.as_str();
         let reference_name = self
             .reference
@@ -522,6 +569,12 @@ impl<'a> Problem<'a> {
             };
             let mut sum = 0.0;
             for h in heights {
+                let unclipped = h.and_then(|h| {
+                    squared
+                        .iter()
+                        .find(|(name, at, _)| *name == t.score && (at - h).abs() < 1e-9)
+                        .map(|s| s.2)
+                });
                 let value = find(model, &t.score, h).map(|s| s.value);
                 let r = match (residual, value) {
                     (Residual::Distance, Some(v)) => v,
@@ -548,7 +601,7 @@ impl<'a> Problem<'a> {
                     });
                     continue;
                 }
-                sum += t.weight * r * r;
+                sum += t.weight * unclipped.filter(|d| d.is_finite()).unwrap_or(r * r);
                 count += match (residual, h) {
                     (Residual::Distance | Residual::ChiSquared, Some(h)) => bins
                         .iter()
