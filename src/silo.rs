@@ -245,6 +245,48 @@ impl Silo {
         }
     }
 
+    /// The same silo with every length measured in units of `unit` (d): the void model's
+    /// lattice of spacing `unit` is built as the unit lattice in this silo and scaled back.
+    /// Dividing every length by one positive factor keeps every check of [`Silo::new`] true
+    /// up to rounding, so the silo is copied rather than re-validated (which could refuse an
+    /// orifice spanning the width by one ulp).
+    pub fn in_units_of(&self, unit: f64) -> Silo {
+        let mut out = self.clone();
+        out.width /= unit;
+        out.thickness = self.thickness.map(|t| t / unit);
+        out.height /= unit;
+        out.orifice = match self.orifice {
+            Orifice::Slot {
+                center_x,
+                half_width,
+            } => Orifice::Slot {
+                center_x: center_x / unit,
+                half_width: half_width / unit,
+            },
+            Orifice::Rect {
+                center_x,
+                center_y,
+                half_x,
+                half_y,
+            } => Orifice::Rect {
+                center_x: center_x / unit,
+                center_y: center_y / unit,
+                half_x: half_x / unit,
+                half_y: half_y / unit,
+            },
+            Orifice::Disc {
+                center_x,
+                center_y,
+                radius,
+            } => Orifice::Disc {
+                center_x: center_x / unit,
+                center_y: center_y / unit,
+                radius: radius / unit,
+            },
+        };
+        out
+    }
+
     /// Whether the point `(x, y, z)` (d) is inside the box (walls and floor included).
     pub fn contains(&self, x: f64, y: f64, z: f64) -> bool {
         let inside_y = match self.thickness {

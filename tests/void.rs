@@ -325,6 +325,7 @@ fn probes_see_positions_and_origins_through_the_view() {
         lattice: LatticeKind::Triangular,
         regime: Regime::Steady,
         kappa: 1,
+        spacing: 1.0,
     };
     let mut model = VoidModel::new(config);
     let mut rng = rng::stream(5, 0, 0);
@@ -607,4 +608,116 @@ fn at_one_void_per_step_the_flow_spreads_with_the_dense_b_of_check_lattices() {
         mean / geometric,
         se / geometric
     );
+}
+
+/// The void model through a scene at lattice spacing `s` (d): a silo 61 s wide and 45 s high
+/// with a one-site slot at 30.5 s, dilute voids (kappa = 60 > the 51 layers, so one void is
+/// in flight at a time and its hops are the step's only moves). Returns each void's lateral
+/// displacement (d) after `hops` hops, over `voids` voids.
+fn void_displacements(s: f64, hops: usize, voids: usize) -> Vec<f64> {
+    use siloflow::Scene;
+    use siloflow::model::{Needs, Request};
+    let text = format!(
+        "version = 1\nseed = 9\n[silo]\nwidth = {w}\nheight = {h}\n\
+         orifice = {{ type = \"slot\", width = {o}, center = {c} }}\n\
+         [[model]]\ntype = \"void\"\nlattice = \"triangular\"\nkappa = 60\nspacing = {s}\n\
+         [run]\ndrained = 1.0\n",
+        w = 61.0 * s,
+        h = 45.0 * s,
+        o = 0.8 * s,
+        c = 30.5 * s,
+    );
+    let scene = Scene::parse(&text, "spacing.toml", "spacing").unwrap();
+    let mut model = scene.models[0].build();
+    let mut rng = rng::stream(17, 0, 0);
+    let request = Request {
+        needs: Needs::VELOCITY,
+        ..Request::default()
+    };
+    model.setup(&scene.silo, &request, &mut rng).unwrap();
+    let mut out = Vec::with_capacity(voids);
+    for _ in 0..voids {
+        // A void enters on this step; it hops into the particle's site above, so the n-th
+        // move's `from` is the void's site after n hops, and the first move's `to` its start.
+        let mut start = None;
+        for step in 0..60 {
+            model.step(&mut rng).unwrap();
+            let moves = model.view().moves;
+            assert!(moves.len() <= 1, "one void in flight at a time");
+            if let Some(m) = moves.first() {
+                let x0 = *start.get_or_insert(m.to.x);
+                if step + 1 == hops {
+                    out.push(m.from.x - x0);
+                }
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_void_walks_b_scales_with_the_lattice_spacing() {
+    // A void hops +-s/2 per layer of height s sqrt(3)/2, so after n hops (walls ~30 s away,
+    // over 9 standard deviations of the 40-hop spread: never touched) Var(dx) = n s^2 / 4 and
+    // b = Var(dx) / (2 n dz) = s / (4 sqrt 3) = 0.1443 s. The sample variance of N = 20,000
+    // voids has relative standard error at most sqrt(2 / (N - 1)) = 1.0 % (the binomial's
+    // kurtosis is below the Gaussian's), so a band of 5.5 of them (5.5 %) fails a true match
+    // with probability below 4e-8 per spacing. Measured with this seed: printed below.
+    let (hops, voids) = (40usize, 20_000usize);
+    let rel_se = (2.0 / (voids as f64 - 1.0)).sqrt();
+    let unit = void_displacements(1.0, hops, voids);
+    for s in [0.5, 1.0, 2.5] {
+        let dx = void_displacements(s, hops, voids);
+        assert_eq!(dx.len(), voids);
+        // The same seed draws the same walks on the scaled lattice: every displacement is s
+        // times the unit lattice's (the rule is scale-free; only lengths change).
+        for (a, u) in dx.iter().zip(&unit) {
+            assert!(
+                (a - s * u).abs() <= 1e-9 * s * 61.0,
+                "{a} against {s} x {u}"
+            );
+        }
+        let mean = dx.iter().sum::<f64>() / voids as f64;
+        let var = dx.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (voids as f64 - 1.0);
+        let dz = hops as f64 * s * LatticeKind::Triangular.layer_spacing();
+        let b = var / (2.0 * dz);
+        let expected = s * LatticeKind::Triangular.b_geometric();
+        let rel = b / expected - 1.0;
+        eprintln!(
+            "spacing {s} d: b = {b:.5} d, theory {expected:.5} d, {:.2} se",
+            rel / rel_se
+        );
+        assert!(
+            rel.abs() < 5.5 * rel_se,
+            "spacing {s}: b = {b:.5} d against s b_lattice = {expected:.5} d ({:.2} standard errors)",
+            rel / rel_se
+        );
+    }
+}
+
+#[test]
+fn a_bad_lattice_spacing_is_refused_in_one_line() {
+    use siloflow::Scene;
+    for (spacing, needle) in [
+        ("0.0", "positive"),
+        ("-1.0", "positive"),
+        ("nan", "positive"),
+        ("inf", "positive"),
+        ("4.0", "quarter of the silo's width"),
+    ] {
+        let text = format!(
+            "version = 1\nseed = 1\n[silo]\nwidth = 12.0\nheight = 20.0\n\
+             orifice = {{ type = \"slot\", width = 3.0, center = 6.0 }}\n\
+             [[model]]\ntype = \"void\"\nlattice = \"triangular\"\nspacing = {spacing}\n\
+             [run]\ndrained = 1.0\n"
+        );
+        let error = Scene::parse(&text, "bad.toml", "bad")
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            error.contains("model[0].spacing") && error.contains(needle) && !error.contains('\n'),
+            "spacing {spacing}: {error}"
+        );
+    }
 }

@@ -116,6 +116,10 @@ impl LatticeKind {
 pub struct Lattice {
     /// The kind.
     pub kind: LatticeKind,
+    /// Nearest-neighbour distance (d): 1 for a lattice of particles, another value for a
+    /// lattice of cells of that size ([`Lattice::build_spaced`]); every length of the lattice
+    /// (positions, layer spacing, b) scales with it.
+    pub spacing: f64,
     /// Site positions `(x, y, z)` (d), layer by layer.
     pub positions: Vec<[f64; 3]>,
     /// First site of each layer, plus the total at the end.
@@ -240,11 +244,55 @@ impl Lattice {
         }
         Ok(Self {
             kind,
+            spacing: 1.0,
             positions,
             layer_start,
             up,
             orifice_sites,
         })
+    }
+
+    /// Fills `silo` with `kind` at nearest-neighbour distance `spacing` (d): sites are cells
+    /// of that size, centred `spacing / 2` from the walls and floor, so the lattice's b is
+    /// `spacing` times the unit lattice's. Built as the unit lattice in the silo measured in
+    /// units of `spacing`, then scaled back; `spacing = 1` is exactly [`Lattice::build`].
+    /// `spacing` must be positive and finite (the scene's validation also bounds it by the
+    /// silo); errors as [`Lattice::build`], with the spacing named where it is the cause.
+    pub fn build_spaced(
+        kind: LatticeKind,
+        silo: &Silo,
+        spacing: f64,
+        field: &str,
+    ) -> Result<Self, InvalidField> {
+        if spacing == 1.0 {
+            return Self::build(kind, silo, field);
+        }
+        let mut lattice = Self::build(kind, &silo.in_units_of(spacing), field).map_err(|e| {
+            if e.field.ends_with(".lattice") {
+                e
+            } else {
+                InvalidField::new(
+                    format!("{field}.spacing"),
+                    format!(
+                        "a {} lattice of spacing {} d leaves no site {}",
+                        kind.name(),
+                        crate::settings::num(spacing),
+                        if e.field == "silo.orifice" {
+                            "of its bottom layer over the orifice (site centres are spacing / 2 from the walls, spacing apart)"
+                        } else {
+                            "in the silo"
+                        }
+                    ),
+                )
+            }
+        })?;
+        for p in &mut lattice.positions {
+            for c in p.iter_mut() {
+                *c *= spacing;
+            }
+        }
+        lattice.spacing = spacing;
+        Ok(lattice)
     }
 
     /// Number of sites.
@@ -289,7 +337,7 @@ impl Lattice {
             }
         }
         let dh = if self.kind.is_3d() { 2.0 } else { 1.0 };
-        sum / count as f64 / (2.0 * dh * self.kind.layer_spacing())
+        sum / count as f64 / (2.0 * dh * self.kind.layer_spacing() * self.spacing)
     }
 }
 

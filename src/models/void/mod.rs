@@ -68,6 +68,9 @@ pub struct VoidConfig {
     pub regime: Regime,
     /// A void enters every `kappa` steps (at least 1).
     pub kappa: u64,
+    /// The lattice's nearest-neighbour distance (d): sites as cells of this size, so the
+    /// model's b is `spacing` times the unit lattice's (1: one site a particle).
+    pub spacing: f64,
 }
 
 /// The state of a void model on a built lattice, usable without the `Model` wrapper (the
@@ -320,8 +323,13 @@ impl Model for VoidModel {
     }
 
     fn setup(&mut self, silo: &Silo, request: &Request, _rng: &mut SimRng) -> Result<()> {
-        let lattice = Lattice::build(self.config.lattice, silo, &self.config.field_path)
-            .map_err(Error::Invalid)?;
+        let lattice = Lattice::build_spaced(
+            self.config.lattice,
+            silo,
+            self.config.spacing,
+            &self.config.field_path,
+        )
+        .map_err(Error::Invalid)?;
         let state = VoidState::full(lattice, self.config.regime);
         // Each tracer is the particle on the site nearest its seed.
         self.tracer_ids = request
@@ -351,7 +359,7 @@ impl Model for VoidModel {
             .iter()
             .map(|p| p[2])
             .fold(0.0, f64::max)
-            + 0.5;
+            + 0.5 * self.config.spacing;
         self.volume_per_site =
             crate::model::clock_volume_per_particle(silo, state.lattice.len(), top);
         self.state = Some(state);
@@ -426,6 +434,13 @@ impl Model for VoidModel {
             self.config.regime,
             self.config.kappa,
             self.volume_per_site
-        )
+        ) + &if self.config.spacing == 1.0 {
+            String::new()
+        } else {
+            format!(
+                ", sites {} d apart",
+                crate::settings::num(self.config.spacing)
+            )
+        }
     }
 }

@@ -7,7 +7,7 @@ use super::{Regime, VoidConfig, VoidModel};
 use crate::budget::{Footprint, RunPlan, Term, count};
 use crate::error::InvalidField;
 use crate::model::Model;
-use crate::settings::{ModelSettings, ModelTable, bad, choose, field, unknown};
+use crate::settings::{ModelSettings, ModelTable, bad, choose, field, num, positive_as, unknown};
 use crate::silo::Silo;
 use serde::Deserialize;
 
@@ -25,6 +25,49 @@ pub struct VoidSpec {
     /// One void enters every `kappa` steps.
     #[serde(default = "default_kappa")]
     pub kappa: u64,
+    /// Nearest-neighbour distance of the lattice (d): sites as cells of this size, so that
+    /// the model's b (0.144 d x spacing on the triangular lattice) can be chosen or fitted.
+    /// At most [`MAX_SPACING_FRACTION`] of the silo's width and height (and thickness, for a
+    /// 3D lattice).
+    #[serde(default = "default_spacing")]
+    pub spacing: f64,
+}
+
+fn default_spacing() -> f64 {
+    1.0
+}
+
+/// The largest lattice spacing as a fraction of the silo's width, height and (3D lattices)
+/// thickness: at least four sites across every direction the lattice fills, so that the
+/// lattice has an interior and a profile to speak of.
+pub const MAX_SPACING_FRACTION: f64 = 0.25;
+
+/// `spacing` (d) if it is a positive finite length at most [`MAX_SPACING_FRACTION`] of every
+/// extent of `silo` that `kind` fills, else the error for `field`.
+pub(crate) fn check_spacing(
+    field: String,
+    spacing: f64,
+    kind: LatticeKind,
+    silo: &Silo,
+) -> Result<f64, InvalidField> {
+    positive_as(field.clone(), spacing, "a positive finite length in d")?;
+    let mut extents = vec![("width", silo.width()), ("height", silo.height())];
+    if let (true, Some(t)) = (kind.is_3d(), silo.thickness()) {
+        extents.push(("thickness", t));
+    }
+    for (name, extent) in extents {
+        if spacing > MAX_SPACING_FRACTION * extent {
+            return Err(bad(
+                field,
+                format!(
+                    "{} d is more than a quarter of the silo's {name} of {} d (a lattice needs at least 4 sites across)",
+                    num(spacing),
+                    num(extent)
+                ),
+            ));
+        }
+    }
+    Ok(spacing)
 }
 
 /// The `regime` of a void or spot table that gives none: `steady`, so that a run's profiles
@@ -65,7 +108,8 @@ impl ModelTable for VoidSpec {
                 &["triangular", "fcc111", "fcc001", "bcc001"],
             )
         })?;
-        lattice_size(lattice, silo, path)?;
+        let spacing = check_spacing(field(path, "spacing"), self.spacing, lattice, silo)?;
+        lattice_size(lattice, &silo.in_units_of(spacing), path)?;
         let regime = parse_regime(field(path, "regime"), &self.regime)?;
         if self.kappa == 0 {
             return Err(bad(
@@ -79,6 +123,7 @@ impl ModelTable for VoidSpec {
             lattice,
             regime,
             kappa: self.kappa,
+            spacing,
         })
     }
 }
@@ -177,9 +222,9 @@ impl ModelSettings for VoidConfig {
         &self.name
     }
 
-    /// The lattice's geometric b.
+    /// The lattice's geometric b, scaled by its spacing.
     fn nominal_b(&self) -> f64 {
-        self.lattice.b_geometric()
+        self.lattice.b_geometric() * self.spacing
     }
 
     fn build(&self) -> Box<dyn Model> {
@@ -189,8 +234,15 @@ impl ModelSettings for VoidConfig {
     /// The lattice; every void in flight moves each step (one enters every kappa steps and
     /// rises a layer a step).
     fn footprint(&self, silo: &Silo, plan: &RunPlan) -> Result<Footprint, InvalidField> {
-        let (sites, layers) = lattice_size(self.lattice, silo, &self.field_path)?;
-        let per_site = volume_per_site(self.lattice, silo);
+        // The sites of the unit lattice in the silo measured in spacings; each stands for
+        // spacing^2 (2D lattice) or spacing^3 (3D) of the unit lattice's volume.
+        let (sites, layers) = lattice_size(
+            self.lattice,
+            &silo.in_units_of(self.spacing),
+            &self.field_path,
+        )?;
+        let dims = if self.lattice.is_3d() { 3 } else { 2 };
+        let per_site = volume_per_site(self.lattice, silo) * self.spacing.powi(dims);
         let who = format!("the void model {:?}", self.name);
         check_fill(
             &who,
