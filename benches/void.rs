@@ -47,7 +47,7 @@ fn warmed(kind: LatticeKind) -> (VoidState, rng::SimRng) {
 fn void_moves(c: &mut Criterion) {
     for kind in [LatticeKind::Triangular, LatticeKind::Fcc111] {
         let (mut state, mut rng) = warmed(kind);
-        let moves_per_step = state.voids.len() as u64;
+        let moves_per_step = state.void_count() as u64;
         eprintln!(
             "{}: {} sites, {} voids in flight",
             kind.name(),

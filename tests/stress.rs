@@ -271,7 +271,7 @@ mod particle_models {
                 state.step(&mut rng, 1, |_, _, _| {});
             }
             assert_eq!(
-                state.particles_in_packing() + state.waiting.len(),
+                state.particles_in_packing() + state.waiting_count(),
                 sites,
                 "after {} steps",
                 (block + 1) * steps

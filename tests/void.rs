@@ -141,7 +141,7 @@ fn particles_diffuse_as_much_as_voids() {
         state.step(&mut rng, 1, |_, _, _| {});
     }
     let (mut sum_dx2, mut sum_drop, mut count) = (0.0, 0.0, 0);
-    for (p, &site) in state.site_of.iter().enumerate() {
+    for (p, &site) in state.particle_sites().iter().enumerate() {
         let from = start[p];
         if site == EMPTY || !(12.0..28.0).contains(&from[0]) || from[2] < 40.0 {
             continue;
@@ -192,11 +192,11 @@ fn invariants_hold_while_draining() {
         let mut rng = rng::stream(9, 0, 0);
         let mut steps = 0;
         loop {
-            let before: Vec<u32> = state.site_of.clone();
+            let before: Vec<u32> = state.particle_sites();
             let active = state.step(&mut rng, 1, |_, _, _| {});
             steps += 1;
             // Particles leave only from orifice sites.
-            for (p, (&a, &b)) in before.iter().zip(&state.site_of).enumerate() {
+            for (p, (&a, &b)) in before.iter().zip(&state.particle_sites()).enumerate() {
                 if a != EMPTY && b == EMPTY {
                     assert!(
                         orifice.contains(&a),
@@ -207,7 +207,9 @@ fn invariants_hold_while_draining() {
             }
             let occupied = state.particles_in_packing();
             assert_eq!(occupied + state.drained as usize, sites, "{}", kind.name());
-            let empty = state.occupant.iter().filter(|&&o| o == EMPTY).count();
+            let empty = (0..state.lattice.len() as u32)
+                .filter(|&s| state.occupant(s) == EMPTY)
+                .count();
             assert_eq!(occupied + empty, sites);
             if !active || steps > 100_000 {
                 break;
@@ -238,7 +240,7 @@ fn same_seed_same_result_bit_for_bit() {
         for _ in 0..5_000 {
             state.step(&mut rng, 1, |_, _, _| {});
         }
-        state.site_of
+        state.particle_sites()
     };
     assert_eq!(run(), run());
 }
@@ -281,7 +283,7 @@ proptest! {
                 for _ in 0..300 {
                     state.step(&mut rng, 1, |_, _, _| {});
                 }
-                let in_transit = if regime == Regime::Steady { state.waiting.len() } else { state.drained as usize };
+                let in_transit = if regime == Regime::Steady { state.waiting_count() } else { state.drained as usize };
                 prop_assert_eq!(state.particles_in_packing() + in_transit, sites);
             }
             Err(e) => prop_assert_eq!(e.field, "silo.orifice"),
@@ -363,7 +365,7 @@ fn probes_see_positions_and_origins_through_the_view() {
         .filter(|&id| particles.position(id).is_some())
         .count();
     assert_eq!(
-        inside + model.state().unwrap().waiting.len(),
+        inside + model.state().unwrap().waiting_count(),
         particles.count()
     );
 }
@@ -374,14 +376,13 @@ fn probes_see_positions_and_origins_through_the_view() {
 /// in the top layer (no up-neighbour, so they always leave; a void hopping in waits a step).
 fn inside_exits_of_one_turn(state: &mut VoidState, rng: &mut rng::SimRng) -> usize {
     let top = state.lattice.layer_start.len() - 2;
-    let before = state.voids.len();
+    let before = state.void_count();
     let at_top = state
-        .voids
-        .iter()
-        .filter(|&&s| state.lattice.layer_of(s) == top)
+        .voids()
+        .filter(|&s| state.lattice.layer_of(s) == top)
         .count();
     state.move_voids(rng, |_, _, _| {});
-    before - state.voids.len() - at_top
+    before - state.void_count() - at_top
 }
 
 /// A 2D triangular silo of 10 lattice rows (the top row is odd, x = 1, 2, ..., 9) and the
@@ -429,8 +430,8 @@ fn a_void_behind_a_void_at_a_wall_waits_and_surface_voids_still_leave() {
         waited += state.waits;
         // Either order keeps both voids: the upper one hops, the lower one follows it into the
         // site it freed (upper first) or waits at the wall (lower first).
-        let kept = state.voids.len() == 2
-            && (state.voids.contains(&above) || state.voids.contains(&wall))
+        let kept = state.void_count() == 2
+            && (state.voids().any(|v| v == above || v == wall))
             && state.particles_in_packing() + 2 == lattice.len();
         if !kept {
             wrong.push(seed);
@@ -451,7 +452,7 @@ fn a_void_behind_a_void_at_a_wall_waits_and_surface_voids_still_leave() {
     let mut state = VoidState::full(lattice.clone(), Regime::Steady);
     assert!(state.open(above));
     state.move_voids(&mut rng::stream(0, 0, 0), |_, _, _| {});
-    assert!(state.voids.is_empty() && state.waiting.is_empty());
+    assert!(state.void_count() == 0 && state.waiting_count() == 0);
     assert_eq!(state.particles_in_packing(), lattice.len());
     // Draining, a void under a top-layer void: in every order both have left after two turns
     // (the lower one at once if the upper left first, its up-neighbour then being empty space;
@@ -462,7 +463,7 @@ fn a_void_behind_a_void_at_a_wall_waits_and_surface_voids_still_leave() {
         let mut rng = rng::stream(seed, 0, 0);
         state.move_voids(&mut rng, |_, _, _| {});
         state.move_voids(&mut rng, |_, _, _| {});
-        assert!(state.voids.is_empty(), "seed {seed}");
+        assert!(state.void_count() == 0, "seed {seed}");
         assert!(!state.is_void(wall) && !state.is_void(above));
         assert_eq!(state.particles_in_packing() + 2, lattice.len());
     }
@@ -520,7 +521,7 @@ fn in_dense_steady_flow_voids_leave_from_the_top_layer_only() {
         );
         assert_eq!(inside, 0, "{}", kind.name());
         assert!(state.waits > 0, "{}: no void was ever blocked", kind.name());
-        assert_eq!(state.waiting.len(), state.voids.len());
+        assert_eq!(state.waiting_count(), state.void_count());
     }
 }
 
@@ -719,5 +720,122 @@ fn a_bad_lattice_spacing_is_refused_in_one_line() {
             error.contains("model[0].spacing") && error.contains(needle) && !error.contains('\n'),
             "spacing {spacing}: {error}"
         );
+    }
+}
+
+/// The void model's rules as written in the module docs, on the lattice's own (layer-major)
+/// numbering with plain per-site arrays: the reference the working layout must follow draw
+/// for draw. Returns every particle's site after `steps` steps and the counters.
+fn reference_run(
+    lattice: &Lattice,
+    regime: Regime,
+    kappa: u64,
+    steps: u64,
+    seed: u64,
+) -> (Vec<u32>, [u64; 3]) {
+    use rand::RngExt;
+    let n = lattice.len();
+    let mut occupant: Vec<u32> = (0..n as u32).collect();
+    let mut site_of: Vec<u32> = (0..n as u32).collect();
+    let mut is_void = vec![false; n];
+    let mut voids: Vec<u32> = Vec::new();
+    let mut waiting = std::collections::VecDeque::new();
+    let (mut drained, mut moves, mut waits) = (0u64, 0u64, 0u64);
+    let mut rng = rng::stream(seed, 0, 0);
+    for step in 0..steps {
+        if step % kappa == 0 {
+            let open: Vec<u32> = lattice
+                .orifice_sites
+                .iter()
+                .copied()
+                .filter(|&s| occupant[s as usize] != EMPTY)
+                .collect();
+            if !open.is_empty() {
+                let site = open[rng.random_range(0..open.len())];
+                let p = occupant[site as usize];
+                occupant[site as usize] = EMPTY;
+                site_of[p as usize] = EMPTY;
+                if regime == Regime::Steady {
+                    waiting.push_back(p);
+                }
+                drained += 1;
+                voids.push(site);
+                is_void[site as usize] = true;
+            }
+        }
+        for i in (1..voids.len()).rev() {
+            let j = rng.random_range(0..=i);
+            voids.swap(i, j);
+        }
+        let mut k = 0;
+        while k < voids.len() {
+            let site = voids[k];
+            let ups = lattice.up(site);
+            let choice: Vec<u32> = ups
+                .iter()
+                .copied()
+                .filter(|&q| occupant[q as usize] != EMPTY)
+                .collect();
+            if choice.is_empty() {
+                if !ups.is_empty() && ups.iter().all(|&q| is_void[q as usize]) {
+                    waits += 1;
+                    k += 1;
+                    continue;
+                }
+                moves += 1;
+                is_void[site as usize] = false;
+                if let Some(p) = waiting.pop_front() {
+                    occupant[site as usize] = p;
+                    site_of[p as usize] = site;
+                }
+                voids.swap_remove(k);
+                continue;
+            }
+            let above = if choice.len() == 1 {
+                choice[0]
+            } else {
+                choice[rng.random_range(0..choice.len())]
+            };
+            let p = occupant[above as usize];
+            occupant[site as usize] = p;
+            site_of[p as usize] = site;
+            occupant[above as usize] = EMPTY;
+            is_void[site as usize] = false;
+            is_void[above as usize] = true;
+            moves += 1;
+            voids[k] = above;
+            k += 1;
+        }
+    }
+    (site_of, [drained, moves, waits])
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+    /// The tiled working layout (src/models/void/tiled.rs) changes where the state lives in
+    /// memory, not what it does: every particle's site, and the counters, equal the plain
+    /// reference's after hundreds of steps, on every lattice, in both regimes, dense and
+    /// dilute, in silos wide enough for several tiles and with spacings other than 1.
+    #[test]
+    fn the_working_layout_follows_the_reference_rules_draw_for_draw(
+        width in 3.0f64..70.0, height in 2.0f64..25.0, frac in 0.05f64..1.0,
+        lattice in 0usize..4, regime in 0usize..2, kappa in 1u64..4, seed in 0u64..1000,
+        spacing in prop::sample::select(vec![1.0, 0.7, 1.9]),
+    ) {
+        let kind = LatticeKind::ALL[lattice];
+        let orifice = Orifice::Slot { center_x: width / 2.0, half_width: frac * width / 2.0 };
+        let silo = Silo::new(width, kind.is_3d().then_some(19.0), height, orifice).unwrap();
+        let regime = if regime == 0 { Regime::Steady } else { Regime::Draining };
+        if let Ok(lattice) = Lattice::build_spaced(kind, &silo, spacing, "model[0]") {
+            let steps = 400;
+            let (sites, counters) = reference_run(&lattice, regime, kappa, steps, seed);
+            let mut state = VoidState::full(lattice, regime);
+            let mut rng = rng::stream(seed, 0, 0);
+            for _ in 0..steps {
+                state.step(&mut rng, kappa, |_, _, _| {});
+            }
+            prop_assert_eq!(counters, [state.drained, state.void_moves, state.waits]);
+            prop_assert_eq!(sites, state.particle_sites());
+        }
     }
 }

@@ -84,8 +84,8 @@ pub fn run_pair(
         void.step(&mut rv, 1, |_, _, _| {});
         spot.step(&mut rs, |_, _, _| {});
         if step % every == 0 || step == steps {
-            for (id, &site) in void.site_of.iter().enumerate() {
-                match (site == EMPTY, spot.position(id as u32)) {
+            for (id, site) in (0..void.lattice.len() as u32).map(|id| (id, void.site_of(id))) {
+                match (site == EMPTY, spot.position(id)) {
                     (true, None) => {}
                     (false, Some(b)) => {
                         let a = void.lattice.positions[site as usize];

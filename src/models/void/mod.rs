@@ -31,6 +31,7 @@
 
 pub mod lattice;
 pub mod settings;
+mod tiled;
 
 use crate::error::{Error, Result};
 use crate::model::{
@@ -73,20 +74,23 @@ pub struct VoidConfig {
     pub spacing: f64,
 }
 
+/// A working site's content that is not a particle: a void (set by [`VoidState::open`] and
+/// the hops), or [`EMPTY`] space above the free surface.
+const VOID: u32 = u32::MAX - 1;
+
+/// Voids whose memory [`VoidState::move_voids`] gathers ahead of their turns.
+const GATHER: usize = 16;
+
 /// The state of a void model on a built lattice, usable without the `Model` wrapper (the
 /// lattice checks and the spot model's limit test drive it directly).
+///
+/// Sites and particles are named as the lattice numbers them (particle `i` starts on site
+/// `i`); inside, the state works in the tile-by-tile order of [`tiled::Layout`], where the
+/// sites a void visits lie close together in memory, and translates at the accessors.
 #[derive(Debug, Clone)]
 pub struct VoidState {
     /// The lattice.
     pub lattice: Lattice,
-    /// Particle id at each site, or [`EMPTY`].
-    pub occupant: Vec<u32>,
-    /// Site of each particle id, or [`EMPTY`] while drained.
-    pub site_of: Vec<u32>,
-    /// Sites holding moving voids.
-    pub voids: Vec<u32>,
-    /// Drained particles waiting to return (steady regime), first out first back.
-    pub waiting: VecDeque<u32>,
     /// Regime.
     pub regime: Regime,
     /// Steps taken.
@@ -95,77 +99,138 @@ pub struct VoidState {
     pub drained: u64,
     /// Void moves so far (hops plus exits at the surface; waits are not moves).
     pub void_moves: u64,
-    /// Times each particle was put back on the surface (steady regime).
-    pub returns: Vec<u32>,
     /// Turns a void spent blocked, every up-neighbour holding a void (see the module docs).
     pub waits: u64,
-    /// Whether each site holds a void: an empty site is a void or empty space above the free
-    /// surface, and only the latter lets a void leave. Kept by [`Self::open`],
-    /// [`Self::move_voids`] and nothing else, so `voids` must not be edited by hand.
-    is_void: Vec<bool>,
+    /// The working order and the up-neighbours in it.
+    layout: tiled::Layout,
+    /// At each working site (plus the padding slot, always [`EMPTY`]): the working number of
+    /// its particle (the working index of the site it started on), [`VOID`] or [`EMPTY`]. A
+    /// void and empty space are both empty of particles, and only the latter lets a void
+    /// leave, hence the two markers.
+    occ: Vec<u32>,
+    /// Working site of each particle by working number, or [`EMPTY`] while drained.
+    site_of: Vec<u32>,
+    /// Times each particle (by working number) was put back on the surface (steady regime).
+    returns: Vec<u32>,
+    /// Working sites holding moving voids.
+    voids: Vec<u32>,
+    /// Drained particles (working numbers) waiting to return (steady regime), first out first
+    /// back.
+    waiting: VecDeque<u32>,
+    /// The lattice's orifice sites, in its order, as working sites.
+    orifice: Vec<u32>,
     scratch: Vec<u32>,
 }
 
 impl VoidState {
     /// A full lattice: particle `i` on site `i`.
     pub fn full(lattice: Lattice, regime: Regime) -> Self {
+        let layout = tiled::Layout::new(&lattice);
         let n = lattice.len() as u32;
+        let mut occ: Vec<u32> = (0..n).collect();
+        occ.push(EMPTY);
+        let orifice = lattice
+            .orifice_sites
+            .iter()
+            .map(|&s| layout.perm[s as usize])
+            .collect();
         Self {
-            occupant: (0..n).collect(),
+            occ,
             site_of: (0..n).collect(),
+            returns: vec![0; n as usize],
             voids: Vec::new(),
             waiting: VecDeque::new(),
+            orifice,
+            layout,
             lattice,
             regime,
             steps: 0,
             drained: 0,
             void_moves: 0,
-            returns: vec![0; n as usize],
             waits: 0,
-            is_void: vec![false; n as usize],
             scratch: Vec::with_capacity(8),
         }
+    }
+
+    /// The particle on `site`, or [`EMPTY`] (a void or empty space).
+    pub fn occupant(&self, site: u32) -> u32 {
+        match self.occ[self.layout.perm[site as usize] as usize] {
+            p if p < VOID => self.layout.inv[p as usize],
+            _ => EMPTY,
+        }
+    }
+
+    /// The site of particle `id`, or [`EMPTY`] while it is drained.
+    pub fn site_of(&self, id: u32) -> u32 {
+        match self.site_of[self.layout.perm[id as usize] as usize] {
+            EMPTY => EMPTY,
+            t => self.layout.inv[t as usize],
+        }
+    }
+
+    /// The site of every particle by id ([`EMPTY`] while drained): a snapshot for checks.
+    pub fn particle_sites(&self) -> Vec<u32> {
+        (0..self.site_of.len() as u32)
+            .map(|id| self.site_of(id))
+            .collect()
+    }
+
+    /// Sites holding moving voids, in the order they move next (before the shuffle).
+    pub fn voids(&self) -> impl ExactSizeIterator<Item = u32> + '_ {
+        self.voids.iter().map(|&t| self.layout.inv[t as usize])
+    }
+
+    /// Number of voids in flight.
+    pub fn void_count(&self) -> usize {
+        self.voids.len()
+    }
+
+    /// Drained particles waiting to return (steady regime).
+    pub fn waiting_count(&self) -> usize {
+        self.waiting.len()
     }
 
     /// Lets one void in at a random occupied orifice site. Returns false if none is occupied.
     pub fn insert(&mut self, rng: &mut SimRng) -> bool {
         self.scratch.clear();
         self.scratch.extend(
-            self.lattice
-                .orifice_sites
+            self.orifice
                 .iter()
                 .copied()
-                .filter(|&s| self.occupant[s as usize] != EMPTY),
+                .filter(|&t| self.occ[t as usize] < VOID),
         );
         if self.scratch.is_empty() {
             return false;
         }
-        let site = self.scratch[rng.random_range(0..self.scratch.len())];
-        self.open(site)
+        let t = self.scratch[rng.random_range(0..self.scratch.len())];
+        self.open_working(t)
     }
 
     /// Opens a void at `site`: its particle drains as at the orifice (steady: it waits to
     /// return). Insertion uses it; checks and tests use it to build a state by hand (a void
     /// anywhere). Returns false, doing nothing, if `site` holds no particle.
     pub fn open(&mut self, site: u32) -> bool {
-        let particle = self.occupant[site as usize];
-        if particle == EMPTY {
+        self.open_working(self.layout.perm[site as usize])
+    }
+
+    fn open_working(&mut self, t: u32) -> bool {
+        let particle = self.occ[t as usize];
+        if particle >= VOID {
             return false;
         }
-        self.occupant[site as usize] = EMPTY;
+        self.occ[t as usize] = VOID;
         self.site_of[particle as usize] = EMPTY;
         if self.regime == Regime::Steady {
             self.waiting.push_back(particle);
         }
         self.drained += 1;
-        self.voids.push(site);
-        self.is_void[site as usize] = true;
+        self.voids.push(t);
         true
     }
 
     /// Whether `site` holds a void.
     pub fn is_void(&self, site: u32) -> bool {
-        self.is_void[site as usize]
+        self.occ[self.layout.perm[site as usize] as usize] == VOID
     }
 
     /// Moves every void once in a random order; `on_move(particle, from_site, to_site)` is told
@@ -177,37 +242,75 @@ impl VoidState {
             let j = rng.random_range(0..=i);
             self.voids.swap(i, j);
         }
+        let Self {
+            layout,
+            occ,
+            site_of,
+            returns,
+            voids,
+            waiting,
+            void_moves,
+            waits,
+            ..
+        } = self;
+        let stride = layout.stride;
         let mut k = 0;
-        while k < self.voids.len() {
-            let site = self.voids[k];
-            let ups = self.lattice.up.neighbors_slice(site);
+        let mut gathered = 0;
+        let mut touched = 0u32;
+        while k < voids.len() {
+            if k >= gathered {
+                // Beyond the caches a void's turn is a chain of dependent misses (its
+                // up-neighbours, their occupancy, the moving particle's entry), and one void's
+                // turn can change what the next sees, so turns run one by one. The memory the
+                // next GATHER voids will need is loaded here first, as independent loads the
+                // processor overlaps; their turns then find it in cache. Only the order of
+                // memory traffic changes: a void that an exit moves into the gathered range
+                // is just not gathered. (A three-stage pipeline a batch apart measured no
+                // faster.)
+                gathered = (k + GATHER).min(voids.len());
+                for &t in &voids[k..gathered] {
+                    touched ^= layout.ups[t as usize * stride] ^ occ[t as usize];
+                }
+                for &t in &voids[k..gathered] {
+                    for &q in &layout.ups[t as usize * stride..(t as usize + 1) * stride] {
+                        let p = occ[q as usize];
+                        // The particle's entry, which a hop rewrites (the markers and the
+                        // padding's EMPTY lie past the end: nothing to load).
+                        touched ^= p ^ site_of.get(p as usize).copied().unwrap_or(0);
+                    }
+                }
+            }
+            let site = voids[k];
+            let base = site as usize * stride;
+            let ups = &layout.ups[base..base + stride];
+            // Branch-free gathering of the occupied up-neighbours, in the lattice's order (the
+            // padding slot is never occupied).
             let mut choice = [0u32; 8];
             let mut count = 0;
             for &q in ups {
-                if self.occupant[q as usize] != EMPTY {
-                    choice[count] = q;
-                    count += 1;
-                }
+                choice[count] = q;
+                count += usize::from(occ[q as usize] < VOID);
             }
             if count == 0 {
                 // Nothing to take. Up-neighbours that are all voids (moved this step or not
                 // yet) mean the void is inside the packing, queued behind them: it waits.
                 // Only rare here, so the marker lookups stay off the hop path.
-                if !ups.is_empty() && ups.iter().all(|&q| self.is_void[q as usize]) {
-                    self.waits += 1;
+                let mut real = layout.ups_of(site).peekable();
+                if real.peek().is_some() && real.all(|q| occ[q as usize] == VOID) {
+                    *waits += 1;
                     k += 1;
                     continue;
                 }
                 // Top of the lattice, or empty space above: the free surface. The void
                 // leaves; in steady flow a drained particle fills its site.
-                self.void_moves += 1;
-                self.is_void[site as usize] = false;
-                if let Some(p) = self.waiting.pop_front() {
-                    self.occupant[site as usize] = p;
-                    self.site_of[p as usize] = site;
-                    self.returns[p as usize] += 1;
+                *void_moves += 1;
+                occ[site as usize] = EMPTY;
+                if let Some(p) = waiting.pop_front() {
+                    occ[site as usize] = p;
+                    site_of[p as usize] = site;
+                    returns[p as usize] += 1;
                 }
-                self.voids.swap_remove(k);
+                voids.swap_remove(k);
                 continue;
             }
             let above = if count == 1 {
@@ -215,17 +318,20 @@ impl VoidState {
             } else {
                 choice[rng.random_range(0..count)]
             };
-            let particle = self.occupant[above as usize];
-            self.occupant[site as usize] = particle;
-            self.site_of[particle as usize] = site;
-            self.occupant[above as usize] = EMPTY;
-            self.is_void[site as usize] = false;
-            self.is_void[above as usize] = true;
-            self.void_moves += 1;
-            self.voids[k] = above;
-            on_move(particle, above, site);
+            let particle = occ[above as usize];
+            occ[site as usize] = particle;
+            site_of[particle as usize] = site;
+            occ[above as usize] = VOID;
+            *void_moves += 1;
+            voids[k] = above;
+            on_move(
+                layout.inv[particle as usize],
+                layout.inv[above as usize],
+                layout.inv[site as usize],
+            );
             k += 1;
         }
+        std::hint::black_box(touched);
     }
 
     /// One model step: insertion (every `kappa` steps), then every void moves.
@@ -243,7 +349,7 @@ impl VoidState {
 
     /// Particles in the packing (not drained or waiting).
     pub fn particles_in_packing(&self) -> usize {
-        self.occupant.iter().filter(|&&p| p != EMPTY).count()
+        self.occ.iter().filter(|&&p| p < VOID).count()
     }
 
     /// Position of a site (d).
@@ -259,14 +365,14 @@ impl ParticleSet for VoidState {
         self.site_of.len()
     }
     fn position(&self, id: usize) -> Option<Point3<f64>> {
-        let site = self.site_of[id];
+        let site = self.site_of(id as u32);
         (site != EMPTY).then(|| self.position(site))
     }
     fn origin(&self, id: usize) -> Point3<f64> {
         self.position(id as u32)
     }
     fn returns(&self, id: usize) -> u32 {
-        self.returns[id]
+        self.returns[self.layout.perm[id] as usize]
     }
 }
 
@@ -340,7 +446,7 @@ impl Model for VoidModel {
                 let nearest =
                     crate::model::nearest(state.lattice.len(), |s| state.position(s as u32), p)
                         .expect("a built lattice has sites");
-                (seed, state.occupant[nearest])
+                (seed, state.occupant(nearest as u32))
             })
             .collect();
         self.tracers = self
@@ -348,7 +454,7 @@ impl Model for VoidModel {
             .iter()
             .map(|&(seed, id)| Tracer {
                 seed,
-                position: state.position(state.site_of[id as usize]),
+                position: state.position(state.site_of(id)),
                 drained: false,
             })
             .collect();
@@ -388,7 +494,7 @@ impl Model for VoidModel {
             state.step(rng, self.config.kappa, |_, _, _| {})
         };
         for (tracer, &(_, id)) in self.tracers.iter_mut().zip(&self.tracer_ids) {
-            let site = state.site_of[id as usize];
+            let site = state.site_of(id);
             if site == EMPTY {
                 tracer.drained = true;
             } else {
