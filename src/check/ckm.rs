@@ -54,13 +54,9 @@ pub fn case_grid(n: usize, three_d: bool) -> Grid {
 
 /// The exact solution at the cell centres of `grid` at height `z` (d).
 pub fn exact_on(grid: Grid, profile: &ExactProfile, z: f64) -> Vec<f64> {
-    let mut v = vec![0.0; grid.len()];
-    for j in 0..grid.ny {
-        for i in 0..grid.nx {
-            v[j * grid.nx + i] = profile.eval(grid.x(i), grid.y(j), B * z).0;
-        }
-    }
-    v
+    let xs: Vec<f64> = (0..grid.nx).map(|i| grid.x(i)).collect();
+    let ys: Vec<f64> = (0..grid.ny).map(|j| grid.y(j)).collect();
+    profile.on_grid(&xs, &ys, B * z)
 }
 
 /// Relative L2 distance `|a - b| / |b|`.

@@ -142,6 +142,24 @@ impl ExactProfile {
             [self.scale * dvx * vy, self.scale * vx * dvy],
         )
     }
+
+    /// The downward speed at every point `(xs[i], ys[j])` (d) after diffusion time `tau`
+    /// (d^2), `i` fastest (the grids' order), as the outer product of the two 1D factors:
+    /// `xs.len() + ys.len()` evaluations of the image sums or series instead of one product
+    /// per point (in 3D the start data of a 1000^2 grid cost more than its march). The same
+    /// values as [`ExactProfile::eval`], bit for bit (the same products in the same order).
+    pub fn on_grid(&self, xs: &[f64], ys: &[f64], tau: f64) -> Vec<f64> {
+        let fx: Vec<f64> = xs
+            .iter()
+            .map(|&x| self.scale * self.x.eval(x, tau, self.width).0)
+            .collect();
+        let mut v = Vec::with_capacity(xs.len() * ys.len());
+        for &y in ys {
+            let fy = self.y.eval(y, tau, self.thickness).0;
+            v.extend(fx.iter().map(|&f| f * fy));
+        }
+        v
+    }
 }
 
 #[cfg(test)]
@@ -187,6 +205,31 @@ mod tests {
                 .map(|i| slot.eval((i as f64 + 0.5) * dx, tau, 40.0).0 * dx)
                 .sum();
             assert_relative_eq!(total, 6.0, max_relative = 1e-10);
+        }
+    }
+
+    #[test]
+    fn the_outer_product_is_the_pointwise_product_bit_for_bit() {
+        let interval = Source1d::Interval { lo: 17.0, hi: 23.0 };
+        let profile = ExactProfile {
+            x: interval,
+            y: Source1d::Interval { lo: 3.0, hi: 9.0 },
+            width: 40.0,
+            thickness: 12.0,
+            scale: 1.7,
+        };
+        let xs: Vec<f64> = (0..37).map(|i| (i as f64 + 0.5) * 40.0 / 37.0).collect();
+        let ys: Vec<f64> = (0..11).map(|j| (j as f64 + 0.5) * 12.0 / 11.0).collect();
+        for tau in [0.3, 13.0, 400.0] {
+            let v = profile.on_grid(&xs, &ys, tau);
+            for (j, &y) in ys.iter().enumerate() {
+                for (i, &x) in xs.iter().enumerate() {
+                    assert_eq!(
+                        v[j * xs.len() + i].to_bits(),
+                        profile.eval(x, y, tau).0.to_bits()
+                    );
+                }
+            }
         }
     }
 

@@ -126,14 +126,9 @@ fn solve_fd(
                 "starting above the floor needs the exact solution, which a disc orifice lacks",
             )
         })?;
-        let tau = cfg.b.tau(z0);
-        let mut v = vec![0.0; grid.len()];
-        for j in 0..grid.ny {
-            for i in 0..grid.nx {
-                v[j * grid.nx + i] = exact.eval(grid.x(i), grid.y(j), tau).0;
-            }
-        }
-        v
+        let xs: Vec<f64> = (0..grid.nx).map(|i| grid.x(i)).collect();
+        let ys: Vec<f64> = (0..grid.ny).map(|j| grid.y(j)).collect();
+        exact.on_grid(&xs, &ys, cfg.b.tau(z0))
     } else if cfg.source == CkmSource::Point {
         return Err(cfg.invalid(
             "start_height",
