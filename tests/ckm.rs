@@ -319,3 +319,47 @@ fn field_is_mirror_symmetric_in_a_centred_silo() {
     }
     let _: &dyn SteadyField = f;
 }
+
+/// Relative L2 error at z = 40 d of the compact fourth-order scheme on the benchmark case
+/// (exact start at z = 1 d) with `n` cells across and z-steps of `k dx`.
+fn compact_error(n: usize, k: f64, three_d: bool) -> f64 {
+    use siloflow::check::ckm::{
+        Z_END, case_grid, case_profile, exact_on, relative_l2, run_compact,
+    };
+    let grid = case_grid(n, three_d);
+    let (v, _) = run_compact(grid, k * grid.dx);
+    relative_l2(&v, &exact_on(grid, &case_profile(three_d), Z_END))
+}
+
+#[test]
+fn the_compact_scheme_converges_at_fourth_order_in_2d() {
+    // Halving dx and dz together divides a fourth-order error by 16. Deterministic, so the
+    // tolerance is about the asymptotic range only: the observed order on the two finest
+    // pairs within 0.35 of 4 (a second-order scheme gives 2, a third-order error term 3).
+    let errors: Vec<f64> = [25, 50, 100, 200]
+        .iter()
+        .map(|&n| compact_error(n, 2.0, false))
+        .collect();
+    eprintln!("2D compact errors at 25, 50, 100, 200 cells, dz = 2 dx: {errors:?}");
+    for pair in errors.windows(2).skip(1) {
+        let order = (pair[0] / pair[1]).log2();
+        assert!(
+            (order - 4.0).abs() < 0.35,
+            "order {order:.3} from {errors:?}"
+        );
+    }
+}
+
+#[test]
+fn the_compact_scheme_converges_at_fourth_order_in_3d() {
+    let errors: Vec<f64> = [20, 40, 80]
+        .iter()
+        .map(|&n| compact_error(n, 2.0, true))
+        .collect();
+    eprintln!("3D compact errors at 20, 40, 80 cells, dz = 2 dx: {errors:?}");
+    let order = (errors[1] / errors[2]).log2();
+    assert!(
+        (order - 4.0).abs() < 0.35,
+        "order {order:.3} from {errors:?}"
+    );
+}

@@ -84,6 +84,17 @@ pub fn run_case(method: FdMethod, grid: Grid, dz: f64) -> (Vec<f64>, u64) {
     (v, work.steps)
 }
 
+/// One benchmark run of the fourth-order compact scheme with Richardson-extrapolated
+/// Crank-Nicolson steps ([`crate::models::ckm::compact`]): the solution at `Z_END` and the
+/// z-steps taken in all (three marches: `n` steps of `dz` and `2 n` of `dz / 2`). The exact
+/// start data are included, as in [`run_case`].
+pub fn run_compact(grid: Grid, dz: f64) -> (Vec<f64>, u64) {
+    let mut v = exact_on(grid, &case_profile(grid.is_3d()), Z_START);
+    let steps = ((Z_END - Z_START) / dz).ceil().max(1.0) as usize;
+    crate::models::ckm::compact::march(&mut v, grid, B * (Z_END - Z_START), steps);
+    (v, 3 * steps as u64)
+}
+
 /// Median wall time (s) of `f`, over at least 5 runs and at least 50 ms in total.
 pub fn median_seconds(mut f: impl FnMut()) -> f64 {
     let mut times = Vec::new();

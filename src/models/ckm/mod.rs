@@ -9,6 +9,7 @@
 //! `model.rs`; their items are re-exported here.
 
 pub mod blaw;
+pub mod compact;
 mod config;
 pub mod exact;
 pub mod fd;
