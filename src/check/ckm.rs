@@ -54,13 +54,9 @@ pub fn case_grid(n: usize, three_d: bool) -> Grid {
 
 /// The exact solution at the cell centres of `grid` at height `z` (d).
 pub fn exact_on(grid: Grid, profile: &ExactProfile, z: f64) -> Vec<f64> {
-    let mut v = vec![0.0; grid.len()];
-    for j in 0..grid.ny {
-        for i in 0..grid.nx {
-            v[j * grid.nx + i] = profile.eval(grid.x(i), grid.y(j), B * z).0;
-        }
-    }
-    v
+    let xs: Vec<f64> = (0..grid.nx).map(|i| grid.x(i)).collect();
+    let ys: Vec<f64> = (0..grid.ny).map(|j| grid.y(j)).collect();
+    profile.on_grid(&xs, &ys, B * z)
 }
 
 /// Relative L2 distance `|a - b| / |b|`.
@@ -86,6 +82,17 @@ pub fn run_case(method: FdMethod, grid: Grid, dz: f64) -> (Vec<f64>, u64) {
         )
         .expect("dz is stable for the method");
     (v, work.steps)
+}
+
+/// One benchmark run of the fourth-order compact scheme with Richardson-extrapolated
+/// Crank-Nicolson steps ([`crate::models::ckm::compact`]): the solution at `Z_END` and the
+/// z-steps taken in all (three marches: `n` steps of `dz` and `2 n` of `dz / 2`). The exact
+/// start data are included, as in [`run_case`].
+pub fn run_compact(grid: Grid, dz: f64) -> (Vec<f64>, u64) {
+    let mut v = exact_on(grid, &case_profile(grid.is_3d()), Z_START);
+    let steps = ((Z_END - Z_START) / dz).ceil().max(1.0) as usize;
+    crate::models::ckm::compact::march(&mut v, grid, B * (Z_END - Z_START), steps);
+    (v, 3 * steps as u64)
 }
 
 /// Median wall time (s) of `f`, over at least 5 runs and at least 50 ms in total.

@@ -372,24 +372,66 @@ fn bootstrap(problem: &Problem, best: &Evaluation, replicas: usize) -> Result<Un
         .iter()
         .map(|p| spec.design_step * (p.axis.1 - p.axis.0))
         .collect();
-    // The design stays inside the bounds: its centre moves in by a step where needed.
-    for i in 0..n {
-        centre[i] = centre[i].clamp(params[i].axis.0 + h[i], params[i].axis.1 - h[i]);
-    }
-    let points = optimise::design(&centre, &h);
-    let mut design = Vec::with_capacity(points.len());
-    for p in &points {
-        let v: Vec<f64> = params
+    let inside = |c: &mut Vec<f64>| {
+        // The design stays inside the bounds: its centre moves in by a step where needed.
+        for i in 0..n {
+            c[i] = c[i].clamp(params[i].axis.0 + h[i], params[i].axis.1 - h[i]);
+        }
+    };
+    inside(&mut centre);
+    // The design must hold the surface's minimum: while the minimum lies more than 1.5
+    // steps from the centre (the search stopped short), the design moves to it, at most
+    // two steps a time and three times.
+    let mut rounds = 0;
+    let (points, design, _, surface) = loop {
+        let points = optimise::design(&centre, &h);
+        let mut design = Vec::with_capacity(points.len());
+        for p in &points {
+            let v: Vec<f64> = params
+                .iter()
+                .zip(p)
+                .map(|(q, &a)| q.scale.from_axis(a))
+                .collect();
+            let (e, jobs) = problem
+                .evaluate(&v, "design", replicas, problem.seed, true)?
+                .expect("free");
+            design.push((v, e, jobs));
+        }
+        let f: Vec<f64> = design.iter().map(|d| d.1.objective).collect();
+        let surface = f
             .iter()
-            .zip(p)
-            .map(|(q, &a)| q.scale.from_axis(a))
-            .collect();
-        let (e, jobs) = problem
-            .evaluate(&v, "design", replicas, problem.seed, true)?
-            .expect("free");
-        design.push((v, e, jobs));
-    }
-    let f: Vec<f64> = design.iter().map(|d| d.1.objective).collect();
+            .all(|v| v.is_finite())
+            .then(|| optimise::quadratic_minimum(&points, &f, &centre, &h))
+            .flatten();
+        let far = surface.as_ref().and_then(|m| {
+            let moved: Vec<f64> = (0..n)
+                .map(|i| m[i].clamp(centre[i] - 2.0 * h[i], centre[i] + 2.0 * h[i]))
+                .collect();
+            let mut next = moved.clone();
+            inside(&mut next);
+            let beyond = (0..n).any(|i| (m[i] - centre[i]).abs() > 1.5 * h[i]);
+            let moves = (0..n).any(|i| (next[i] - centre[i]).abs() > 1e-12 * h[i]);
+            (beyond && moves).then_some(next)
+        });
+        match far {
+            Some(next) if rounds < 3 => {
+                rounds += 1;
+                centre = next;
+            }
+            Some(_) => {
+                return Ok((
+                    best.values.clone(),
+                    None,
+                    None,
+                    format!(
+                        "no interval: after {rounds} moves of the {}-point design its quadratic surface's minimum still lies beyond it (the objective is too flat or too rough there); the fitted values are the search's best",
+                        points.len()
+                    ),
+                ));
+            }
+            None => break (points, design, f, surface),
+        }
+    };
     let clamp = |m: Vec<f64>| -> Vec<f64> {
         // Never beyond the design by more than two steps, nor outside the bounds.
         (0..n)
@@ -406,12 +448,7 @@ fn bootstrap(problem: &Problem, best: &Evaluation, replicas: usize) -> Result<Un
             .map(|(p, &a)| p.scale.from_axis(a).clamp(p.bounds.0, p.bounds.1))
             .collect()
     };
-    let Some(surface) = f
-        .iter()
-        .all(|v| v.is_finite())
-        .then(|| optimise::quadratic_minimum(&points, &f, &centre, &h))
-        .flatten()
-    else {
+    let Some(surface) = surface else {
         return Ok((
             best.values.clone(),
             None,
@@ -440,7 +477,7 @@ fn bootstrap(problem: &Problem, best: &Evaluation, replicas: usize) -> Result<Un
         .collect::<Result<_>>()?;
     let mut rng = SimRng::seed_from_u64(problem.seed ^ 0x5bd1_e995);
     let mut minima: Vec<Vec<f64>> = Vec::with_capacity(spec.bootstrap);
-    let mut failed = 0;
+    let (mut failed, mut clamped) = (0, 0);
     for _ in 0..spec.bootstrap {
         let pick: Vec<usize> = (0..replicas)
             .map(|_| rng.random_range(0..replicas))
@@ -461,9 +498,26 @@ fn bootstrap(problem: &Problem, best: &Evaluation, replicas: usize) -> Result<Un
             })
             .collect();
         match optimise::quadratic_minimum(&points, &f, &centre, &h) {
-            Some(m) if f.iter().all(|v| v.is_finite()) => minima.push(clamp(m)),
+            Some(m) if f.iter().all(|v| v.is_finite()) => {
+                if (0..n).any(|i| (m[i] - centre[i]).abs() > 2.0 * h[i]) {
+                    clamped += 1;
+                }
+                minima.push(clamp(m));
+            }
             _ => failed += 1,
         }
+    }
+    // Minima cut at the design's edge would make the percentiles the edge's, not the data's.
+    if clamped * 20 > minima.len() {
+        return Ok((
+            fitted,
+            None,
+            None,
+            format!(
+                "no interval: {clamped} of {} bootstrap surfaces had their minimum beyond the design (more than 1 in 20), so the replicas do not bound the parameters there",
+                minima.len()
+            ),
+        ));
     }
     if minima.len() < 20 {
         return Ok((
@@ -501,8 +555,13 @@ fn bootstrap(problem: &Problem, best: &Evaluation, replicas: usize) -> Result<Un
         Some(intervals),
         Some(correlation(&cov)),
         format!(
-            "the fitted values are the minimum of a quadratic surface fitted to a {}-point design about the search's best (steps {} of each range on its scale, {replicas} replicas each, the search's seeds); 95 % intervals are the 2.5 and 97.5 percentiles of that minimum over {} bootstrap resamples of the replicas ({failed} resamples without a minimum left out)",
+            "the fitted values are the minimum of a quadratic surface fitted to a {}-point design about the search's best{} (steps {} of each range on its scale, {replicas} replicas each, the search's seeds); 95 % intervals are the 2.5 and 97.5 percentiles of that minimum over {} bootstrap resamples of the replicas ({failed} resamples without a minimum left out)",
             points.len(),
+            if rounds > 0 {
+                format!(", moved {rounds} times to hold the surface's minimum")
+            } else {
+                String::new()
+            },
             spec.design_step,
             minima.len()
         ),
