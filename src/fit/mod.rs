@@ -460,13 +460,15 @@ fn bootstrap(problem: &Problem, best: &Evaluation, replicas: usize) -> Result<Un
         ));
     };
     let fitted = to_values(&clamp(surface));
-    if replicas < 2 || spec.bootstrap == 0 {
+    // Resamples of fewer than four replicas have too few distinct outcomes to be an interval
+    // (two replicas give three), so none is given.
+    if replicas < 4 || spec.bootstrap == 0 {
         return Ok((
             fitted,
             None,
             None,
             format!(
-                "no interval: the bootstrap needs two or more replicas per evaluation and bootstrap > 0 (got {replicas} and {})",
+                "no interval: the bootstrap needs four or more replicas per evaluation (two give three distinct resamples) and bootstrap > 0 (got {replicas} and {})",
                 spec.bootstrap
             ),
         ));

@@ -34,7 +34,8 @@ pub struct FitSpec {
     /// Replicas of the re-run at the optimum with fresh seeds (stochastic models).
     #[serde(default = "default_confirm")]
     pub confirm_replicas: usize,
-    /// Bootstrap resamples of the replicas for a stochastic model's parameter intervals.
+    /// Bootstrap resamples of the replicas for a stochastic model's parameter intervals (given
+    /// with four or more replicas per evaluation).
     #[serde(default = "default_bootstrap")]
     pub bootstrap: usize,
     /// Relative step (of each parameter's range on its scale) of the design about a
