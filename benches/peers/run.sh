@@ -4,6 +4,8 @@
 # pinned requirements.txt, builds examples/ckm_case.rs, then for each case runs scipy and
 # siloflow alternately ROUNDS times (default 3) and prints the medians and their ratio.
 # Usage: bash benches/peers/run.sh [ROUNDS] (SILOFLOW_NO_BUILD=1: use the built example as it is)
+scratch=$(mktemp -d)
+trap 'rm -rf "$scratch"' EXIT
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROUNDS=${1:-3}
@@ -26,16 +28,16 @@ CASES=(
 echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cores; load: $(cut -d' ' -f1-3 /proc/loadavg)"
 for case in "${CASES[@]}"; do
     IFS='|' read -r label pyargs siloargs <<<"$case"
-    : >/tmp/peers.$$.py; : >/tmp/peers.$$.silo
+    : >$scratch/peers.py; : >$scratch/peers.silo
     for _ in $(seq "$ROUNDS"); do
-        $PY $pyargs >>/tmp/peers.$$.py
-        $SILO $siloargs >>/tmp/peers.$$.silo
+        $PY $pyargs >>$scratch/peers.py
+        $SILO $siloargs >>$scratch/peers.silo
     done
-    pe=$(head -1 /tmp/peers.$$.py | cut -d' ' -f1); se=$(head -1 /tmp/peers.$$.silo | cut -d' ' -f1)
-    pt=$(cut -d' ' -f2 /tmp/peers.$$.py | median); st=$(cut -d' ' -f2 /tmp/peers.$$.silo | median)
+    pe=$(head -1 $scratch/peers.py | cut -d' ' -f1); se=$(head -1 $scratch/peers.silo | cut -d' ' -f1)
+    pt=$(cut -d' ' -f2 $scratch/peers.py | median); st=$(cut -d' ' -f2 $scratch/peers.silo | median)
     echo "$label"
-    echo "  scipy    error $pe  median $pt s  (rounds: $(cut -d' ' -f2 /tmp/peers.$$.py | xargs))"
-    echo "  siloflow error $se  median $st s  (rounds: $(cut -d' ' -f2 /tmp/peers.$$.silo | xargs))"
+    echo "  scipy    error $pe  median $pt s  (rounds: $(cut -d' ' -f2 $scratch/peers.py | xargs))"
+    echo "  siloflow error $se  median $st s  (rounds: $(cut -d' ' -f2 $scratch/peers.silo | xargs))"
     echo "  ratio scipy / siloflow: $(awk -v a="$pt" -v b="$st" 'BEGIN {printf "%.1f", a / b}')"
 done
-rm -f /tmp/peers.$$.py /tmp/peers.$$.silo
+rm -f $scratch/peers.py $scratch/peers.silo
