@@ -363,7 +363,7 @@ fn bootstrap(problem: &Problem, best: &Evaluation, replicas: usize) -> Result<Un
     let params = &problem.params;
     let n = params.len();
     let spec = problem.spec;
-    let mut centre: Vec<f64> = params
+    let centre: Vec<f64> = params
         .iter()
         .zip(&best.values)
         .map(|(p, &v)| p.scale.to_axis(v))
@@ -372,65 +372,15 @@ fn bootstrap(problem: &Problem, best: &Evaluation, replicas: usize) -> Result<Un
         .iter()
         .map(|p| spec.design_step * (p.axis.1 - p.axis.0))
         .collect();
-    let inside = |c: &mut Vec<f64>| {
-        // The design stays inside the bounds: its centre moves in by a step where needed.
-        for i in 0..n {
-            c[i] = c[i].clamp(params[i].axis.0 + h[i], params[i].axis.1 - h[i]);
-        }
-    };
-    inside(&mut centre);
-    // The design must hold the surface's minimum: while the minimum lies more than 1.5
-    // steps from the centre (the search stopped short), the design moves to it, at most
-    // two steps a time and three times.
-    let mut rounds = 0;
-    let (points, design, _, surface) = loop {
-        let points = optimise::design(&centre, &h);
-        let mut design = Vec::with_capacity(points.len());
-        for p in &points {
-            let v: Vec<f64> = params
-                .iter()
-                .zip(p)
-                .map(|(q, &a)| q.scale.from_axis(a))
-                .collect();
-            let (e, jobs) = problem
-                .evaluate(&v, "design", replicas, problem.seed, true)?
-                .expect("free");
-            design.push((v, e, jobs));
-        }
-        let f: Vec<f64> = design.iter().map(|d| d.1.objective).collect();
-        let surface = f
-            .iter()
-            .all(|v| v.is_finite())
-            .then(|| optimise::quadratic_minimum(&points, &f, &centre, &h))
-            .flatten();
-        let far = surface.as_ref().and_then(|m| {
-            let moved: Vec<f64> = (0..n)
-                .map(|i| m[i].clamp(centre[i] - 2.0 * h[i], centre[i] + 2.0 * h[i]))
-                .collect();
-            let mut next = moved.clone();
-            inside(&mut next);
-            let beyond = (0..n).any(|i| (m[i] - centre[i]).abs() > 1.5 * h[i]);
-            let moves = (0..n).any(|i| (next[i] - centre[i]).abs() > 1e-12 * h[i]);
-            (beyond && moves).then_some(next)
-        });
-        match far {
-            Some(next) if rounds < 3 => {
-                rounds += 1;
-                centre = next;
-            }
-            Some(_) => {
-                return Ok((
-                    best.values.clone(),
-                    None,
-                    None,
-                    format!(
-                        "no interval: after {rounds} moves of the {}-point design its quadratic surface's minimum still lies beyond it (the objective is too flat or too rough there); the fitted values are the search's best",
-                        points.len()
-                    ),
-                ));
-            }
-            None => break (points, design, f, surface),
-        }
+    let Design {
+        centre,
+        points,
+        runs: design,
+        surface,
+        rounds,
+    } = match settle_design(problem, centre, &h, replicas)? {
+        Ok(d) => d,
+        Err(why) => return Ok((best.values.clone(), None, None, why)),
     };
     let clamp = |m: Vec<f64>| -> Vec<f64> {
         // Never beyond the design by more than two steps, nor outside the bounds.
@@ -568,6 +518,93 @@ fn bootstrap(problem: &Problem, best: &Evaluation, replicas: usize) -> Result<Un
             minima.len()
         ),
     ))
+}
+
+/// A design evaluated about its centre (on the parameters' axes), with its quadratic
+/// surface's minimum.
+struct Design {
+    centre: Vec<f64>,
+    points: Vec<Vec<f64>>,
+    /// Per point: the values, the evaluation and the fitted model's outcomes.
+    runs: Vec<(Vec<f64>, Evaluation, Vec<JobOutcome>)>,
+    surface: Option<Vec<f64>>,
+    /// How many times the design moved.
+    rounds: usize,
+}
+
+/// The design about `centre` with steps `h`, moved until it holds its surface's minimum
+/// (or `Err` with why it could not be).
+fn settle_design(
+    problem: &Problem,
+    mut centre: Vec<f64>,
+    h: &[f64],
+    replicas: usize,
+) -> Result<std::result::Result<Design, String>> {
+    let params = &problem.params;
+    let n = params.len();
+    let inside = |c: &mut Vec<f64>| {
+        // The design stays inside the bounds: its centre moves in by a step where needed.
+        for i in 0..n {
+            c[i] = c[i].clamp(params[i].axis.0 + h[i], params[i].axis.1 - h[i]);
+        }
+    };
+    inside(&mut centre);
+    // The design must hold the surface's minimum: while the minimum lies more than 1.5
+    // steps from the centre (the search stopped short), the design moves to it, at most
+    // two steps a time and three times.
+    let mut rounds = 0;
+    loop {
+        let points = optimise::design(&centre, h);
+        let mut design = Vec::with_capacity(points.len());
+        for p in &points {
+            let v: Vec<f64> = params
+                .iter()
+                .zip(p)
+                .map(|(q, &a)| q.scale.from_axis(a))
+                .collect();
+            let (e, jobs) = problem
+                .evaluate(&v, "design", replicas, problem.seed, true)?
+                .expect("free");
+            design.push((v, e, jobs));
+        }
+        let f: Vec<f64> = design.iter().map(|d| d.1.objective).collect();
+        let surface = f
+            .iter()
+            .all(|v| v.is_finite())
+            .then(|| optimise::quadratic_minimum(&points, &f, &centre, h))
+            .flatten();
+        let far = surface.as_ref().and_then(|m| {
+            let moved: Vec<f64> = (0..n)
+                .map(|i| m[i].clamp(centre[i] - 2.0 * h[i], centre[i] + 2.0 * h[i]))
+                .collect();
+            let mut next = moved.clone();
+            inside(&mut next);
+            let beyond = (0..n).any(|i| (m[i] - centre[i]).abs() > 1.5 * h[i]);
+            let moves = (0..n).any(|i| (next[i] - centre[i]).abs() > 1e-12 * h[i]);
+            (beyond && moves).then_some(next)
+        });
+        match far {
+            Some(next) if rounds < 3 => {
+                rounds += 1;
+                centre = next;
+            }
+            Some(_) => {
+                return Ok(Err(format!(
+                    "no interval: after {rounds} moves of the {}-point design its quadratic surface's minimum still lies beyond it (the objective is too flat or too rough there); the fitted values are the search's best",
+                    points.len()
+                )));
+            }
+            None => {
+                return Ok(Ok(Design {
+                    centre,
+                    points,
+                    runs: design,
+                    surface,
+                    rounds,
+                }));
+            }
+        }
+    }
 }
 
 /// The correlation matrix of covariance `cov`.

@@ -18,6 +18,7 @@ mod model;
 pub mod settings;
 mod solve;
 pub mod tracer;
+pub mod tridiagonal;
 
 pub use config::{CkmConfig, CkmMethod, CkmSource, TRACER_TOLERANCE};
 pub use field::{ExactField, GridField, exact_profile};
