@@ -423,42 +423,11 @@ fn bootstrap(problem: &Problem, best: &Evaluation, replicas: usize) -> Result<Un
             ),
         ));
     }
-    let scenes: Vec<Scene> = design
-        .iter()
-        .map(|d| problem.scene_for(&d.0, replicas))
-        .collect::<Result<_>>()?;
-    let mut rng = SimRng::seed_from_u64(problem.seed ^ 0x5bd1_e995);
-    let mut minima: Vec<Vec<f64>> = Vec::with_capacity(spec.bootstrap);
-    let (mut failed, mut clamped) = (0, 0);
-    for _ in 0..spec.bootstrap {
-        let pick: Vec<usize> = (0..replicas)
-            .map(|_| rng.random_range(0..replicas))
-            .collect();
-        let f: Vec<f64> = design
-            .iter()
-            .zip(&scenes)
-            .map(|((v, _, jobs), scene)| {
-                let resampled: Vec<JobOutcome> = pick
-                    .iter()
-                    .enumerate()
-                    .map(|(r, &k)| JobOutcome {
-                        replica: r,
-                        ..jobs[k].clone()
-                    })
-                    .collect();
-                problem.score(scene, &resampled, "bootstrap", v).objective
-            })
-            .collect();
-        match optimise::quadratic_minimum(&points, &f, &centre, &h) {
-            Some(m) if f.iter().all(|v| v.is_finite()) => {
-                if (0..n).any(|i| (m[i] - centre[i]).abs() > 2.0 * h[i]) {
-                    clamped += 1;
-                }
-                minima.push(clamp(m));
-            }
-            _ => failed += 1,
-        }
-    }
+    let Resampled {
+        minima,
+        failed,
+        clamped,
+    } = resample_minima(problem, &design, &points, &centre, &h, replicas, &clamp)?;
     // Minima cut at the design's edge would make the percentiles the edge's, not the data's.
     if clamped * 20 > minima.len() {
         return Ok((
@@ -518,6 +487,72 @@ fn bootstrap(problem: &Problem, best: &Evaluation, replicas: usize) -> Result<Un
             minima.len()
         ),
     ))
+}
+
+/// The quadratic surface's minima over the bootstrap's resamples of the replicas.
+struct Resampled {
+    /// Each resample's minimum on the parameters' axes, clamped to the design's reach.
+    minima: Vec<Vec<f64>>,
+    /// Resamples whose surface had no minimum.
+    failed: usize,
+    /// Resamples whose minimum lay beyond the design (more than two steps from its centre).
+    clamped: usize,
+}
+
+/// `spec.bootstrap` resamples of the replicas, the same resample at every design point (so
+/// the seeds stay common), each rescored and its quadratic surface's minimum found.
+fn resample_minima(
+    problem: &Problem,
+    design: &[(Vec<f64>, Evaluation, Vec<JobOutcome>)],
+    points: &[Vec<f64>],
+    centre: &[f64],
+    h: &[f64],
+    replicas: usize,
+    clamp: &dyn Fn(Vec<f64>) -> Vec<f64>,
+) -> Result<Resampled> {
+    let n = centre.len();
+    let scenes: Vec<Scene> = design
+        .iter()
+        .map(|d| problem.scene_at(&d.0, replicas))
+        .collect::<Result<_>>()?;
+    let mut rng = SimRng::seed_from_u64(problem.seed ^ 0x5bd1_e995);
+    let mut minima: Vec<Vec<f64>> = Vec::with_capacity(problem.spec.bootstrap);
+    let (mut failed, mut clamped) = (0, 0);
+    for _ in 0..problem.spec.bootstrap {
+        let pick: Vec<usize> = (0..replicas)
+            .map(|_| rng.random_range(0..replicas))
+            .collect();
+        let f: Vec<f64> = design
+            .iter()
+            .zip(&scenes)
+            .map(|((v, _, jobs), scene)| {
+                // Renumbered: the leave-one-out scores tell replicas apart by number.
+                let resampled: Vec<JobOutcome> = pick
+                    .iter()
+                    .enumerate()
+                    .map(|(r, &k)| JobOutcome {
+                        replica: r,
+                        ..jobs[k].clone()
+                    })
+                    .collect();
+                problem.score(scene, &resampled, "bootstrap", v).objective
+            })
+            .collect();
+        match optimise::quadratic_minimum(points, &f, centre, h) {
+            Some(m) if f.iter().all(|v| v.is_finite()) => {
+                if (0..n).any(|i| (m[i] - centre[i]).abs() > 2.0 * h[i]) {
+                    clamped += 1;
+                }
+                minima.push(clamp(m));
+            }
+            _ => failed += 1,
+        }
+    }
+    Ok(Resampled {
+        minima,
+        failed,
+        clamped,
+    })
 }
 
 /// A design evaluated about its centre (on the parameters' axes), with its quadratic
@@ -621,15 +656,8 @@ fn profile_triples(
     start: &[JobOutcome],
     best: &[JobOutcome],
 ) -> Vec<(f64, ProfileTriple)> {
-    let mean = |jobs: &[JobOutcome], k: usize| -> Vec<(f64, f64)> {
-        let Some(first) = jobs.first() else {
-            return Vec::new();
-        };
-        let mut acc = first.profiles[k].1.clone();
-        for (i, bin) in acc.iter_mut().enumerate() {
-            bin.1 = jobs.iter().map(|o| o.profiles[k].1[i].1).sum::<f64>() / jobs.len() as f64;
-        }
-        acc
+    let mean = |jobs: &[JobOutcome], k: usize| {
+        crate::compare::scores::mean_profile(&jobs.iter().collect::<Vec<_>>(), k)
     };
     let Some(first) = start.first() else {
         return Vec::new();

@@ -80,6 +80,8 @@ pub struct Problem<'a> {
     pub params: Vec<Param>,
     /// The scene's text, reduced to the reference and the fitted model, without `[fit]`.
     evaluation_doc: DocumentMut,
+    /// The whole scene's text without `[fit]` (the fitted scene is written from it).
+    whole_doc: DocumentMut,
     /// Index of the fitted model in the reduced scene.
     pub fitted: usize,
     /// Index of the reference model in the reduced scene, if the reference is a model.
@@ -176,6 +178,8 @@ impl<'a> Problem<'a> {
                 format!("the scene does not parse as TOML: {e}"),
             )
         })?;
+        doc.remove("fit");
+        let whole_doc = doc.clone();
         let names: Vec<&str> = scene.models.iter().map(|m| m.name()).collect();
         let fitted_raw = names
             .iter()
@@ -232,7 +236,6 @@ impl<'a> Problem<'a> {
             index += 1;
             kept
         });
-        doc.remove("fit");
         doc.insert("name", toml_edit::value(scene.name.as_str()));
         if let Some(compare) = doc.get_mut("compare").and_then(Item::as_table_like_mut) {
             compare.remove("band");
@@ -252,6 +255,7 @@ impl<'a> Problem<'a> {
             spec,
             params,
             evaluation_doc: doc,
+            whole_doc,
             fitted,
             reference,
             data: crate::compare::reference_data(scene)?,
@@ -307,9 +311,7 @@ impl<'a> Problem<'a> {
         let mut doc = if reduced {
             self.evaluation_doc.clone()
         } else {
-            let mut d: DocumentMut = self.scene.text.parse().expect("parsed before");
-            d.remove("fit");
-            d
+            self.whole_doc.clone()
         };
         let fitted = if reduced {
             self.fitted
@@ -338,7 +340,7 @@ impl<'a> Problem<'a> {
     }
 
     /// The evaluation scene at `values` with `replicas` of the fitted model.
-    fn scene_at(&self, values: &[f64], replicas: usize) -> Result<Scene> {
+    pub fn scene_at(&self, values: &[f64], replicas: usize) -> Result<Scene> {
         let mut doc: DocumentMut = self
             .text_at(values, true)?
             .parse()
@@ -448,15 +450,17 @@ impl<'a> Problem<'a> {
         phase: &'static str,
         values: &[f64],
     ) -> Evaluation {
-        let mut all: Vec<JobOutcome> = Vec::with_capacity(fitted.len() + self.reference_jobs.len());
-        if self.reference.is_some_and(|r| r < self.fitted) {
-            all.extend(self.reference_jobs.iter().cloned());
-            all.extend(fitted.iter().cloned());
+        // Job order: the reduced scene's models in order, each model's replicas in order.
+        let (first, second) = if self.reference.is_some_and(|r| r < self.fitted) {
+            (self.reference_jobs.as_slice(), fitted)
         } else {
-            all.extend(fitted.iter().cloned());
-            all.extend(self.reference_jobs.iter().cloned());
-        }
-        let outcomes = Outcomes::new(scene, &all, self.data.as_ref());
+            (fitted, self.reference_jobs.as_slice())
+        };
+        let outcomes = Outcomes::of_jobs(
+            scene,
+            first.iter().chain(second).collect(),
+            self.data.as_ref(),
+        );
         // The start and the fitted values get every score (the report's table); the search
         // only those its objective names.
         let scores = if matches!(phase, "start" | "confirm") {
@@ -625,20 +629,10 @@ impl<'a> Problem<'a> {
         &self.reference_jobs
     }
 
-    /// Evaluations left in the budget.
-    pub fn remaining(&self) -> usize {
-        *self.remaining.lock().expect("no poisoning")
-    }
-
     /// The fitted model's replicas per search evaluation.
     pub fn replicas(&self) -> usize {
         self.evaluation_doc["compare"]["model_replicas"][self.spec.model.as_str()]
             .as_integer()
             .map_or(1, |r| r as usize)
-    }
-
-    /// The evaluation scene at `values` (for the bootstrap's rescoring).
-    pub fn scene_for(&self, values: &[f64], replicas: usize) -> Result<Scene> {
-        self.scene_at(values, replicas)
     }
 }

@@ -130,8 +130,9 @@ impl Scored {
 pub struct Outcomes<'a> {
     /// The scene compared.
     pub scene: &'a Scene,
-    /// Every job, in job order.
-    pub jobs: &'a [JobOutcome],
+    /// Every job, in job order (borrowed: a fit scores many evaluations against one cached
+    /// reference).
+    pub jobs: Vec<&'a JobOutcome>,
     /// Reference data, when the scene names it.
     pub data: Option<&'a ReferenceData>,
     /// Model names, by model index.
@@ -145,6 +146,15 @@ pub struct Outcomes<'a> {
 impl<'a> Outcomes<'a> {
     /// Gathers what the families read.
     pub fn new(scene: &'a Scene, jobs: &'a [JobOutcome], data: Option<&'a ReferenceData>) -> Self {
+        Self::of_jobs(scene, jobs.iter().collect(), data)
+    }
+
+    /// [`Outcomes::new`] of jobs held in different places, in job order.
+    pub fn of_jobs(
+        scene: &'a Scene,
+        jobs: Vec<&'a JobOutcome>,
+        data: Option<&'a ReferenceData>,
+    ) -> Self {
         let names: Vec<String> = scene.models.iter().map(|m| m.name().to_string()).collect();
         let reference = scene.compare.reference.clone().or_else(|| {
             scene
@@ -168,18 +178,12 @@ impl<'a> Outcomes<'a> {
 
     /// The jobs of model `m`, in replica order.
     pub fn of(&self, m: usize) -> Vec<&'a JobOutcome> {
-        self.jobs.iter().filter(|o| o.model == m).collect()
+        self.jobs.iter().copied().filter(|o| o.model == m).collect()
     }
 
     /// The replica mean of model `m`'s profile at height index `k`.
     pub fn mean_profile(&self, m: usize, k: usize) -> Vec<(f64, f64)> {
-        let jobs = self.of(m);
-        let n = jobs.len() as f64;
-        let mut acc = jobs[0].profiles[k].1.clone();
-        for (i, bin) in acc.iter_mut().enumerate() {
-            bin.1 = jobs.iter().map(|o| o.profiles[k].1[i].1).sum::<f64>() / n;
-        }
-        acc
+        mean_profile(&self.of(m), k)
     }
 
     /// The model `m` is scored against: its own `model_references` entry or the common
@@ -193,6 +197,20 @@ impl<'a> Outcomes<'a> {
             .or(self.reference)
             .filter(|&r| r != m)
     }
+}
+
+/// The mean over `jobs` (replicas of one model) of their profiles at height index `k`; empty
+/// without jobs.
+pub fn mean_profile(jobs: &[&JobOutcome], k: usize) -> Vec<(f64, f64)> {
+    let Some(first) = jobs.first() else {
+        return Vec::new();
+    };
+    let n = jobs.len() as f64;
+    let mut acc = first.profiles[k].1.clone();
+    for (i, bin) in acc.iter_mut().enumerate() {
+        bin.1 = jobs.iter().map(|o| o.profiles[k].1[i].1).sum::<f64>() / n;
+    }
+    acc
 }
 
 /// Every family's output, concatenated in [`FAMILIES`] order.
