@@ -1,6 +1,7 @@
 //! `siloflow fit` on synthetic data made by a model at known parameters: the CKM fitted back
-//! to 1e-6, the void model's lattice spacing within its bootstrap interval; bounds that hold,
-//! a fit that cannot improve saying so, and bad `[fit]` tables refused in one line.
+//! to 1e-6, the void model's lattice spacing and the spot walk's step within their bootstrap
+//! intervals; bounds that hold, a fit that cannot improve saying so, and bad `[fit]` tables
+//! refused in one line.
 
 use siloflow::budget::Budget;
 use siloflow::driver::ProgressMode;
@@ -143,14 +144,18 @@ fn a_fit_that_cannot_improve_says_so() {
 }
 
 #[test]
-fn the_void_models_lattice_spacing_is_fitted_back_near_its_value() {
-    // Synthetic data: the void model at spacing 1.5 d (its b = 0.216 d), 24 replicas, as the
-    // reference; the fitted void model starts at 1 d with 6 replicas per evaluation (common
-    // random numbers). The objective is rugged in the spacing: the lattice is rebuilt at
-    // each value and its columns alias with the 2 d profile bins (1 or 2 columns a bin), so
-    // the bootstrap's interval (replica noise only) is narrower than the error and is not
-    // what is checked; the fit must improve on the start and land within 15 % of 1.5 d
-    // (measured: 1.317 d at these seeds, fixed, so the run is the same every time).
+fn the_void_models_lattice_spacing_is_fitted_back_within_its_interval() {
+    // Synthetic data: the void model at spacing 1.5 d (its b = 0.216 d), 48 replicas, as the
+    // reference; the fitted void model starts at 1 d with 12 replicas per evaluation (common
+    // random numbers), its interval from 200 bootstrap refits resampling both models'
+    // replicas. Two things made this objective rugged, both mended: profiles binned the
+    // lattice's columns as points (a 2 d bin held one or two columns, a comb that moved with
+    // the spacing: 0.30 relative L2 between 1.475 and 1.5 d), and the orifice let voids in
+    // at whole cells only (12 d of opening was 12.5 d at 1.25 d, 13 d at 1.3 d). With the
+    // comb back the fit lands at 1.308 d [1.305, 1.310] and this test fails. The seeds are
+    // fixed, so the run is the same every time (measured: 1.511 [1.490, 1.531]); as for the
+    // spot model's step below, the check allows 2.5 half-widths (about 5 standard errors)
+    // and the interval must be narrower than 10 % of the value.
     let text = r#"
 version = 1
 seed = 7
@@ -173,12 +178,13 @@ bin = 2.0
 drained = 8000.0
 [compare]
 reference = "truth"
-replicas = 6
-model_replicas = { truth = 24 }
+replicas = 12
+model_replicas = { truth = 48 }
 [fit]
 model = "void"
 budget = 30
 confirm_replicas = 12
+design_step = 0.05
 [[fit.parameter]]
 name = "spacing"
 min = 0.5
@@ -189,12 +195,12 @@ score = "mean_flow_l2"
 "#;
     let r = run(text);
     let s = &r.parameters[0];
+    let (lo, hi) = s.interval.expect("a bootstrap interval");
     assert!(r.improved);
     assert!(
-        (s.value / 1.5 - 1.0).abs() < 0.15,
-        "spacing {} {:?} against 1.5",
-        s.value,
-        s.interval
+        (s.value - 1.5).abs() <= 2.5 * (hi - lo) / 2.0 && hi - lo < 0.1 * s.value,
+        "spacing {} [{lo}, {hi}] against 1.5",
+        s.value
     );
 }
 

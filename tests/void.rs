@@ -744,14 +744,30 @@ fn reference_run(
     let mut rng = rng::stream(seed, 0, 0);
     for step in 0..steps {
         if step % kappa == 0 {
-            let open: Vec<u32> = lattice
+            let open: Vec<(u32, f64)> = lattice
                 .orifice_sites
                 .iter()
                 .copied()
-                .filter(|&s| occupant[s as usize] != EMPTY)
+                .zip(lattice.orifice_weights.iter().copied())
+                .filter(|&(s, _)| occupant[s as usize] != EMPTY)
                 .collect();
             if !open.is_empty() {
-                let site = open[rng.random_range(0..open.len())];
+                // In proportion to the sites' shares of the opening; uniform (one bounded
+                // draw) when every share is a whole cell.
+                let site = if open.iter().all(|o| o.1 == 1.0) {
+                    open[rng.random_range(0..open.len())].0
+                } else {
+                    let total: f64 = open.iter().map(|o| o.1).sum();
+                    let u = rng.random::<f64>() * total;
+                    let mut cumulative = 0.0;
+                    open.iter()
+                        .find(|o| {
+                            cumulative += o.1;
+                            u < cumulative
+                        })
+                        .unwrap_or(open.last().unwrap())
+                        .0
+                };
                 let p = occupant[site as usize];
                 occupant[site as usize] = EMPTY;
                 site_of[p as usize] = EMPTY;
@@ -837,5 +853,92 @@ proptest! {
             prop_assert_eq!(counters, [state.drained, state.void_moves, state.waits]);
             prop_assert_eq!(sites, state.particle_sites());
         }
+    }
+}
+
+#[test]
+fn the_orifice_shares_sum_to_the_opening_at_any_spacing() {
+    // A slot of 12 d on triangular lattices of spacings 1 to 2 d: the entry sites' shares
+    // times the row's spacing are the opening's width, where the whole cells whose centres
+    // it covers were 12 +- 2 cells (12.5 d at 1.25 d, 13 d at 1.3 d).
+    let silo = Silo::new(
+        60.0,
+        None,
+        60.0,
+        Orifice::Slot {
+            center_x: 30.0,
+            half_width: 6.0,
+        },
+    )
+    .unwrap();
+    for k in 0..=40 {
+        let spacing = 1.0 + 0.025 * k as f64;
+        let lattice = Lattice::build_spaced(LatticeKind::Triangular, &silo, spacing, "m").unwrap();
+        let total: f64 = lattice.orifice_weights.iter().sum();
+        assert!(
+            (total * spacing - 12.0).abs() < 1e-9,
+            "spacing {spacing}: {} d",
+            total * spacing
+        );
+        assert!(lattice.orifice_weights.iter().all(|&w| w > 0.0));
+    }
+    // A disc on fcc111: the shares, sampled, are the disc's area in cells within 1 %.
+    let silo = Silo::new(
+        12.0,
+        Some(12.0),
+        6.0,
+        Orifice::Disc {
+            center_x: 6.0,
+            center_y: 6.0,
+            radius: 2.3,
+        },
+    )
+    .unwrap();
+    let lattice = Lattice::build(LatticeKind::Fcc111, &silo, "m").unwrap();
+    let bottom = &lattice.positions[..lattice.layer_start[1] as usize];
+    let row: Vec<f64> = bottom
+        .iter()
+        .filter(|p| p[1] == bottom[0][1])
+        .map(|p| p[0])
+        .collect();
+    let mut ys: Vec<f64> = bottom.iter().map(|p| p[1]).collect();
+    ys.sort_by(f64::total_cmp);
+    ys.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+    let cell = (row[1] - row[0]) * (ys[1] - ys[0]);
+    let total: f64 = lattice.orifice_weights.iter().sum();
+    let area = std::f64::consts::PI * 2.3 * 2.3;
+    assert!(
+        (total * cell / area - 1.0).abs() < 0.01,
+        "{} of {area}",
+        total * cell
+    );
+}
+
+#[test]
+fn entry_sites_are_drawn_in_proportion_to_their_shares() {
+    // 10^6 draws among shares 1, 0.5, 0.25 (probabilities 4/7, 2/7, 1/7): each count within
+    // 6 standard deviations (a false failure about 2e-9 a count, fixed seed).
+    use siloflow::models::void::lattice::pick_entry;
+    let weights = [1.0, 0.5, 0.25];
+    let mut rng = rng::stream(5, 0, 0);
+    let mut counts = [0u64; 3];
+    let n = 1_000_000;
+    for _ in 0..n {
+        counts[pick_entry(&[0, 1, 2], &weights, &mut rng).unwrap()] += 1;
+    }
+    for (k, &c) in counts.iter().enumerate() {
+        let p = weights[k] / 1.75;
+        let sd = (n as f64 * p * (1.0 - p)).sqrt();
+        assert!((c as f64 - n as f64 * p).abs() < 6.0 * sd, "{counts:?}");
+    }
+    // Whole cells only: the plain uniform draw.
+    let mut a = rng::stream(9, 0, 0);
+    let mut b = rng::stream(9, 0, 0);
+    use rand::RngExt;
+    for _ in 0..100 {
+        assert_eq!(
+            pick_entry(&[3, 4, 5], &[0.0, 0.0, 0.0, 1.0, 1.0, 1.0], &mut a),
+            Some([3, 4, 5][b.random_range(0..3)])
+        );
     }
 }

@@ -499,8 +499,9 @@ struct Resampled {
     clamped: usize,
 }
 
-/// `spec.bootstrap` resamples of the replicas, the same resample at every design point (so
-/// the seeds stay common), each rescored and its quadratic surface's minimum found.
+/// `spec.bootstrap` resamples of the replicas (the fitted model's, and a stochastic
+/// reference model's), the same resample at every design point (so the seeds stay common),
+/// each rescored and its quadratic surface's minimum found.
 fn resample_minima(
     problem: &Problem,
     design: &[(Vec<f64>, Evaluation, Vec<JobOutcome>)],
@@ -518,10 +519,22 @@ fn resample_minima(
     let mut rng = SimRng::seed_from_u64(problem.seed ^ 0x5bd1_e995);
     let mut minima: Vec<Vec<f64>> = Vec::with_capacity(problem.spec.bootstrap);
     let (mut failed, mut clamped) = (0, 0);
+    // A stochastic reference model's replicas are resampled too: its mean is as noisy an
+    // estimate as the fitted model's, and the fit follows its noise.
+    let reference = problem.reference_outcomes();
+    let mut resampled_reference: Vec<JobOutcome> = reference.to_vec();
     for _ in 0..problem.spec.bootstrap {
         let pick: Vec<usize> = (0..replicas)
             .map(|_| rng.random_range(0..replicas))
             .collect();
+        if reference.len() > 1 {
+            for (r, slot) in resampled_reference.iter_mut().enumerate() {
+                *slot = JobOutcome {
+                    replica: r,
+                    ..reference[rng.random_range(0..reference.len())].clone()
+                };
+            }
+        }
         let f: Vec<f64> = design
             .iter()
             .zip(&scenes)
@@ -535,7 +548,9 @@ fn resample_minima(
                         ..jobs[k].clone()
                     })
                     .collect();
-                problem.score(scene, &resampled, "bootstrap", v).objective
+                problem
+                    .score_against(scene, &resampled, &resampled_reference, "bootstrap", v)
+                    .objective
             })
             .collect();
         match optimise::quadratic_minimum(points, &f, centre, h) {

@@ -450,11 +450,24 @@ impl<'a> Problem<'a> {
         phase: &'static str,
         values: &[f64],
     ) -> Evaluation {
+        self.score_against(scene, fitted, &self.reference_jobs, phase, values)
+    }
+
+    /// [`Problem::score`] against the reference model's outcomes `reference` (a bootstrap
+    /// resample of them) instead of the cached ones.
+    pub fn score_against(
+        &self,
+        scene: &Scene,
+        fitted: &[JobOutcome],
+        reference: &[JobOutcome],
+        phase: &'static str,
+        values: &[f64],
+    ) -> Evaluation {
         // Job order: the reduced scene's models in order, each model's replicas in order.
         let (first, second) = if self.reference.is_some_and(|r| r < self.fitted) {
-            (self.reference_jobs.as_slice(), fitted)
+            (reference, fitted)
         } else {
-            (fitted, self.reference_jobs.as_slice())
+            (fitted, reference)
         };
         let outcomes = Outcomes::of_jobs(
             scene,

@@ -4,6 +4,13 @@
 //! unrelated time scales. A steady field is averaged over each bin by Gauss quadrature (and
 //! through the thickness in 3D); particle models bin this step's displacements whose midpoint
 //! falls in a band of one bin's height about each requested height.
+//!
+//! A lattice model's move is spread evenly over one period of the lattice's columns about
+//! its midpoint ([`View::move_spread`]): its particles stand for cells. Binned as points, a
+//! 2 d bin holds one or two columns of a triangular lattice of spacing 1.5 d, and the comb
+//! this leaves in the profile moves with the spacing: between the void model at 1.5 d and at
+//! 1.475 d the relative L2 distance was 0.30 at 2 d bins, at 1.35 d 0.16, so a fit of the
+//! spacing saw the comb, not the flow.
 
 use super::{GAUSS3, Probe, Table};
 use crate::model::{Needs, Request, SteadyField, View};
@@ -86,13 +93,19 @@ impl Probe for VelocityProfile {
 
     fn observe(&mut self, view: &View<'_>) {
         let h = self.bin_width();
+        let spread = view.move_spread;
         for m in view.moves {
             let mid = nalgebra::center(&m.from, &m.to);
             for (k, &height) in self.heights.iter().enumerate() {
                 if (mid.z - height).abs() < 0.5 * h {
-                    let i = ((mid.x / h) as usize).min(self.bins - 1);
-                    self.sums[k][i][0] += m.from.z - m.to.z;
-                    self.sums[k][i][1] += m.to.x - m.from.x;
+                    let add = [m.from.z - m.to.z, m.to.x - m.from.x];
+                    if spread > 0.0 {
+                        deposit_spread(&mut self.sums[k], h, self.width, mid.x, spread, add);
+                    } else {
+                        let i = ((mid.x / h) as usize).min(self.bins - 1);
+                        self.sums[k][i][0] += add[0];
+                        self.sums[k][i][1] += add[1];
+                    }
                 }
             }
         }
@@ -116,5 +129,63 @@ impl Probe for VelocityProfile {
             }
         }
         table
+    }
+}
+
+/// Adds `add` to `bins` (of width `h`, d, across `[0, width]`) spread evenly over the
+/// interval of length `spread` (d) centred on `x` (d), that interval kept inside the silo so
+/// that nothing is lost at the walls.
+fn deposit_spread(bins: &mut [[f64; 2]], h: f64, width: f64, x: f64, spread: f64, add: [f64; 2]) {
+    let lo = (x - 0.5 * spread).clamp(0.0, (width - spread).max(0.0));
+    let hi = (lo + spread).min(width);
+    let last = bins.len() - 1;
+    let (first, end) = (((lo / h) as usize).min(last), ((hi / h) as usize).min(last));
+    for (i, bin) in bins.iter_mut().enumerate().take(end + 1).skip(first) {
+        let left = (i as f64 * h).max(lo);
+        let right = if i == last {
+            hi
+        } else {
+            ((i + 1) as f64 * h).min(hi)
+        };
+        let share = (right - left).max(0.0) / (hi - lo);
+        bin[0] += share * add[0];
+        bin[1] += share * add[1];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::deposit_spread;
+
+    #[test]
+    fn a_spread_move_shares_itself_by_overlap_and_loses_nothing_at_the_walls() {
+        let mut bins = vec![[0.0; 2]; 5];
+        // [1.75, 2.75] over bins of 2 d: a quarter in bin 0, three quarters in bin 1.
+        deposit_spread(&mut bins, 2.0, 10.0, 2.25, 1.0, [4.0, -8.0]);
+        assert!((bins[0][0] - 1.0).abs() < 1e-15 && (bins[1][0] - 3.0).abs() < 1e-15);
+        assert!((bins[0][1] + 2.0).abs() < 1e-15 && (bins[1][1] + 6.0).abs() < 1e-15);
+        // Against a wall the interval is moved inside: all of it in the last bin.
+        deposit_spread(&mut bins, 2.0, 10.0, 9.9, 1.0, [1.0, 0.0]);
+        assert!((bins[4][0] - 1.0).abs() < 1e-15);
+        let total: f64 = bins.iter().map(|b| b[0]).sum();
+        assert!((total - 5.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn spread_over_the_column_period_a_comb_of_columns_fills_bins_evenly() {
+        // Columns every 0.75 d (a triangular lattice of spacing 1.5 d) in bins of 2 d:
+        // as points, bins hold 2 or 3 columns; spread over 0.75 d each bin holds 2 2/3.
+        let (h, width, period) = (2.0, 12.0, 0.75);
+        let mut points = [[0.0; 2]; 6];
+        let mut spread = [[0.0; 2]; 6];
+        for c in 0..16 {
+            let x = 0.375 + c as f64 * period;
+            points[((x / h) as usize).min(5)][0] += 1.0;
+            deposit_spread(&mut spread, h, width, x, period, [1.0, 0.0]);
+        }
+        assert!(points.iter().any(|b| b[0] == 2.0) && points.iter().any(|b| b[0] == 3.0));
+        for b in &spread {
+            assert!((b[0] - 8.0 / 3.0).abs() < 1e-12, "{b:?}");
+        }
     }
 }

@@ -4,6 +4,7 @@
 
 use super::config::{SpotWalk, Timing, wall_margin};
 use super::state::{R_P, Spot, SpotState};
+use crate::models::void::lattice::pick_entry;
 use crate::rng::SimRng;
 use rand::RngExt;
 
@@ -48,15 +49,15 @@ impl SpotState {
         for _ in 0..count {
             if let SpotWalk::Lattice = self.config.walk {
                 // Like a void: enter at an occupied orifice site; its particle drains.
-                let sites = self.sites().orifice_sites.clone();
-                let occupied: Vec<u32> = sites
-                    .into_iter()
-                    .filter(|&s| self.occupant_of_site(s).is_some())
+                let sites = &self.sites().orifice_sites;
+                let occupied: Vec<usize> = (0..sites.len())
+                    .filter(|&i| self.occupant_of_site(sites[i]).is_some())
                     .collect();
-                if occupied.is_empty() {
+                let weights = &self.sites().orifice_weights;
+                let Some(entry) = pick_entry(&occupied, weights, rng) else {
                     continue;
-                }
-                let site = occupied[rng.random_range(0..occupied.len())];
+                };
+                let site = self.sites().orifice_sites[entry];
                 self.spots_at[site as usize] += 1;
                 let p = self.sites().positions[site as usize];
                 let below = [p[0], p[1], p[2] - self.sites().kind.layer_spacing()];

@@ -16,8 +16,10 @@
 //! nothing in it depends on y).
 
 use crate::error::InvalidField;
-use crate::silo::Silo;
+use crate::rng::SimRng;
+use crate::silo::{Orifice, Silo};
 use petgraph::csr::Csr;
+use rand::RngExt;
 use std::collections::HashMap;
 use std::f64::consts::SQRT_2;
 
@@ -147,10 +149,137 @@ pub struct Lattice {
     pub layer_start: Vec<u32>,
     /// Up-edges: site -> nearest neighbours in the layer above.
     pub up: Csr<(), (), petgraph::Directed, u32>,
-    /// Bottom-layer sites over the orifice.
+    /// Bottom-layer sites whose centres lie over the orifice.
     pub orifice_sites: Vec<u32>,
+    /// Per orifice site, its share of the opening in cells (`orifice_cells`): voids enter
+    /// at a site in proportion to it ([`pick_entry`]), so the source's width is the
+    /// opening's whatever the spacing, not the whole cells whose centres it covers (which
+    /// made the effective opening jump by up to two cells as the spacing changed).
+    pub orifice_weights: Vec<f64>,
     /// The period in y (d) when the lattice wraps there (a 3D lattice in a periodic silo).
     pub period_y: Option<f64>,
+}
+
+/// The bottom-layer sites (`bottom`, d) whose centres lie over the orifice, and each one's
+/// share of the opening in cells: its own cell's fraction over the opening, plus the
+/// fractions of the cells partly over it whose centres are not, given to their nearest site. A site's cell is the rectangle reaching half-way to the next site of
+/// its row and to the next row (a brick tiling of the layer, as the rows are offset), the
+/// whole thickness for a single row through the slab. Slots and rectangles overlap cells
+/// exactly; a disc is sampled at 64 x 64 points of the cell.
+fn orifice_cells(bottom: &[[f64; 3]], silo: &Silo) -> (Vec<u32>, Vec<f64>) {
+    let smallest_gap = |values: &mut Vec<f64>| {
+        values.sort_by(f64::total_cmp);
+        values
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .filter(|&g| g > EPS)
+            .fold(f64::INFINITY, f64::min)
+    };
+    let row_y = bottom.first().map_or(0.0, |p| p[1]);
+    let mut row_x: Vec<f64> = bottom
+        .iter()
+        .filter(|p| (p[1] - row_y).abs() < EPS)
+        .map(|p| p[0])
+        .collect();
+    let mut ys: Vec<f64> = bottom.iter().map(|p| p[1]).collect();
+    let gx = smallest_gap(&mut row_x).min(silo.width());
+    let gy = smallest_gap(&mut ys);
+    let thickness = silo.thickness().unwrap_or(1.0);
+    let overlap = |a: f64, b: f64, c: f64, d: f64| (b.min(d) - a.max(c)).max(0.0);
+    let fraction = |p: [f64; 3]| -> f64 {
+        let (x0, x1) = (p[0] - gx / 2.0, p[0] + gx / 2.0);
+        let (y0, y1) = if gy.is_finite() {
+            (p[1] - gy / 2.0, p[1] + gy / 2.0)
+        } else {
+            (0.0, thickness)
+        };
+        match silo.orifice() {
+            Orifice::Slot {
+                center_x,
+                half_width,
+            } => overlap(x0, x1, center_x - half_width, center_x + half_width) / gx,
+            Orifice::Rect {
+                center_x,
+                center_y,
+                half_x,
+                half_y,
+            } => {
+                overlap(x0, x1, center_x - half_x, center_x + half_x) / gx
+                    * overlap(y0, y1, center_y - half_y, center_y + half_y)
+                    / (y1 - y0)
+            }
+            Orifice::Disc { .. } => {
+                const N: usize = 64;
+                let inside = (0..N * N)
+                    .filter(|k| {
+                        let u = (k % N) as f64 + 0.5;
+                        let v = (k / N) as f64 + 0.5;
+                        silo.orifice_contains(
+                            x0 + u * (x1 - x0) / N as f64,
+                            y0 + v * (y1 - y0) / N as f64,
+                        )
+                    })
+                    .count();
+                inside as f64 / (N * N) as f64
+            }
+        }
+    };
+    // Sites enter only where their centres lie over the opening (a spot's particle drains
+    // only there); a cell partly over the opening whose centre is not gives its share to the
+    // nearest site that does, so the shares sum to the opening's measure in cells.
+    let sites: Vec<u32> = (0..bottom.len() as u32)
+        .filter(|&s| {
+            let p = bottom[s as usize];
+            silo.orifice_contains(p[0], p[1])
+        })
+        .collect();
+    let mut weights: Vec<f64> = sites
+        .iter()
+        .map(|&s| fraction(bottom[s as usize]))
+        .collect();
+    for &p in bottom {
+        let f = fraction(p);
+        if f > 0.0 && !silo.orifice_contains(p[0], p[1]) {
+            let nearest = (0..sites.len()).min_by(|&a, &b| {
+                let d = |i: usize| {
+                    let q = bottom[sites[i] as usize];
+                    (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)
+                };
+                d(a).total_cmp(&d(b)).then(a.cmp(&b))
+            });
+            if let Some(i) = nearest {
+                weights[i] += f;
+            }
+        }
+    }
+    // Whole cells exactly 1, so an opening of whole cells draws as it always did.
+    for w in &mut weights {
+        if (*w - 1.0).abs() < 1e-12 {
+            *w = 1.0;
+        }
+    }
+    (sites, weights)
+}
+
+/// One of `candidates` (indices into the orifice list) with probability proportional to
+/// `weights[candidate]`: uniform, with the same draw as before weights existed, when every
+/// candidate's cell lies wholly over the opening. `None` without candidates.
+pub fn pick_entry(candidates: &[usize], weights: &[f64], rng: &mut SimRng) -> Option<usize> {
+    if candidates.is_empty() {
+        return None;
+    }
+    if candidates.iter().all(|&c| weights[c] == 1.0) {
+        return Some(candidates[rng.random_range(0..candidates.len())]);
+    }
+    let total: f64 = candidates.iter().map(|&c| weights[c]).sum();
+    let mut u = rng.random::<f64>() * total;
+    for &c in candidates {
+        u -= weights[c];
+        if u < 0.0 {
+            return Some(c);
+        }
+    }
+    candidates.last().copied()
 }
 
 /// Tolerance (d) when matching neighbour distances and wall clearances: far below any lattice
@@ -269,12 +398,8 @@ impl Lattice {
         while up.node_count() < positions.len() {
             up.add_node(());
         }
-        let orifice_sites: Vec<u32> = (0..layer_start[1])
-            .filter(|&s| {
-                let p = positions[s as usize];
-                silo.orifice_contains(p[0], p[1])
-            })
-            .collect();
+        let (orifice_sites, orifice_weights) =
+            orifice_cells(&positions[..layer_start[1] as usize], silo);
         if orifice_sites.is_empty() {
             return Err(InvalidField::new(
                 "silo.orifice",
@@ -291,6 +416,7 @@ impl Lattice {
             layer_start,
             up,
             orifice_sites,
+            orifice_weights,
             period_y,
         })
     }
@@ -348,6 +474,22 @@ impl Lattice {
             d[1] -= t * (d[1] / t).round();
         }
         d
+    }
+
+    /// The period (d) of the sites' x positions: the smallest gap between distinct columns
+    /// (`spacing / 2` on the triangular lattice, whose rows are offset by half a spacing).
+    /// Every column lies a whole number of periods from the first on the lattices built
+    /// here, so spreading each site's share over one period makes the x-density of sites
+    /// uniform (the velocity profile's lattice coarse-graining). 0 for a single column.
+    pub fn x_period(&self) -> f64 {
+        let mut xs: Vec<f64> = self.positions.iter().map(|p| p[0]).collect();
+        xs.sort_by(f64::total_cmp);
+        let gap = xs
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .filter(|&gap| gap > EPS * self.spacing)
+            .fold(f64::INFINITY, f64::min);
+        if gap.is_finite() { gap } else { 0.0 }
     }
 
     /// Number of sites.

@@ -121,7 +121,8 @@ pub struct VoidState {
     waiting: VecDeque<u32>,
     /// The lattice's orifice sites, in its order, as working sites.
     orifice: Vec<u32>,
-    scratch: Vec<u32>,
+    /// The occupied orifice sites of an insertion, as indices into `orifice`.
+    scratch: Vec<usize>,
 }
 
 impl VoidState {
@@ -192,20 +193,16 @@ impl VoidState {
         self.waiting.len()
     }
 
-    /// Lets one void in at a random occupied orifice site. Returns false if none is occupied.
+    /// Lets one void in at a random occupied orifice site, in proportion to its cell's
+    /// share of the opening ([`lattice::pick_entry`]). Returns false if none is occupied.
     pub fn insert(&mut self, rng: &mut SimRng) -> bool {
         self.scratch.clear();
-        self.scratch.extend(
-            self.orifice
-                .iter()
-                .copied()
-                .filter(|&t| self.occ[t as usize] < VOID),
-        );
-        if self.scratch.is_empty() {
-            return false;
+        self.scratch
+            .extend((0..self.orifice.len()).filter(|&i| self.occ[self.orifice[i] as usize] < VOID));
+        match lattice::pick_entry(&self.scratch, &self.lattice.orifice_weights, rng) {
+            Some(i) => self.open_working(self.orifice[i]),
+            None => false,
         }
-        let t = self.scratch[rng.random_range(0..self.scratch.len())];
-        self.open_working(t)
     }
 
     /// Opens a void at `site`: its particle drains as at the orifice (steady: it waits to
@@ -394,6 +391,9 @@ pub struct VoidModel {
     /// slab about the slab's column behind it, `T (sqrt 3 / 2) sqrt 2`, so that the same
     /// drained volume means the same mean drop for every model.
     volume_per_site: f64,
+    /// The lattice's column period (d), over which profiles spread each move
+    /// ([`View::move_spread`]).
+    move_spread: f64,
 }
 
 impl VoidModel {
@@ -408,6 +408,7 @@ impl VoidModel {
             moves: Vec::new(),
             events: Vec::new(),
             volume_per_site: 1.0,
+            move_spread: 0.0,
         }
     }
 
@@ -438,6 +439,7 @@ impl Model for VoidModel {
             &self.config.field_path,
         )
         .map_err(Error::Invalid)?;
+        self.move_spread = lattice.x_period();
         let state = VoidState::full(lattice, self.config.regime);
         // Each tracer is the particle on the site nearest its seed.
         self.tracer_ids = request
@@ -520,6 +522,7 @@ impl Model for VoidModel {
             moves: &self.moves,
             particles: self.state.as_ref().map(|s| s as &dyn ParticleSet),
             step_duration: 1.0,
+            move_spread: self.move_spread,
         }
     }
 
