@@ -244,12 +244,13 @@ pub struct View<'a> {
     /// step takes), so that a field's velocity times this is a displacement per step; 1 for
     /// models without a field, whose moves already are displacements per step.
     pub step_duration: f64,
-    /// Width (d) across x over which binned observables spread each move: a lattice model's
-    /// particles stand for cells, not points, so a move counts evenly over one x-period of
-    /// the lattice's columns ([`crate::models::void::lattice::Lattice::x_period`]); without
-    /// it, bins hold unequal numbers of columns and profiles carry a comb that changes with
-    /// the lattice's spacing. 0 for point particles.
-    pub move_spread: f64,
+    /// Width across x and height (d) of the cell a move stands for, over which binned
+    /// observables spread it: a lattice model's particles stand for cells, not points, so a
+    /// move counts evenly over one period of the lattice's columns and one layer spacing
+    /// ([`crate::models::void::lattice::Lattice::cell`]); without it, bins and height bands
+    /// hold unequal numbers of columns and layers, and profiles carry a comb and a height
+    /// jitter that change with the lattice's spacing. Zero for point particles.
+    pub move_cell: [f64; 2],
 }
 
 impl<'a> View<'a> {
@@ -263,7 +264,7 @@ impl<'a> View<'a> {
             moves,
             particles: Some(particles),
             step_duration: 1.0,
-            move_spread: 0.0,
+            move_cell: [0.0; 2],
         }
     }
 }

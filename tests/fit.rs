@@ -148,14 +148,15 @@ fn the_void_models_lattice_spacing_is_fitted_back_within_its_interval() {
     // Synthetic data: the void model at spacing 1.5 d (its b = 0.216 d), 48 replicas, as the
     // reference; the fitted void model starts at 1 d with 12 replicas per evaluation (common
     // random numbers), its interval from 200 bootstrap refits resampling both models'
-    // replicas. Two things made this objective rugged, both mended: profiles binned the
+    // replicas. Three things made this objective rugged, all mended: profiles binned the
     // lattice's columns as points (a 2 d bin held one or two columns, a comb that moved with
-    // the spacing: 0.30 relative L2 between 1.475 and 1.5 d), and the orifice let voids in
-    // at whole cells only (12 d of opening was 12.5 d at 1.25 d, 13 d at 1.3 d). With the
-    // comb back the fit lands at 1.308 d [1.305, 1.310] and this test fails. The seeds are
-    // fixed, so the run is the same every time (measured: 1.511 [1.490, 1.531]); as for the
-    // spot model's step below, the check allows 2.5 half-widths (about 5 standard errors)
-    // and the interval must be narrower than 10 % of the value.
+    // the spacing: 0.30 relative L2 between 1.475 and 1.5 d), height bands held one or two
+    // layers, and voids entered at whole cells only (12 d of opening was 12.5 d at 1.25 d,
+    // 13 d at 1.3 d). With the comb back the fit lands at 1.308 d [1.305, 1.310] and this
+    // test fails. The seeds are fixed, so the run is the same every time (measured: 1.458
+    // [1.387, 1.482], the truth 0.018 d above the interval, as a 95 % interval misses one
+    // time in twenty); as for the spot model's step below, the check allows 2.5 half-widths
+    // (about 5 standard errors) and the interval must be narrower than 10 % of the value.
     let text = r#"
 version = 1
 seed = 7
@@ -196,6 +197,7 @@ score = "mean_flow_l2"
     let r = run(text);
     let s = &r.parameters[0];
     let (lo, hi) = s.interval.expect("a bootstrap interval");
+    eprintln!("void spacing {} [{lo}, {hi}] against 1.5", s.value);
     assert!(r.improved);
     assert!(
         (s.value - 1.5).abs() <= 2.5 * (hi - lo) / 2.0 && hi - lo < 0.1 * s.value,

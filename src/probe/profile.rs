@@ -5,12 +5,14 @@
 //! through the thickness in 3D); particle models bin this step's displacements whose midpoint
 //! falls in a band of one bin's height about each requested height.
 //!
-//! A lattice model's move is spread evenly over one period of the lattice's columns about
-//! its midpoint ([`View::move_spread`]): its particles stand for cells. Binned as points, a
-//! 2 d bin holds one or two columns of a triangular lattice of spacing 1.5 d, and the comb
-//! this leaves in the profile moves with the spacing: between the void model at 1.5 d and at
-//! 1.475 d the relative L2 distance was 0.30 at 2 d bins, at 1.35 d 0.16, so a fit of the
-//! spacing saw the comb, not the flow.
+//! A lattice model's move is spread evenly over its cell about its midpoint, one period of
+//! the lattice's columns wide and one layer spacing high ([`View::move_cell`]): its
+//! particles stand for cells. Binned as points, a 2 d bin holds one or two columns of a
+//! triangular lattice of spacing 1.5 d, and the comb this leaves in the profile moves with
+//! the spacing: between the void model at 1.5 d and at 1.475 d the relative L2 distance was
+//! 0.30 at 2 d bins, at 1.35 d 0.16, so a fit of the spacing saw the comb, not the flow.
+//! Likewise a band one bin high holds one or two layers, so the heights it samples jump
+//! with the spacing, which matters near the orifice, where the flow widens fast.
 
 use super::{GAUSS3, Probe, Table};
 use crate::model::{Needs, Request, SteadyField, View};
@@ -93,19 +95,30 @@ impl Probe for VelocityProfile {
 
     fn observe(&mut self, view: &View<'_>) {
         let h = self.bin_width();
-        let spread = view.move_spread;
+        let [cell_x, cell_z] = view.move_cell;
         for m in view.moves {
             let mid = nalgebra::center(&m.from, &m.to);
             for (k, &height) in self.heights.iter().enumerate() {
-                if (mid.z - height).abs() < 0.5 * h {
-                    let add = [m.from.z - m.to.z, m.to.x - m.from.x];
-                    if spread > 0.0 {
-                        deposit_spread(&mut self.sums[k], h, self.width, mid.x, spread, add);
-                    } else {
-                        let i = ((mid.x / h) as usize).min(self.bins - 1);
-                        self.sums[k][i][0] += add[0];
-                        self.sums[k][i][1] += add[1];
-                    }
+                // A point counts if it lies in the band; a cell by its share of the band.
+                let share = if cell_z > 0.0 {
+                    let lo = (mid.z - 0.5 * cell_z).max(height - 0.5 * h);
+                    let hi = (mid.z + 0.5 * cell_z).min(height + 0.5 * h);
+                    (hi - lo).max(0.0) / cell_z
+                } else if (mid.z - height).abs() < 0.5 * h {
+                    1.0
+                } else {
+                    0.0
+                };
+                if share == 0.0 {
+                    continue;
+                }
+                let add = [share * (m.from.z - m.to.z), share * (m.to.x - m.from.x)];
+                if cell_x > 0.0 {
+                    deposit_spread(&mut self.sums[k], h, self.width, mid.x, cell_x, add);
+                } else {
+                    let i = ((mid.x / h) as usize).min(self.bins - 1);
+                    self.sums[k][i][0] += add[0];
+                    self.sums[k][i][1] += add[1];
                 }
             }
         }

@@ -165,7 +165,7 @@ impl Model for CkmModel {
             moves: &[],
             particles: None,
             step_duration: self.config.drain_per_step / self.drain_rate,
-            move_spread: 0.0,
+            move_cell: [0.0; 2],
         }
     }
 

@@ -484,7 +484,7 @@ impl Model for DemModel {
             moves: &self.moves,
             particles: Some(&self.particles),
             step_duration: 1.0,
-            move_spread: 0.0,
+            move_cell: [0.0; 2],
         }
     }
 

@@ -24,9 +24,9 @@ pub struct SpotModel {
     drained_at_last_check: u64,
     /// Steps a spot takes to rise through the packing.
     transit_steps: u64,
-    /// Width (d) over which profiles spread each move ([`View::move_spread`]): the lattice's
-    /// column period for the lattice walk, 0 otherwise.
-    move_spread: f64,
+    /// The cell (d) over which profiles spread each move ([`View::move_cell`]): the
+    /// lattice's for the lattice walk, zero otherwise.
+    move_cell: [f64; 2],
 }
 
 impl SpotModel {
@@ -42,7 +42,7 @@ impl SpotModel {
             last_drain_step: 0,
             drained_at_last_check: 0,
             transit_steps: 1,
-            move_spread: 0.0,
+            move_cell: [0.0; 2],
         }
     }
 
@@ -105,11 +105,11 @@ impl Model for SpotModel {
         }
         .max(1);
         // The lattice walk's particles stay on the sites, as the void model's do.
-        self.move_spread = state
+        self.move_cell = state
             .lattice
             .as_ref()
             .filter(|_| matches!(self.config.walk, SpotWalk::Lattice))
-            .map_or(0.0, |l| l.x_period());
+            .map_or([0.0; 2], |l| l.cell());
         self.state = Some(state);
         Ok(())
     }
@@ -186,7 +186,7 @@ impl Model for SpotModel {
             moves: &self.moves,
             particles: self.state.as_ref().map(|s| s as &dyn ParticleSet),
             step_duration: 1.0,
-            move_spread: self.move_spread,
+            move_cell: self.move_cell,
         }
     }
 

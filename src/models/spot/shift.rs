@@ -234,7 +234,13 @@ impl SpotState {
             p[1] = p[1].clamp(R_P, t - R_P);
         }
         if p[2] < R_P {
-            let open = self.silo.orifice_contains(p[0], p[1]);
+            // A lattice walk's particle moves by whole hops, so it stands exactly on its
+            // entry column.
+            let open = self.silo.orifice_contains(p[0], p[1])
+                || self
+                    .entry_columns
+                    .iter()
+                    .any(|c| c[0] == p[0] && c[1] == p[1]);
             if p[2] < 0.0 && open {
                 return (p, true);
             }

@@ -59,6 +59,10 @@ pub struct SpotState {
     pub(super) cells: CellList,
     /// The silo the packing fills.
     pub(super) silo: Silo,
+    /// The lattice walk's entry columns `(x, y)` (d) outside the opening: sites whose cells
+    /// lie partly over it ([`Lattice::orifice_sites`]), where a particle also leaves, as the
+    /// void model's does. Empty for other walks.
+    pub(super) entry_columns: Vec<[f64; 2]>,
     /// Particle volumes one drained particle counts for on the common clock
     /// ([`crate::model::clock_volume_per_particle`]).
     pub clock_volume: f64,
@@ -289,7 +293,18 @@ impl SpotState {
             (Some(sites), SpotWalk::Lattice) => vec![0; sites.len()],
             _ => Vec::new(),
         };
+        let entry_columns = match (&lattice, config.walk) {
+            (Some(sites), SpotWalk::Lattice) => sites
+                .orifice_sites
+                .iter()
+                .map(|&s| sites.positions[s as usize])
+                .filter(|p| !silo.orifice_contains(p[0], p[1]))
+                .map(|p| [p[0], p[1]])
+                .collect(),
+            _ => Vec::new(),
+        };
         Ok(Self {
+            entry_columns,
             origins: positions,
             returns: vec![0; n],
             spots: Vec::new(),

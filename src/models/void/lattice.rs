@@ -149,21 +149,21 @@ pub struct Lattice {
     pub layer_start: Vec<u32>,
     /// Up-edges: site -> nearest neighbours in the layer above.
     pub up: Csr<(), (), petgraph::Directed, u32>,
-    /// Bottom-layer sites whose centres lie over the orifice.
+    /// Bottom-layer sites whose cells lie over the orifice, wholly or in part (the opening
+    /// must also hold one site's centre).
     pub orifice_sites: Vec<u32>,
-    /// Per orifice site, its share of the opening in cells (`orifice_cells`): voids enter
-    /// at a site in proportion to it ([`pick_entry`]), so the source's width is the
-    /// opening's whatever the spacing, not the whole cells whose centres it covers (which
-    /// made the effective opening jump by up to two cells as the spacing changed).
+    /// Per orifice site, the fraction of its cell over the opening, in (0, 1]: voids enter
+    /// at a site in proportion to it ([`pick_entry`]), so the source is the opening itself
+    /// whatever the spacing, not the whole cells whose centres it covers (which made the
+    /// effective opening, its width and its number of columns, jump as the spacing changed).
     pub orifice_weights: Vec<f64>,
     /// The period in y (d) when the lattice wraps there (a 3D lattice in a periodic silo).
     pub period_y: Option<f64>,
 }
 
-/// The bottom-layer sites (`bottom`, d) whose centres lie over the orifice, and each one's
-/// share of the opening in cells: its own cell's fraction over the opening, plus the
-/// fractions of the cells partly over it whose centres are not, given to their nearest site. A site's cell is the rectangle reaching half-way to the next site of
-/// its row and to the next row (a brick tiling of the layer, as the rows are offset), the
+/// The bottom-layer sites (`bottom`, d) whose cells lie over the orifice, wholly or in part,
+/// and each one's share: the fraction of its cell over the opening. A site's cell is the
+/// rectangle reaching half-way to the next site of its row and to the next row (a brick tiling of the layer, as the rows are offset), the
 /// whole thickness for a single row through the slab. Slots and rectangles overlap cells
 /// exactly; a disc is sampled at 64 x 64 points of the cell.
 fn orifice_cells(bottom: &[[f64; 3]], silo: &Silo) -> (Vec<u32>, Vec<f64>) {
@@ -224,41 +224,15 @@ fn orifice_cells(bottom: &[[f64; 3]], silo: &Silo) -> (Vec<u32>, Vec<f64>) {
             }
         }
     };
-    // Sites enter only where their centres lie over the opening (a spot's particle drains
-    // only there); a cell partly over the opening whose centre is not gives its share to the
-    // nearest site that does, so the shares sum to the opening's measure in cells.
-    let sites: Vec<u32> = (0..bottom.len() as u32)
-        .filter(|&s| {
-            let p = bottom[s as usize];
-            silo.orifice_contains(p[0], p[1])
-        })
-        .collect();
-    let mut weights: Vec<f64> = sites
+    bottom
         .iter()
-        .map(|&s| fraction(bottom[s as usize]))
-        .collect();
-    for &p in bottom {
-        let f = fraction(p);
-        if f > 0.0 && !silo.orifice_contains(p[0], p[1]) {
-            let nearest = (0..sites.len()).min_by(|&a, &b| {
-                let d = |i: usize| {
-                    let q = bottom[sites[i] as usize];
-                    (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)
-                };
-                d(a).total_cmp(&d(b)).then(a.cmp(&b))
-            });
-            if let Some(i) = nearest {
-                weights[i] += f;
-            }
-        }
-    }
-    // Whole cells exactly 1, so an opening of whole cells draws as it always did.
-    for w in &mut weights {
-        if (*w - 1.0).abs() < 1e-12 {
-            *w = 1.0;
-        }
-    }
-    (sites, weights)
+        .enumerate()
+        .filter_map(|(s, &p)| {
+            let f = fraction(p);
+            // Whole cells exactly 1, so an opening of whole cells draws as it always did.
+            (f > 1e-12).then_some((s as u32, if f > 1.0 - 1e-12 { 1.0 } else { f }))
+        })
+        .unzip()
 }
 
 /// One of `candidates` (indices into the orifice list) with probability proportional to
@@ -398,9 +372,10 @@ impl Lattice {
         while up.node_count() < positions.len() {
             up.add_node(());
         }
-        let (orifice_sites, orifice_weights) =
-            orifice_cells(&positions[..layer_start[1] as usize], silo);
-        if orifice_sites.is_empty() {
+        let bottom = &positions[..layer_start[1] as usize];
+        let (orifice_sites, orifice_weights) = orifice_cells(bottom, silo);
+        // An opening must hold a site's centre: one narrower than a cell drains nothing.
+        if !bottom.iter().any(|p| silo.orifice_contains(p[0], p[1])) {
             return Err(InvalidField::new(
                 "silo.orifice",
                 format!(
@@ -476,20 +451,36 @@ impl Lattice {
         d
     }
 
-    /// The period (d) of the sites' x positions: the smallest gap between distinct columns
-    /// (`spacing / 2` on the triangular lattice, whose rows are offset by half a spacing).
-    /// Every column lies a whole number of periods from the first on the lattices built
-    /// here, so spreading each site's share over one period makes the x-density of sites
-    /// uniform (the velocity profile's lattice coarse-graining). 0 for a single column.
-    pub fn x_period(&self) -> f64 {
-        let mut xs: Vec<f64> = self.positions.iter().map(|p| p[0]).collect();
-        xs.sort_by(f64::total_cmp);
-        let gap = xs
-            .windows(2)
-            .map(|w| w[1] - w[0])
-            .filter(|&gap| gap > EPS * self.spacing)
-            .fold(f64::INFINITY, f64::min);
-        if gap.is_finite() { gap } else { 0.0 }
+    /// The cell a site stands for in the velocity profile's lattice coarse-graining:
+    /// `[x period, layer spacing]` (d). The x period is the smallest gap between distinct
+    /// columns (`spacing / 2` on the triangular lattice, whose rows are offset by half a
+    /// spacing); every column lies a whole number of periods from the first on the lattices
+    /// built here, so spreading each move over one period makes the x-density of columns
+    /// uniform, and over one layer spacing the density of layers. A period is 0 where there
+    /// is a single column or layer.
+    pub fn cell(&self) -> [f64; 2] {
+        let smallest_gap = |mut values: Vec<f64>| {
+            values.sort_by(f64::total_cmp);
+            let gap = values
+                .windows(2)
+                .map(|w| w[1] - w[0])
+                .filter(|&gap| gap > EPS * self.spacing)
+                .fold(f64::INFINITY, f64::min);
+            if gap.is_finite() { gap } else { 0.0 }
+        };
+        let first_layer = |k: usize| {
+            self.positions
+                .get(self.layer_start[k] as usize)
+                .map(|p| p[2])
+        };
+        let layer = match (first_layer(0), self.layer_start.get(2).and(first_layer(1))) {
+            (Some(a), Some(b)) => b - a,
+            _ => 0.0,
+        };
+        [
+            smallest_gap(self.positions.iter().map(|p| p[0]).collect()),
+            layer,
+        ]
     }
 
     /// Number of sites.

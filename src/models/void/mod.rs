@@ -391,9 +391,9 @@ pub struct VoidModel {
     /// slab about the slab's column behind it, `T (sqrt 3 / 2) sqrt 2`, so that the same
     /// drained volume means the same mean drop for every model.
     volume_per_site: f64,
-    /// The lattice's column period (d), over which profiles spread each move
-    /// ([`View::move_spread`]).
-    move_spread: f64,
+    /// The lattice's column period and layer spacing (d), over which profiles spread each
+    /// move ([`View::move_cell`]).
+    move_cell: [f64; 2],
 }
 
 impl VoidModel {
@@ -408,7 +408,7 @@ impl VoidModel {
             moves: Vec::new(),
             events: Vec::new(),
             volume_per_site: 1.0,
-            move_spread: 0.0,
+            move_cell: [0.0; 2],
         }
     }
 
@@ -439,7 +439,7 @@ impl Model for VoidModel {
             &self.config.field_path,
         )
         .map_err(Error::Invalid)?;
-        self.move_spread = lattice.x_period();
+        self.move_cell = lattice.cell();
         let state = VoidState::full(lattice, self.config.regime);
         // Each tracer is the particle on the site nearest its seed.
         self.tracer_ids = request
@@ -522,7 +522,7 @@ impl Model for VoidModel {
             moves: &self.moves,
             particles: self.state.as_ref().map(|s| s as &dyn ParticleSet),
             step_duration: 1.0,
-            move_spread: self.move_spread,
+            move_cell: self.move_cell,
         }
     }
 
