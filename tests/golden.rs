@@ -17,8 +17,8 @@ use std::process::Command;
 // Timing is masked as `compare::timing` says: the one list of what is measured.
 use siloflow::compare::timing::mask;
 
-/// (command, scene) pairs: every shipped scene that runs in a second or two.
-const CASES: [(&str, &str); 24] = [
+/// (command, scene) pairs: every shipped scene that runs in a second or two, and a fit.
+const CASES: [(&str, &str); 25] = [
     ("run", "comparisons/ckm-disc-3d.toml"),
     ("compare", "comparisons/ckm-disc-3d.toml"),
     ("run", "comparisons/ckm-slot-2d.toml"),
@@ -37,6 +37,7 @@ const CASES: [(&str, &str); 24] = [
     ("run", "tests/scenes/good/ckm-slot-2d.toml"),
     ("run", "tests/scenes/good/periodic-slab.toml"),
     ("compare", "tests/scenes/good/compare-data.toml"),
+    ("fit", "tests/scenes/good/fit-ckm.toml"),
     ("run", "tests/scenes/good/spot-frozen-velocity.toml"),
     ("compare", "tests/scenes/good/spot-frozen-velocity.toml"),
     ("run", "tests/scenes/good/spot-thesis-small.toml"),

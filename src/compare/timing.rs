@@ -23,9 +23,22 @@ pub fn mask_line(line: &str) -> String {
     if let Some(key) = TIMING_KEYS.iter().find(|k| line.starts_with(**k)) {
         return format!("{key}T");
     }
-    let fields: Vec<&str> = line.splitn(5, ',').collect();
-    if fields.len() == 5 && fields[1] == "cpu_seconds" {
-        return format!("{},{},{},T,{}", fields[0], fields[1], fields[2], fields[4]);
+    // A scores.csv row of CPU seconds: every number after the height (compare's value, a
+    // fit's start and fitted values) is timing.
+    let fields: Vec<&str> = line.split(',').collect();
+    if fields.len() >= 5 && fields[1] == "cpu_seconds" {
+        return fields
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                if i >= 3 && f.parse::<f64>().is_ok() {
+                    "T"
+                } else {
+                    f
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(",");
     }
     // report.html's score rows: `<tr><td>model</td><td>cpu_seconds</td><td></td><td>T</td>...`.
     if line.starts_with("<tr>") && line.contains("<td>cpu_seconds</td>") {
@@ -34,6 +47,14 @@ pub fn mask_line(line: &str) -> String {
             cells[4] = "T</td>".into();
         }
         return cells.join("<td>");
+    }
+    // A fit report's score rows: `| cpu_seconds |  | start | fitted |  |`.
+    if line.starts_with("| cpu_seconds |") {
+        let mut cells: Vec<&str> = line.split('|').collect();
+        for cell in cells.iter_mut().skip(3).take(2) {
+            *cell = " T ";
+        }
+        return cells.join("|");
     }
     if line.starts_with("| ") && line.contains("| cpu_seconds |") {
         let mut cells: Vec<&str> = line.split('|').collect();
@@ -117,6 +138,14 @@ mod tests {
         assert_eq!(
             mask_line("spot,cpu_seconds,,0.7449,,\"all 4 replica(s), x\""),
             "spot,cpu_seconds,,T,,\"all 4 replica(s), x\""
+        );
+        assert_eq!(
+            mask_line("ckm,cpu_seconds,,0.00081,0.00075,,"),
+            "ckm,cpu_seconds,,T,T,,"
+        );
+        assert_eq!(
+            mask_line("| cpu_seconds |  | 8.097e-4 | 7.479e-4 |  |"),
+            "| cpu_seconds |  | T | T |  |"
         );
         assert_eq!(
             mask_line("| ckm | cpu_seconds |  | 0.00019 |  | all 1 |"),
