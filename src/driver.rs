@@ -9,7 +9,7 @@
 //! same folder; those of an interrupted process it removes itself ([`remove_staging`]).
 
 use crate::error::{Error, Result};
-use crate::model::{Model, Needs, Request, StopReason, View, WorkCounters};
+use crate::model::{Model, MoveFilter, Needs, Request, StopReason, View, WorkCounters};
 use crate::probe::{Probe, Table};
 use crate::rng;
 use crate::scene::{ModelConfig, Scene};
@@ -60,6 +60,7 @@ pub struct ModelRun {
 fn union_request(probes: &[Box<dyn Probe>]) -> (Request, Vec<usize>) {
     let mut all = Request {
         tracer_every: u64::MAX,
+        moves: MoveFilter::none(),
         ..Request::default()
     };
     let mut offsets = Vec::new();
@@ -71,6 +72,10 @@ fn union_request(probes: &[Box<dyn Probe>]) -> (Request, Vec<usize>) {
         all.tracer_seeds.extend(r.tracer_seeds);
         all.top_of_interest = all.top_of_interest.max(r.top_of_interest);
         all.tracer_every = all.tracer_every.min(r.tracer_every);
+        // Only probes that read moves say which (the others' filters mean nothing).
+        if r.needs.contains(Needs::VELOCITY) {
+            all.moves.union(&r.moves);
+        }
     }
     all.heights.sort_by(f64::total_cmp);
     all.heights.dedup();

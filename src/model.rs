@@ -115,6 +115,104 @@ pub struct Request {
     /// Tracer positions are looked at every this many steps (and at the end); 0 or 1: every
     /// step. A model whose tracers cost work (the CKM integrates them) may skip the others.
     pub tracer_every: u64,
+    /// Which of a step's [`Move`]s the probes read (only meaningful with
+    /// [`Needs::VELOCITY`]); a model may leave the others out of [`View::moves`].
+    pub moves: MoveFilter,
+}
+
+/// Which of a step's particle moves the probes read: all of them on some steps, elsewhere
+/// only those whose midpoint lies in some height bands. A model may record just these (the
+/// spot model does: recording and replaying every move cost a third of its time) or more:
+/// probes apply their own tests to what they get, so a filter only has to keep every move a
+/// probe would use.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MoveFilter {
+    /// Every move is read on steps `n` (the first step is 1; the driver observes after every
+    /// step) with `(n - 1) % p == 0` for some `p` here: `[1]` is every step, `[]` never.
+    pub every: Vec<u64>,
+    /// On the other steps only the moves whose midpoint height `(from.z + to.z) * 0.5` (d)
+    /// lies in one of these closed intervals `[lo, hi]` (d) are read.
+    pub bands: Vec<[f64; 2]>,
+}
+
+impl Default for MoveFilter {
+    /// Every move of every step: what a probe reading moves gets unless it says less.
+    fn default() -> Self {
+        Self::all()
+    }
+}
+
+impl MoveFilter {
+    /// Every move of every step.
+    pub fn all() -> Self {
+        Self {
+            every: vec![1],
+            bands: Vec::new(),
+        }
+    }
+
+    /// No move at all (the start of a union).
+    pub fn none() -> Self {
+        Self {
+            every: Vec::new(),
+            bands: Vec::new(),
+        }
+    }
+
+    /// Every move on the first step and every `every`-th after it (0 counts as 1).
+    pub fn every(every: u64) -> Self {
+        Self {
+            every: vec![every.max(1)],
+            bands: Vec::new(),
+        }
+    }
+
+    /// The moves whose midpoint lies within `half` (d) of one of `heights` (d), on every
+    /// step. The bands are widened by a relative 1e-9 so that a probe's own test
+    /// `|mid - height| < half`, rounded differently, never asks for a move left out.
+    pub fn about_heights(heights: &[f64], half: f64) -> Self {
+        let bands = heights
+            .iter()
+            .map(|&h| {
+                let slack = 1e-9 * (1.0 + h.abs() + half.abs());
+                [h - half - slack, h + half + slack]
+            })
+            .collect();
+        Self {
+            every: Vec::new(),
+            bands,
+        }
+    }
+
+    /// What either filter reads.
+    pub fn union(&mut self, other: &MoveFilter) {
+        for &p in &other.every {
+            if !self.every.contains(&p) {
+                self.every.push(p);
+            }
+        }
+        self.bands.extend_from_slice(&other.bands);
+    }
+
+    /// Whether every move of step `n` (counted from 1) is read.
+    #[inline]
+    pub fn all_on_step(&self, n: u64) -> bool {
+        self.every
+            .iter()
+            .any(|&p| n.saturating_sub(1).is_multiple_of(p.max(1)))
+    }
+
+    /// Whether some band holds height `z` (d).
+    #[inline]
+    pub fn in_bands(&self, z: f64) -> bool {
+        self.bands.iter().any(|b| b[0] <= z && z <= b[1])
+    }
+
+    /// Whether some band meets the heights `lo..=hi` (d).
+    #[inline]
+    pub fn meets(&self, lo: f64, hi: f64) -> bool {
+        self.bands.iter().any(|b| b[0] <= hi && lo <= b[1])
+    }
 }
 
 /// Work done so far, the numbers benchmarks and reports read.

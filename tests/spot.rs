@@ -454,3 +454,89 @@ fn steady_flow_keeps_every_particle() {
     assert!(state.drained > 50, "only {} drained", state.drained);
     assert!(state.returns.iter().filter(|&&r| r > 0).count() > 50);
 }
+
+/// The spot model records only the moves the probes' filter asks for (bands about the
+/// profile heights; everything on a velocity map's sampled steps): the profiles are those of
+/// recording every move, bit for bit, and far fewer moves are recorded. Deterministic (fixed
+/// seeds, the dynamics do not depend on what is recorded); relaxation after 1 in 2 moves and
+/// the bump influence exercise both of the model's move paths.
+#[test]
+fn band_filtered_moves_give_the_same_profiles() {
+    use siloflow::model::{Model, MoveFilter, Needs, Request, View};
+    use siloflow::models::spot::{Relaxation, SpotModel};
+    use siloflow::probe::Probe;
+    use siloflow::probe::profile::VelocityProfile;
+    let silo = Silo::new(
+        12.0,
+        Some(6.0),
+        16.0,
+        Orifice::Slot {
+            center_x: 6.0,
+            half_width: 2.0,
+        },
+    )
+    .unwrap();
+    let walk = Walk::calibrated(WalkKind::Bn, 1.0, 0.1, Calibration::LongRun, 2);
+    let cfg = SpotConfig {
+        relax: RelaxConfig {
+            when: Relaxation::OneIn(2),
+            push: 0.8,
+        },
+        regime: Regime::Steady,
+        ..config(2.0, 0.3, walk, Influence::Bump { cutoff: 2.5 })
+    };
+    let heights = vec![2.5, 9.0, 6.3];
+    let make_probe = || VelocityProfile::new(heights.clone(), 12.0, Some(6.0), 1.0);
+    let filtered = {
+        let mut f = MoveFilter::none();
+        f.union(&make_probe().request().moves);
+        f.union(&MoveFilter::every(7));
+        f
+    };
+    let run = |moves: MoveFilter| {
+        let mut model = SpotModel::new(cfg.clone());
+        let request = Request {
+            needs: Needs::VELOCITY,
+            heights: heights.clone(),
+            moves,
+            ..Request::default()
+        };
+        let mut r = rng::stream(5, 0, 0);
+        model.setup(&silo, &request, &mut r).unwrap();
+        let mut probe = make_probe();
+        let mut recorded = Vec::new();
+        for _ in 0..150 {
+            model.step(&mut r).unwrap();
+            let view: View<'_> = model.view();
+            recorded.push(view.moves.len());
+            probe.observe(&view);
+        }
+        (probe.finish(&model.view()), recorded)
+    };
+    let (all, all_counts) = run(MoveFilter::all());
+    let (banded, banded_counts) = run(filtered);
+    assert_eq!(all, banded, "profiles differ");
+    // Step n = k + 1 records everything when (n - 1) % 7 == 0, else a fraction.
+    for (k, (&a, &b)) in all_counts.iter().zip(&banded_counts).enumerate() {
+        if k % 7 == 0 {
+            assert_eq!(a, b, "step {}", k + 1);
+        } else {
+            assert!(b <= a, "step {}", k + 1);
+        }
+    }
+    let (a, b): (usize, usize) = (all_counts.iter().sum(), banded_counts.iter().sum());
+    assert!(
+        b > 0 && (b as f64) < 0.6 * a as f64,
+        "{b} of {a} moves recorded"
+    );
+    // The profiles are not trivial: every height saw moves.
+    for &h in &heights {
+        let flux: f64 = all
+            .rows
+            .iter()
+            .filter(|r| r[0].parse::<f64>().unwrap() == h)
+            .map(|r| r[2].parse::<f64>().unwrap())
+            .sum();
+        assert!(flux > 0.5, "height {h}: {flux}");
+    }
+}

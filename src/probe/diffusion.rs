@@ -3,7 +3,7 @@
 //! drops even where every particle falls alike (plug flow).
 
 use super::{Probe, Table};
-use crate::model::{Needs, Request, View};
+use crate::model::{MoveFilter, Needs, Request, View};
 
 /// One particle in one snapshot: where it started and how far it has moved (d).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -72,6 +72,7 @@ impl Probe for Diffusion {
         Request {
             needs: Needs::DIFFUSION,
             tracer_every: u64::MAX,
+            moves: MoveFilter::default(),
             top_of_interest: self.z[1],
             ..Request::default()
         }

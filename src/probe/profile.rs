@@ -6,7 +6,7 @@
 //! falls in a band of one bin's height about each requested height.
 
 use super::{GAUSS3, Probe, Table};
-use crate::model::{Needs, Request, SteadyField, View};
+use crate::model::{MoveFilter, Needs, Request, SteadyField, View};
 use nalgebra::Point3;
 
 /// Velocity profiles at `heights`.
@@ -18,6 +18,8 @@ pub struct VelocityProfile {
     bins: usize,
     /// Per height, per bin: summed downward and horizontal displacement (d).
     sums: Vec<Vec<[f64; 2]>>,
+    /// `(height (d), index into heights)` in ascending height (NaN-free: heights are checked).
+    sorted: Vec<(f64, usize)>,
 }
 
 impl VelocityProfile {
@@ -26,7 +28,10 @@ impl VelocityProfile {
     pub fn new(heights: Vec<f64>, width: f64, thickness: Option<f64>, bin: f64) -> Self {
         let bins = ((width / bin).round() as usize).max(1);
         let sums = vec![vec![[0.0; 2]; bins]; heights.len()];
+        let mut sorted: Vec<(f64, usize)> = heights.iter().copied().zip(0..).collect();
+        sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
         Self {
+            sorted,
             heights,
             width,
             thickness,
@@ -81,15 +86,29 @@ impl Probe for VelocityProfile {
             tracer_seeds: Vec::new(),
             tracer_every: u64::MAX,
             top_of_interest: self.heights.iter().copied().fold(0.0, f64::max),
+            // Only moves about the heights are binned.
+            moves: MoveFilter::about_heights(&self.heights, 0.5 * self.bin_width()),
         }
     }
 
     fn observe(&mut self, view: &View<'_>) {
         let h = self.bin_width();
+        let half = 0.5 * h;
+        // The heights in ascending order: a move's bands are found by a binary search, not a
+        // test of every height. Each height's sums still take its moves in move order, so
+        // the sums are those of testing every height (bit for bit).
+        let sorted = &self.sorted;
         for m in view.moves {
             let mid = nalgebra::center(&m.from, &m.to);
-            for (k, &height) in self.heights.iter().enumerate() {
-                if (mid.z - height).abs() < 0.5 * h {
+            // Heights below `mid.z - half`, less a margin for rounding, cannot hold it.
+            let first = sorted.partition_point(|&(height, _)| {
+                height < mid.z - half - 1e-9 * (1.0 + mid.z.abs() + half)
+            });
+            for &(height, k) in &sorted[first..] {
+                if height > mid.z + half + 1e-9 * (1.0 + mid.z.abs() + half) {
+                    break;
+                }
+                if (mid.z - height).abs() < half {
                     let i = ((mid.x / h) as usize).min(self.bins - 1);
                     self.sums[k][i][0] += m.from.z - m.to.z;
                     self.sums[k][i][1] += m.to.x - m.from.x;

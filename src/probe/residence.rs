@@ -16,7 +16,7 @@
 //! the distance in the floor's plane for a rectangle or a disc.
 
 use super::{Probe, Table};
-use crate::model::{Needs, Request, View};
+use crate::model::{MoveFilter, Needs, Request, View};
 use crate::models::ckm::{TRACER_TOLERANCE, tracer};
 use crate::silo::{Orifice, Silo};
 use nalgebra::Point3;
@@ -92,6 +92,7 @@ impl Probe for Residence {
             heights: Vec::new(),
             tracer_seeds: Vec::new(),
             tracer_every: u64::MAX,
+            moves: MoveFilter::default(),
             top_of_interest: self.release.heights.iter().copied().fold(0.0, f64::max)
                 + 0.5 * self.release.layer,
         }

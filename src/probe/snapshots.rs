@@ -18,7 +18,7 @@
 //! CKM) writes no snapshots.
 
 use super::{Probe, Table};
-use crate::model::{Needs, ParticleSet, Request, View};
+use crate::model::{MoveFilter, Needs, ParticleSet, Request, View};
 use crate::silo::Silo;
 use flate2::Compression;
 use flate2::write::GzEncoder;
@@ -251,6 +251,7 @@ impl Probe for Snapshots {
             heights: Vec::new(),
             tracer_seeds: Vec::new(),
             tracer_every: u64::MAX,
+            moves: MoveFilter::default(),
             top_of_interest: self.silo.height(),
         }
     }

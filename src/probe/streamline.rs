@@ -2,7 +2,7 @@
 //! tracers in a particle model.
 
 use super::{Probe, Table};
-use crate::model::{Needs, Request, View};
+use crate::model::{MoveFilter, Needs, Request, View};
 use crate::models::ckm::{TRACER_TOLERANCE, tracer};
 use nalgebra::Point3;
 
@@ -36,6 +36,7 @@ impl Probe for Streamlines {
             heights: Vec::new(),
             tracer_seeds: self.seeds.clone(),
             tracer_every: u64::MAX,
+            moves: MoveFilter::default(),
             top_of_interest: self.seeds.iter().map(|p| p.z).fold(0.0, f64::max),
         }
     }

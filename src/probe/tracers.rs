@@ -1,7 +1,7 @@
 //! Tracer positions against drained volume, sampled every few steps.
 
 use super::{Probe, Table};
-use crate::model::{Needs, Request, View};
+use crate::model::{MoveFilter, Needs, Request, View};
 use nalgebra::Point3;
 
 /// Tracer positions from `seeds`, recorded every `every` steps.
@@ -48,6 +48,7 @@ impl Probe for Tracers {
             heights: Vec::new(),
             tracer_seeds: self.seeds.clone(),
             tracer_every: self.every,
+            moves: MoveFilter::default(),
             top_of_interest: self.seeds.iter().map(|p| p.z).fold(0.0, f64::max),
         }
     }

@@ -21,7 +21,7 @@
 //! towards larger x.
 
 use super::{GAUSS3, Probe, Table};
-use crate::model::{Needs, Request, SteadyField, View};
+use crate::model::{MoveFilter, Needs, Request, SteadyField, View};
 use crate::silo::{Orifice, Silo};
 use nalgebra::Point3;
 
@@ -260,6 +260,8 @@ impl Probe for VelocityMap {
             heights: Vec::new(),
             tracer_seeds: Vec::new(),
             tracer_every: u64::MAX,
+            // Only the sampled steps' moves are read.
+            moves: MoveFilter::every(self.every),
             top_of_interest: self.silo.height(),
         }
     }

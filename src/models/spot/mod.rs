@@ -55,4 +55,5 @@ pub use config::{
     Influence, Packing, RelaxConfig, Relaxation, SpotConfig, SpotWalk, Timing, WallRule,
 };
 pub use model::SpotModel;
+pub use shift::{EveryMove, ShiftSink};
 pub use state::{ShiftStats, Spot, SpotState};

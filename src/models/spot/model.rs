@@ -2,10 +2,12 @@
 //! detection, the view the probes see, work counters and the manifest's description).
 
 use super::config::{Relaxation, SpotConfig, SpotWalk};
+use super::shift::ShiftSink;
 use super::state::SpotState;
 use crate::error::{Error, Result};
 use crate::model::{
-    Model, Move, Needs, ParticleSet, Request, StepInfo, StopReason, Tracer, View, WorkCounters,
+    Model, Move, MoveFilter, Needs, ParticleSet, Request, StepInfo, StopReason, Tracer, View,
+    WorkCounters,
 };
 use crate::rng::SimRng;
 use crate::silo::Silo;
@@ -19,6 +21,8 @@ pub struct SpotModel {
     tracer_ids: Vec<u32>,
     tracers: Vec<Tracer>,
     moves: Vec<Move>,
+    /// Which moves the probes read (the others are not recorded).
+    filter: MoveFilter,
     /// Step at which a particle last drained, and the count then (jam detection).
     last_drain_step: u64,
     drained_at_last_check: u64,
@@ -36,6 +40,7 @@ impl SpotModel {
             tracer_ids: Vec::new(),
             tracers: Vec::new(),
             moves: Vec::new(),
+            filter: MoveFilter::all(),
             last_drain_step: 0,
             drained_at_last_check: 0,
             transit_steps: 1,
@@ -95,6 +100,7 @@ impl Model for SpotModel {
             })
             .collect();
         self.needs = request.needs;
+        self.filter = request.moves.clone();
         self.transit_steps = match self.config.walk {
             SpotWalk::Free(w) => (silo.height() / w.dz).ceil() as u64,
             SpotWalk::Lattice => state.sites().layer_start.len() as u64,
@@ -111,14 +117,16 @@ impl Model for SpotModel {
         })?;
         self.moves.clear();
         if self.needs.contains(Needs::VELOCITY) {
-            let moves = &mut self.moves;
-            state.step(rng, |id, from, to| {
-                moves.push(Move {
-                    id,
-                    from: Point3::from(from),
-                    to: Point3::from(to),
-                })
-            });
+            // The driver observes after every step, so this is the probes' step number.
+            let all = self.filter.all_on_step(state.steps + 1);
+            state.step_into(
+                rng,
+                &mut Recorder {
+                    moves: &mut self.moves,
+                    filter: &self.filter,
+                    all,
+                },
+            );
         } else {
             state.step(rng, |_, _, _| {});
         }
@@ -233,5 +241,33 @@ impl Model for SpotModel {
                 s.clock_volume
             )),
         )
+    }
+}
+
+/// The model's sink: records the moves the probes' [`MoveFilter`] asks for, as [`Move`]s
+/// (every move on the steps it reads all of, elsewhere those with midpoints in its bands).
+struct Recorder<'a> {
+    moves: &'a mut Vec<Move>,
+    filter: &'a MoveFilter,
+    /// Every move of this step is read.
+    all: bool,
+}
+
+impl ShiftSink for Recorder<'_> {
+    #[inline]
+    fn wants(&self, lo: f64, hi: f64) -> bool {
+        self.all || self.filter.meets(lo, hi)
+    }
+
+    #[inline]
+    fn record(&mut self, id: u32, from: [f64; 3], to: [f64; 3]) {
+        // The midpoint as the probes compute it (nalgebra::center).
+        if self.all || self.filter.in_bands((from[2] + to[2]) * 0.5) {
+            self.moves.push(Move {
+                id,
+                from: Point3::from(from),
+                to: Point3::from(to),
+            });
+        }
     }
 }

@@ -18,6 +18,31 @@ use crate::models::void::Regime;
 use crate::rng::SimRng;
 use rand::RngExt;
 
+/// What sees the particle moves of a spot step: each move is offered to
+/// [`ShiftSink::record`], except those of a spot shift whose every move a sink has said it
+/// does not want ([`ShiftSink::wants`], asked once per shift with a sound bound on the
+/// heights of its moves' midpoints). [`EveryMove`] makes a sink of an `FnMut(id, from, to)`.
+pub trait ShiftSink {
+    /// Whether moves whose midpoints `(from.z + to.z) * 0.5` lie in `lo..=hi` (d) may be
+    /// wanted; `false` lets the shift skip [`ShiftSink::record`] for all of them.
+    #[inline(always)]
+    fn wants(&self, _lo: f64, _hi: f64) -> bool {
+        true
+    }
+    /// Particle `id` moved from `from` to `to` (d).
+    fn record(&mut self, id: u32, from: [f64; 3], to: [f64; 3]);
+}
+
+/// A sink that wants every move and hands it to the closure `(id, from, to)`.
+pub struct EveryMove<F>(pub F);
+
+impl<F: FnMut(u32, [f64; 3], [f64; 3])> ShiftSink for EveryMove<F> {
+    #[inline(always)]
+    fn record(&mut self, id: u32, from: [f64; 3], to: [f64; 3]) {
+        (self.0)(id, from, to)
+    }
+}
+
 impl SpotState {
     /// The influence range (d).
     pub fn range(&self) -> f64 {
@@ -41,7 +66,17 @@ impl SpotState {
         &mut self,
         centre: [f64; 3],
         d_s: [f64; 3],
-        mut on_shift: impl FnMut(u32, [f64; 3], [f64; 3]),
+        on_shift: impl FnMut(u32, [f64; 3], [f64; 3]),
+    ) -> ShiftStats {
+        self.shift_into(centre, d_s, &mut EveryMove(on_shift))
+    }
+
+    /// [`Self::shift`] into a sink.
+    pub fn shift_into(
+        &mut self,
+        centre: [f64; 3],
+        d_s: [f64; 3],
+        sink: &mut impl ShiftSink,
     ) -> ShiftStats {
         let mut scratch = std::mem::take(&mut self.found);
         let count = match self.period_y {
@@ -68,6 +103,11 @@ impl SpotState {
         };
         let scale = -self.config.alpha / total;
         let frozen = self.config.frozen;
+        // A shifted particle starts within the range of the centre's height and moves by at
+        // most |scale d_s,z| (w <= 1) or up to the floor's R_P (confinement): its midpoint
+        // lies within this of the centre's height (1 d to spare).
+        let reach = self.range() + (scale * d_s[2]).abs() + 1.0;
+        let record = sink.wants(centre[2] - reach, centre[2] + reach);
         for f in found.iter() {
             let w = if step { 1.0 } else { self.weight(f.r2) };
             let entry = self.cells.entry(f);
@@ -77,7 +117,9 @@ impl SpotState {
                 *total += part;
             }
             let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
-            on_shift(entry.id, from, to);
+            if record {
+                sink.record(entry.id, from, to);
+            }
             if !frozen {
                 self.place(f, entry.id, to, d);
             }
@@ -136,7 +178,13 @@ impl SpotState {
     /// `r_s + d` are mobile, those in the next 1 d shell fixed; one Jacobi pass pushes every
     /// overlapping pair apart by `push` times its overlap (half each between mobile particles)
     /// and particles off the walls. `on_shift(id, from, to)` sees every move.
-    pub fn relax(&mut self, centre: [f64; 3], mut on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
+    pub fn relax(&mut self, centre: [f64; 3], on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
+        self.relax_into(centre, &mut EveryMove(on_shift))
+    }
+
+    /// [`Self::relax`] into a sink (which filters each move itself: no bound on the heights
+    /// is asked for).
+    pub fn relax_into(&mut self, centre: [f64; 3], sink: &mut impl ShiftSink) {
         // Mobile: everything the move shifted (r_s, or the bump's cutoff) plus one diameter.
         let shifted = match self.config.influence {
             Influence::Step => self.config.radius,
@@ -189,7 +237,7 @@ impl SpotState {
             let from = points[k];
             let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
             let id = self.cells.entry(&found[k]).id;
-            on_shift(id, from, to);
+            sink.record(id, from, to);
             self.place(&found[k], id, to, d);
         }
         self.relaxations += 1;
@@ -207,9 +255,9 @@ impl SpotState {
         centre: [f64; 3],
         d_s: [f64; 3],
         rng: &mut SimRng,
-        on_shift: &mut impl FnMut(u32, [f64; 3], [f64; 3]),
+        sink: &mut impl ShiftSink,
     ) {
-        self.shift(centre, d_s, &mut *on_shift);
+        self.shift_into(centre, d_s, sink);
         if d_s == [0.0; 3] {
             // Nothing moved (a late shift's first step): nothing to relax.
             return;
@@ -220,7 +268,7 @@ impl SpotState {
             Relaxation::OneIn(k) => rng.random_range(0..k) == 0,
         };
         if relax {
-            self.relax(centre, &mut *on_shift);
+            self.relax_into(centre, sink);
         }
     }
 

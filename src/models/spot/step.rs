@@ -3,6 +3,7 @@
 //! on top.
 
 use super::config::{SpotWalk, Timing, wall_margin};
+use super::shift::{EveryMove, ShiftSink};
 use super::state::{R_P, Spot, SpotState};
 use crate::rng::SimRng;
 use rand::RngExt;
@@ -35,11 +36,7 @@ impl SpotState {
     /// Inserts `1/alpha` spots (at least one) at the orifice: free walks uniformly over it less
     /// the wall margin; the lattice walk at an occupied orifice site, whose particle it drains
     /// at once, as a void would.
-    fn insert_spots(
-        &mut self,
-        rng: &mut SimRng,
-        on_shift: &mut impl FnMut(u32, [f64; 3], [f64; 3]),
-    ) {
+    fn insert_spots(&mut self, rng: &mut SimRng, sink: &mut impl ShiftSink) {
         let count = (1.0 / self.config.alpha).round().max(1.0) as usize;
         let margin = wall_margin(&self.config);
         let (w, t) = (self.silo.width(), self.silo.thickness().unwrap_or(0.0));
@@ -61,7 +58,7 @@ impl SpotState {
                 let p = self.sites().positions[site as usize];
                 let below = [p[0], p[1], p[2] - self.sites().kind.layer_spacing()];
                 let d_s = [0.0, 0.0, p[2] - below[2]];
-                self.shift(p, d_s, &mut *on_shift);
+                self.shift_into(p, d_s, sink);
                 self.spots.push(Spot {
                     position: p,
                     last_step: [0.0; 2],
@@ -103,9 +100,15 @@ impl SpotState {
     }
 
     /// One step: insertion every `kappa` steps, then every spot moves once in a shuffled order.
-    pub fn step(&mut self, rng: &mut SimRng, mut on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
+    /// `on_shift(id, from, to)` sees every particle move.
+    pub fn step(&mut self, rng: &mut SimRng, on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
+        self.step_into(rng, &mut EveryMove(on_shift))
+    }
+
+    /// [`Self::step`] into a sink (which may skip moves it does not want).
+    pub fn step_into(&mut self, rng: &mut SimRng, sink: &mut impl ShiftSink) {
         if self.steps.is_multiple_of(self.config.kappa) {
-            self.insert_spots(rng, &mut on_shift);
+            self.insert_spots(rng, sink);
         }
         let n = self.spots.len();
         for i in (1..n).rev() {
@@ -173,7 +176,7 @@ impl SpotState {
                 if self.config.timing == Timing::Late
                     && !matches!(self.config.walk, SpotWalk::Lattice)
                 {
-                    self.move_particles(spot.position, spot.last_move, rng, &mut on_shift);
+                    self.move_particles(spot.position, spot.last_move, rng, sink);
                 }
                 match self.config.walk {
                     SpotWalk::Lattice => {
@@ -206,11 +209,11 @@ impl SpotState {
                         self.silo.wrap_y(spot.position[1] + 0.5 * d_s[1]),
                         spot.position[2] + 0.5 * d_s[2],
                     ];
-                    self.move_particles(mid, d_s, rng, &mut on_shift);
+                    self.move_particles(mid, d_s, rng, sink);
                 }
                 Timing::Late => {
                     let late = spot.last_move;
-                    self.move_particles(spot.position, late, rng, &mut on_shift);
+                    self.move_particles(spot.position, late, rng, sink);
                 }
             }
             spot.position = [target[0], self.silo.wrap_y(target[1]), target[2]];
