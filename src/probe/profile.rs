@@ -15,7 +15,7 @@
 //! with the spacing, which matters near the orifice, where the flow widens fast.
 
 use super::{GAUSS3, Probe, Table};
-use crate::model::{Needs, Request, SteadyField, View};
+use crate::model::{MoveFilter, Needs, Request, SteadyField, View};
 use nalgebra::Point3;
 
 /// Velocity profiles at `heights`.
@@ -27,6 +27,8 @@ pub struct VelocityProfile {
     bins: usize,
     /// Per height, per bin: summed downward and horizontal displacement (d).
     sums: Vec<Vec<[f64; 2]>>,
+    /// `(height (d), index into heights)` in ascending height (NaN-free: heights are checked).
+    sorted: Vec<(f64, usize)>,
 }
 
 impl VelocityProfile {
@@ -35,7 +37,10 @@ impl VelocityProfile {
     pub fn new(heights: Vec<f64>, width: f64, thickness: Option<f64>, bin: f64) -> Self {
         let bins = ((width / bin).round() as usize).max(1);
         let sums = vec![vec![[0.0; 2]; bins]; heights.len()];
+        let mut sorted: Vec<(f64, usize)> = heights.iter().copied().zip(0..).collect();
+        sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
         Self {
+            sorted,
             heights,
             width,
             thickness,
@@ -90,21 +95,38 @@ impl Probe for VelocityProfile {
             tracer_seeds: Vec::new(),
             tracer_every: u64::MAX,
             top_of_interest: self.heights.iter().copied().fold(0.0, f64::max),
+            // Only moves about the heights are binned (a model whose moves count over a
+            // cell widens the bands by half of it).
+            moves: MoveFilter::about_heights(&self.heights, 0.5 * self.bin_width()),
         }
     }
 
     fn observe(&mut self, view: &View<'_>) {
         let h = self.bin_width();
+        let half = 0.5 * h;
         let [cell_x, cell_z] = view.move_cell;
+        // How far from a height a move's midpoint may lie and still count: half a band, and
+        // half a cell more for a lattice model's move.
+        let reach = half + 0.5 * cell_z;
+        // The heights in ascending order: a move's bands are found by a binary search, not a
+        // test of every height. Each height's sums still take its moves in move order, so
+        // the sums are those of testing every height (bit for bit).
+        let sorted = &self.sorted;
         for m in view.moves {
             let mid = nalgebra::center(&m.from, &m.to);
-            for (k, &height) in self.heights.iter().enumerate() {
+            // Heights below `mid.z - reach`, less a margin for rounding, cannot hold it.
+            let margin = 1e-9 * (1.0 + mid.z.abs() + reach);
+            let first = sorted.partition_point(|&(height, _)| height < mid.z - reach - margin);
+            for &(height, k) in &sorted[first..] {
+                if height > mid.z + reach + margin {
+                    break;
+                }
                 // A point counts if it lies in the band; a cell by its share of the band.
                 let share = if cell_z > 0.0 {
-                    let lo = (mid.z - 0.5 * cell_z).max(height - 0.5 * h);
-                    let hi = (mid.z + 0.5 * cell_z).min(height + 0.5 * h);
+                    let lo = (mid.z - 0.5 * cell_z).max(height - half);
+                    let hi = (mid.z + 0.5 * cell_z).min(height + half);
                     (hi - lo).max(0.0) / cell_z
-                } else if (mid.z - height).abs() < 0.5 * h {
+                } else if (mid.z - height).abs() < half {
                     1.0
                 } else {
                     0.0
