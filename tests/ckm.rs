@@ -443,3 +443,187 @@ fn the_compact_scheme_converges_at_fourth_order_in_3d() {
         "order {order:.3} from {errors:?}"
     );
 }
+
+/// A 3D silo with a disc orifice: `(width, thickness, centre_x, centre_y, radius)` (d).
+type DiscCase = (f64, f64, f64, f64, f64);
+
+/// The silo of `comparisons/ckm-disc-3d.toml`: 20 x 20 d, a disc of radius 2 d in the middle.
+const DISC_SCENE: DiscCase = (20.0, 20.0, 10.0, 10.0, 2.0);
+
+fn disc_silo((w, t, cx, cy, r): DiscCase) -> Silo {
+    Silo::new(
+        w,
+        Some(t),
+        40.0,
+        Orifice::Disc {
+            center_x: cx,
+            center_y: cy,
+            radius: r,
+        },
+    )
+    .unwrap()
+}
+
+/// The exact disc solution (quadrature over chords, converged) after diffusion time `tau`
+/// (d^2) at the centres of `nx x ny` cells.
+fn disc_exact((w, t, cx, cy, r): DiscCase, (nx, ny): (usize, usize), tau: f64) -> Vec<f64> {
+    use siloflow::models::ckm::disc::DiscSource;
+    let disc = DiscSource {
+        cx,
+        cy,
+        radius: r,
+        width: w,
+        thickness: t,
+        periodic_y: false,
+    };
+    let xs: Vec<f64> = (0..nx).map(|i| (i as f64 + 0.5) * w / nx as f64).collect();
+    let ys: Vec<f64> = (0..ny).map(|j| (j as f64 + 0.5) * t / ny as f64).collect();
+    disc.on_grid(&xs, &ys, tau).unwrap().0
+}
+
+/// The model's field at the centres of `nx x ny` cells of the silo `(w, t)` (d) at height `z`
+/// (d): at the cell centres of a grid field's own grid its Catmull-Rom interpolation is exact.
+fn field_on_cells(
+    model: &CkmModel,
+    (w, t): (f64, f64),
+    (nx, ny): (usize, usize),
+    z: f64,
+) -> Vec<f64> {
+    let f = model.view().field.unwrap();
+    let (hx, hy) = (w / nx as f64, t / ny as f64);
+    (0..ny)
+        .flat_map(|j| (0..nx).map(move |i| (i, j)))
+        .map(|(i, j)| {
+            f.sample(Point3::new((i as f64 + 0.5) * hx, (j as f64 + 0.5) * hy, z))
+                .down
+        })
+        .collect()
+}
+
+/// Cells of a CKM described as "... on NXxNY cells ...".
+fn described_cells(model: &CkmModel) -> (usize, usize) {
+    let text = model.describe();
+    let at = text.find(" on ").expect("a grid is described") + 4;
+    let mut parts = text[at..].split(' ').next().unwrap().split('x');
+    (
+        parts.next().unwrap().parse().unwrap(),
+        parts.next().unwrap().parse().unwrap(),
+    )
+}
+
+#[test]
+fn the_disc_quadrature_matches_a_fine_adi_solution() {
+    // The quadrature is checked against closed forms in src/models/ckm/disc.rs (the centre's
+    // 1 - exp(-R^2 / 4 tau) far from walls, the flux); here against an independent solver on
+    // the walled silo: ADI from the floor's cell averages at 256^2 cells, dz = dx / 2, whose
+    // error at z = 10 d is about 1e-4 (second order from 128^2: 4e-4), so 3e-4 bounds it.
+    let silo = disc_silo(DISC_SCENE);
+    let adi = set_up(
+        CkmConfig {
+            cells_x: Some(256),
+            cells_y: Some(256),
+            dz: Some(20.0 / 512.0),
+            ..config(
+                BLaw::Constant(1.3),
+                CkmMethod::Fd(FdMethod::Adi),
+                CkmSource::Orifice,
+            )
+        },
+        &silo,
+        vec![10.0],
+    );
+    let e = relative_l2(
+        &field_on_cells(&adi, (20.0, 20.0), (256, 256), 10.0),
+        &disc_exact(DISC_SCENE, (256, 256), 13.0),
+    );
+    eprintln!("ADI 256^2 against the disc quadrature at z = 10 d: {e:.3e}");
+    assert!(e < 3e-4, "{e}");
+}
+
+#[test]
+fn the_compact_scheme_above_a_disc_converges_at_fourth_order() {
+    // `method = "compact"` on the disc silo: exact (quadrature) data up to where the disc's
+    // edge has spread over its radius, compact above, dz = 2 dx. Halving dx and dz divides a
+    // fourth-order error by 16: the observed order on the two finest pairs within 0.4 of 4
+    // (started from the floor's cell averages instead, it is below 2).
+    let silo = disc_silo(DISC_SCENE);
+    let errors: Vec<f64> = [32, 64, 128, 256]
+        .iter()
+        .map(|&n| {
+            let m = set_up(
+                CkmConfig {
+                    cells_x: Some(n),
+                    cells_y: Some(n),
+                    ..config(BLaw::Constant(1.3), CkmMethod::Compact, CkmSource::Orifice)
+                },
+                &silo,
+                vec![10.0],
+            );
+            relative_l2(
+                &field_on_cells(&m, (20.0, 20.0), (n, n), 10.0),
+                &disc_exact(DISC_SCENE, (n, n), 13.0),
+            )
+        })
+        .collect();
+    eprintln!("compact above the disc, z = 10 d, 32 to 256 cells: {errors:?}");
+    for pair in errors.windows(2).skip(1) {
+        let order = (pair[0] / pair[1]).log2();
+        assert!(
+            (order - 4.0).abs() < 0.4,
+            "order {order:.3} from {errors:?}"
+        );
+    }
+}
+
+#[test]
+fn auto_above_a_disc_reports_an_honest_error_estimate() {
+    // auto's Richardson estimate of its own error (fourth order: |u_2h - u_h| / 15) against
+    // the true error, measured at its grid's cell centres against the exact disc solution,
+    // at every requested height (the worst of them, as auto reports it): the scene's centred
+    // disc with constant b, and an off-centre disc in an oblong silo with b growing with
+    // height. Deterministic: the estimate within a factor 2 of the truth, the truth within
+    // the tolerance.
+    let cases = [
+        (DISC_SCENE, BLaw::Constant(1.3)),
+        (
+            (24.0, 16.0, 9.0, 6.5, 3.0),
+            BLaw::Linear {
+                at_floor: 1.0,
+                slope: 0.03,
+            },
+        ),
+    ];
+    let heights = vec![5.0, 10.0, 20.0];
+    for (case, b) in cases {
+        for tolerance in [1e-3, 1e-4, 1e-5, 1e-6] {
+            let m = set_up(
+                CkmConfig {
+                    tolerance,
+                    ..config(b.clone(), CkmMethod::Auto, CkmSource::Orifice)
+                },
+                &disc_silo(case),
+                heights.clone(),
+            );
+            let text = m.describe();
+            assert!(text.starts_with("auto: compact-4"), "{text}");
+            let estimate: f64 = text.rsplit(' ').next().unwrap().parse().unwrap();
+            let cells = described_cells(&m);
+            let truth = heights
+                .iter()
+                .map(|&z| {
+                    relative_l2(
+                        &field_on_cells(&m, (case.0, case.1), cells, z),
+                        &disc_exact(case, cells, b.tau(z)),
+                    )
+                })
+                .fold(0.0, f64::max);
+            eprintln!("{case:?}, tolerance {tolerance:e}: {text}; true error {truth:.3e}");
+            assert!(truth < tolerance, "{truth} over the tolerance: {text}");
+            let ratio = estimate / truth;
+            assert!(
+                (0.5..2.0).contains(&ratio),
+                "estimate {estimate:.3e} against the true {truth:.3e}: {text}"
+            );
+        }
+    }
+}

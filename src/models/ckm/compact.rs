@@ -19,8 +19,11 @@
 //! zero (the columns of `M` sum to 1, those of `D` to 0), so the flux is kept to round-off.
 //!
 //! Smooth data only: from the floor's discontinuous orifice indicator neither the compact
-//! stencil nor the extrapolation reaches its order, so the solver uses this scheme when it
-//! starts from the exact solution above the floor (the benchmark case).
+//! stencil nor the extrapolation reaches its order (order 1.6 observed above a disc), so the
+//! solver (`solve.rs`) starts this scheme from the exact solution once the floor's edges
+//! have spread over the orifice (the product solutions of a slot or rectangle, the chord
+//! quadrature of `disc.rs` for a disc), exact levels below; `auto` uses it for disc
+//! orifices, `method = "compact"` anywhere but in a silo periodic in y (no cyclic form here).
 
 use super::fd::Grid;
 
@@ -137,25 +140,64 @@ fn apply_m(f: &mut [f64], tmp: &mut [f64]) {
     }
 }
 
-/// Marches `v` (cell-centre values on `grid`, row-major) by `steps` compact Crank-Nicolson
-/// steps over diffusion time `tau` (d^2): second order in the step, fourth in space.
-pub fn march_cn(v: &mut [f64], grid: Grid, tau: f64, steps: usize) {
-    let dtau = tau / steps as f64;
-    let cx = CompactLine::new(grid.nx, 0.5 * dtau / (grid.dx * grid.dx));
-    let mut scratch = vec![0.0; grid.len()];
-    if !grid.is_3d() {
-        for _ in 0..steps {
-            cx.step(v, &mut scratch);
+/// Compact Crank-Nicolson steps of one fixed diffusion time on one grid: the factorised line
+/// operators and the scratch space of a step.
+#[derive(Debug, Clone)]
+pub struct CnStepper {
+    grid: Grid,
+    /// The step's diffusion time (d^2).
+    dtau: f64,
+    cx: CompactLine,
+    /// The y-direction's line operator (3D only).
+    cy: Option<CompactLine>,
+    scratch: Vec<f64>,
+    /// `My (Dx v)` (3D only).
+    a: Vec<f64>,
+    line: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
+impl CnStepper {
+    /// Steps of diffusion time `dtau` (d^2) on `grid`.
+    pub fn new(grid: Grid, dtau: f64) -> Self {
+        let three_d = grid.is_3d();
+        let longest = grid.nx.max(grid.ny);
+        Self {
+            grid,
+            dtau,
+            cx: CompactLine::new(grid.nx, 0.5 * dtau / (grid.dx * grid.dx)),
+            cy: three_d.then(|| CompactLine::new(grid.ny, 0.5 * dtau / (grid.dy * grid.dy))),
+            scratch: vec![0.0; grid.len()],
+            a: if three_d {
+                vec![0.0; grid.len()]
+            } else {
+                Vec::new()
+            },
+            line: vec![0.0; longest],
+            tmp: vec![0.0; longest],
         }
-        return;
     }
-    let (nx, ny) = (grid.nx, grid.ny);
-    let cy = CompactLine::new(ny, 0.5 * dtau / (grid.dy * grid.dy));
-    let (two_cx, two_cy) = (2.0 * cx.coef, 2.0 * cy.coef);
-    let mut a = vec![0.0; grid.len()];
-    let mut line = vec![0.0; nx.max(ny)];
-    let mut tmp = vec![0.0; nx.max(ny)];
-    for _ in 0..steps {
+
+    /// The step's diffusion time (d^2).
+    pub fn dtau(&self) -> f64 {
+        self.dtau
+    }
+
+    /// One step of `v` (cell-centre values on the grid, row-major).
+    pub fn step(&mut self, v: &mut [f64]) {
+        let Some(cy) = &self.cy else {
+            self.cx.step(v, &mut self.scratch);
+            return;
+        };
+        let (nx, ny) = (self.grid.nx, self.grid.ny);
+        let (cx, a, scratch, line, tmp) = (
+            &self.cx,
+            &mut self.a,
+            &mut self.scratch,
+            &mut self.line,
+            &mut self.tmp,
+        );
+        let (two_cx, two_cy) = (2.0 * cx.coef, 2.0 * cy.coef);
         // Right-hand side 2 (cx My Dx + cy Mx Dy) v: `a` = My (Dx v) by rows then columns,
         // `scratch` = Mx (Dy v) row by row.
         for j in 0..ny {
@@ -168,7 +210,7 @@ pub fn march_cn(v: &mut [f64], grid: Grid, tau: f64, steps: usize) {
             for i in 0..nx {
                 line[i] = v[below + i] - 2.0 * v[here + i] + v[above + i];
             }
-            apply_m(&mut line[..nx], &mut tmp);
+            apply_m(&mut line[..nx], tmp);
             scratch[here..here + nx].copy_from_slice(&line[..nx]);
         }
         // My on the columns of `a`, combined into the right-hand side in `scratch`.
@@ -186,9 +228,67 @@ pub fn march_cn(v: &mut [f64], grid: Grid, tau: f64, steps: usize) {
         for j in 0..ny {
             cx.solve(&mut scratch[j * nx..(j + 1) * nx]);
         }
-        cy.solve_columns(&mut scratch, nx);
-        for (x, d) in v.iter_mut().zip(&scratch) {
+        cy.solve_columns(scratch, nx);
+        for (x, d) in v.iter_mut().zip(scratch.iter()) {
             *x += d;
+        }
+    }
+}
+
+/// Marches `v` (cell-centre values on `grid`, row-major) by `steps` compact Crank-Nicolson
+/// steps over diffusion time `tau` (d^2): second order in the step, fourth in space.
+pub fn march_cn(v: &mut [f64], grid: Grid, tau: f64, steps: usize) {
+    let mut stepper = CnStepper::new(grid, tau / steps as f64);
+    for _ in 0..steps {
+        stepper.step(v);
+    }
+}
+
+/// The fourth-order march step by step (for the solver, which keeps levels on the way): a
+/// march of whole steps and one of half steps side by side from the same start, their
+/// Richardson extrapolation `(4 fine - coarse) / 3` read at any whole step. Each march goes
+/// on from its own state, never from the extrapolation (which is not a Crank-Nicolson
+/// solution and would lose the even error expansion).
+#[derive(Debug, Clone)]
+pub struct CompactMarcher {
+    grid: Grid,
+    coarse: Vec<f64>,
+    fine: Vec<f64>,
+    /// Steppers of the last step's diffusion time and of its half, kept while it repeats.
+    steppers: Option<(CnStepper, CnStepper)>,
+}
+
+impl CompactMarcher {
+    /// A march from `start` (cell-centre values on `grid`, row-major: smooth data, point
+    /// values of the solution).
+    pub fn new(grid: Grid, start: Vec<f64>) -> Self {
+        Self {
+            grid,
+            fine: start.clone(),
+            coarse: start,
+            steppers: None,
+        }
+    }
+
+    /// One whole step of diffusion time `dtau` (d^2): one coarse step, two fine half steps.
+    /// Costs three compact steps.
+    pub fn step(&mut self, dtau: f64) {
+        if self.steppers.as_ref().is_none_or(|(c, _)| c.dtau() != dtau) {
+            self.steppers = Some((
+                CnStepper::new(self.grid, dtau),
+                CnStepper::new(self.grid, 0.5 * dtau),
+            ));
+        }
+        let (coarse, fine) = self.steppers.as_mut().expect("set just above");
+        coarse.step(&mut self.coarse);
+        fine.step(&mut self.fine);
+        fine.step(&mut self.fine);
+    }
+
+    /// The extrapolated (fourth-order) values into `out`.
+    pub fn value_into(&self, out: &mut [f64]) {
+        for ((o, f), c) in out.iter_mut().zip(&self.fine).zip(&self.coarse) {
+            *o = (4.0 * f - c) / 3.0;
         }
     }
 }
@@ -233,6 +333,30 @@ mod tests {
                 x[i]
             );
             assert!((cols[i] - x[i]).abs() < 1e-13);
+        }
+    }
+
+    #[test]
+    fn the_step_by_step_march_is_the_whole_march_bit_for_bit() {
+        let grid = Grid {
+            nx: 17,
+            ny: 13,
+            dx: 0.6,
+            dy: 0.9,
+        };
+        let start: Vec<f64> = (0..grid.len())
+            .map(|k| (k as f64 * 0.37).sin() + 2.0)
+            .collect();
+        let mut whole = start.clone();
+        march(&mut whole, grid, 12.0, 20);
+        let mut marcher = CompactMarcher::new(grid, start);
+        for _ in 0..20 {
+            marcher.step(12.0 / 20.0);
+        }
+        let mut stepped = vec![0.0; grid.len()];
+        marcher.value_into(&mut stepped);
+        for (a, b) in whole.iter().zip(&stepped) {
+            assert_eq!(a.to_bits(), b.to_bits());
         }
     }
 

@@ -14,6 +14,9 @@ pub enum CkmMethod {
     Exact,
     /// A finite-difference method on a given grid.
     Fd(FdMethod),
+    /// The fourth-order compact scheme (`compact.rs`) on a given grid, started from the exact
+    /// solution (by quadrature over a disc) once the floor's edges have spread.
+    Compact,
 }
 
 impl CkmMethod {
@@ -26,6 +29,7 @@ impl CkmMethod {
             "backward-euler" => CkmMethod::Fd(FdMethod::BackwardEuler),
             "crank-nicolson" => CkmMethod::Fd(FdMethod::CrankNicolson),
             "adi" => CkmMethod::Fd(FdMethod::Adi),
+            "compact" => CkmMethod::Compact,
             _ => return None,
         })
     }

@@ -11,6 +11,7 @@
 pub mod blaw;
 pub mod compact;
 mod config;
+pub mod disc;
 pub mod exact;
 pub mod fd;
 mod field;

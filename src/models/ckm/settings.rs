@@ -25,7 +25,7 @@ pub struct CkmSpec {
     pub b_slope: Option<f64>,
     /// b as a table of heights instead of `b` and `b_slope`.
     pub b_table: Option<BTableSpec>,
-    /// `auto`, `exact`, `explicit`, `backward-euler`, `crank-nicolson` or `adi`.
+    /// `auto`, `exact`, `explicit`, `backward-euler`, `crank-nicolson`, `adi` or `compact`.
     #[serde(default = "default_method")]
     pub method: String,
     /// `orifice` (uniform speed on the orifice) or `point` (a point source at its centre).
@@ -111,9 +111,16 @@ impl ModelTable for CkmSpec {
                     "backward-euler",
                     "crank-nicolson",
                     "adi",
+                    "compact",
                 ],
             )
         })?;
+        if method == CkmMethod::Compact && silo.periodic_y() {
+            return Err(bad(
+                field(path, "method"),
+                "compact has walls through the thickness; in a silo periodic in y use adi",
+            ));
+        }
         let source = choose(
             field(path, "source"),
             "source",
@@ -303,14 +310,17 @@ const CELL_BYTES: f64 = 8.0;
 const MARCHER_ARRAYS: f64 = 16.0;
 /// Updates per grid point per z-step (the tridiagonal sweeps of a split step).
 const POINT_UPDATE: f64 = 10.0;
+/// Compact z-steps per z-step: one of dz and two of dz / 2, extrapolated.
+const COMPACT_MARCHES: f64 = 3.0;
 /// Updates per tracer per step: a few Dormand-Prince stages of field samples.
 const TRACER_UPDATE: f64 = 50.0;
 
 impl CkmConfig {
-    /// The finite-difference grid, its z-step and the number of z-steps a run marches, or
-    /// none for the exact solution. `auto` without an exact solution is estimated at the
+    /// The finite-difference grid, its z-step, the number of z-steps a run marches, whether
+    /// `auto` refines it and the marches per z-step (3 for the compact scheme's
+    /// extrapolation), or none for the exact solution. `auto` without an exact solution is estimated at the
     /// finest grid its refinement may reach.
-    fn planned_grid(&self, silo: &Silo, plan: &RunPlan) -> Option<(f64, f64, f64, bool)> {
+    fn planned_grid(&self, silo: &Silo, plan: &RunPlan) -> Option<(f64, f64, f64, bool, f64)> {
         let exact =
             !(self.source == CkmSource::Orifice && matches!(silo.orifice(), Orifice::Disc { .. }));
         let (w, t) = (silo.width(), silo.thickness());
@@ -322,7 +332,27 @@ impl CkmConfig {
                 let shorter = t.map_or(w, |t| t.min(w));
                 let h = shorter / if t.is_some() { 512.0 } else { 4096.0 };
                 let cells = (w / h).round().max(2.0) * t.map_or(1.0, |t| (t / h).round().max(2.0));
-                Some((cells, h, (rise / h).ceil(), true))
+                if silo.periodic_y() {
+                    Some((cells, h, (rise / h).ceil(), true, 1.0))
+                } else {
+                    // The compact scheme at dz = 2 h.
+                    Some((
+                        cells,
+                        2.0 * h,
+                        (rise / (2.0 * h)).ceil(),
+                        true,
+                        COMPACT_MARCHES,
+                    ))
+                }
+            }
+            CkmMethod::Compact => {
+                let n = |given: Option<usize>, extent: f64| {
+                    given.map_or((8.0 * extent).ceil(), |n| n as f64).max(2.0)
+                };
+                let nx = n(self.cells_x, w);
+                let ny = t.map_or(1.0, |t| n(self.cells_y, t));
+                let dz = self.dz.unwrap_or(2.0 * w / nx);
+                Some((nx * ny, dz, (rise / dz).ceil(), false, COMPACT_MARCHES))
             }
             CkmMethod::Fd(method) => {
                 let n = |given: Option<usize>, extent: f64| {
@@ -339,7 +369,7 @@ impl CkmConfig {
                     }
                     (None, _) => dx,
                 };
-                Some((nx * ny, dz, (rise / dz).ceil(), false))
+                Some((nx * ny, dz, (rise / dz).ceil(), false, 1.0))
             }
         }
     }
@@ -389,7 +419,7 @@ impl ModelSettings for CkmConfig {
                 steps * (1.0 + plan.tracers * TRACER_UPDATE),
             )],
         };
-        if let Some((cells, dz, zsteps, auto)) = self.planned_grid(silo, plan) {
+        if let Some((cells, dz, zsteps, auto, marches)) = self.planned_grid(silo, plan) {
             let cells_field = if auto || self.cells_x.is_none() {
                 "silo".to_string()
             } else {
@@ -418,7 +448,7 @@ impl ModelSettings for CkmConfig {
                     count(cells)
                 ),
                 // The refinement's coarser grids add at most as much again.
-                cells * zsteps * POINT_UPDATE * held,
+                cells * zsteps * marches * POINT_UPDATE * held,
             ));
         }
         Ok(fp)
