@@ -6,9 +6,12 @@
 //! `fcc111` (a 3D silo 100 d x 100 d x SITES / 13,900 d, a disc of radius 4 d). Each case is
 //! warmed up for twice its layer count (voids in flight at steady state, one entering a step),
 //! then run for about 3e7 void moves (a fixed number of steps, so that two implementations do
-//! the same work) without recording, then as many recording every drop. Prints moves per
-//! second of the thread's CPU time (the machine may be shared) and a checksum of the final state (particle sites, counters), which two
-//! implementations of the same rules with the same random draws must share.
+//! the same work) without recording, then as many recording every drop, both without keeping
+//! each particle's site (`VoidState::set_tracking(false)`, as the model runs when no probe
+//! reads positions), then as many again keeping it ("tracking", as with tracers). Prints moves
+//! per second of the thread's CPU time (the machine may be shared) and a checksum of the state
+//! after the first two runs (particle sites, counters), which two implementations of the same
+//! rules with the same random draws must share.
 
 use cpu_time::ThreadTime;
 use siloflow::model::ParticleSet;
@@ -96,6 +99,7 @@ fn main() {
             state.step(&mut rng, 1, |_, _, _| {});
         }
         let steps = (3e7 / layers as f64).ceil() as u64;
+        state.set_tracking(false);
         let before = state.void_moves;
         let t = ThreadTime::now();
         for _ in 0..steps {
@@ -112,12 +116,20 @@ fn main() {
             seen += events.len();
         }
         let recording = (state.void_moves - before) as f64 / t.elapsed().as_secs_f64();
+        let sum = checksum(&state);
+        state.set_tracking(true);
+        let before = state.void_moves;
+        let t = ThreadTime::now();
+        for _ in 0..steps {
+            state.step(&mut rng, 1, |_, _, _| {});
+        }
+        let tracking = (state.void_moves - before) as f64 / t.elapsed().as_secs_f64();
         println!(
-            "{} {n} sites {layers} layers: {:.1} M moves/s, recording {:.1} M/s ({seen} drops), checksum {:016x}",
+            "{} {n} sites {layers} layers: {:.1} M moves/s, recording {:.1} M/s ({seen} drops), checksum {sum:016x}, tracking {:.1} M/s",
             kind.name(),
             plain / 1e6,
             recording / 1e6,
-            checksum(&state)
+            tracking / 1e6
         );
     }
 }

@@ -829,13 +829,31 @@ proptest! {
         if let Ok(lattice) = Lattice::build_spaced(kind, &silo, spacing, "model[0]") {
             let steps = 400;
             let (sites, counters) = reference_run(&lattice, regime, kappa, steps, seed);
+            // Beside it, a state that keeps only the occupancy (no particle sites, as a run
+            // whose probes read no positions) for the first 300 steps, then tracks again: the
+            // same drops step by step, and the same sites when read (rebuilt) and after.
+            let mut untracked = VoidState::full(lattice.clone(), regime);
+            untracked.set_tracking(false);
+            let mut rng_untracked = rng::stream(seed, 0, 0);
             let mut state = VoidState::full(lattice, regime);
             let mut rng = rng::stream(seed, 0, 0);
-            for _ in 0..steps {
-                state.step(&mut rng, kappa, |_, _, _| {});
+            let (mut drops, mut drops_untracked) = (Vec::new(), Vec::new());
+            for step in 0..steps {
+                drops.clear();
+                drops_untracked.clear();
+                state.step(&mut rng, kappa, |p, a, b| drops.push((p, a, b)));
+                untracked.step(&mut rng_untracked, kappa, |p, a, b| drops_untracked.push((p, a, b)));
+                prop_assert_eq!(&drops, &drops_untracked);
+                if step % 100 == 7 {
+                    prop_assert_eq!(state.particle_sites(), untracked.particle_sites());
+                }
+                if step == 300 {
+                    untracked.set_tracking(true);
+                }
             }
             prop_assert_eq!(counters, [state.drained, state.void_moves, state.waits]);
-            prop_assert_eq!(sites, state.particle_sites());
+            prop_assert_eq!(&sites, &state.particle_sites());
+            prop_assert_eq!(&sites, &untracked.particle_sites());
         }
     }
 }

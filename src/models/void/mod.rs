@@ -43,7 +43,6 @@ use crate::rng::SimRng;
 use crate::silo::Silo;
 use lattice::{Lattice, LatticeKind};
 use nalgebra::Point3;
-use rand::RngExt;
 use std::collections::VecDeque;
 
 /// Marks an empty site.
@@ -110,8 +109,14 @@ pub struct VoidState {
     /// void and empty space are both empty of particles, and only the latter lets a void
     /// leave, hence the two markers.
     occ: Vec<u32>,
-    /// Working site of each particle by working number, or [`EMPTY`] while drained.
+    /// Working site of each particle by working number, or [`EMPTY`] while drained; kept up
+    /// to date only while `tracking` (else empty).
     site_of: Vec<u32>,
+    /// Whether the hops keep `site_of` (see [`VoidState::set_tracking`]).
+    tracking: bool,
+    /// Without tracking: `site_of` rebuilt from the occupancy at the first read after a
+    /// change (every change clears it).
+    inverse: std::sync::OnceLock<Vec<u32>>,
     /// Times each particle (by working number) was put back on the surface (steady regime).
     returns: Vec<u32>,
     /// Working sites holding moving voids.
@@ -139,6 +144,8 @@ impl VoidState {
         Self {
             occ,
             site_of: (0..n).collect(),
+            tracking: true,
+            inverse: std::sync::OnceLock::new(),
             returns: vec![0; n as usize],
             voids: Vec::new(),
             waiting: VecDeque::new(),
@@ -154,6 +161,43 @@ impl VoidState {
         }
     }
 
+    /// Whether every hop keeps each particle's site (the default), or only the occupancy
+    /// (`false`): a run whose probes read no particle positions (mean velocity, maps and
+    /// fluctuations come from the recorded moves, which name particles from the occupancy)
+    /// saves a scattered store a hop and the array's share of the cache. Without it the
+    /// position accessors stay correct, each first read after a step rebuilding the sites
+    /// from the occupancy (O(sites)), so a caller reading positions every step keeps it on.
+    /// The draws and the moves are the same either way.
+    pub fn set_tracking(&mut self, on: bool) {
+        if on && !self.tracking {
+            self.site_of = self.rebuilt_sites();
+        } else if !on {
+            self.site_of = Vec::new();
+        }
+        self.tracking = on;
+        self.inverse = std::sync::OnceLock::new();
+    }
+
+    /// Each particle's working site (by working number) from the occupancy.
+    fn rebuilt_sites(&self) -> Vec<u32> {
+        let mut sites = vec![EMPTY; self.returns.len()];
+        for (t, &p) in self.occ.iter().enumerate() {
+            if p < VOID {
+                sites[p as usize] = t as u32;
+            }
+        }
+        sites
+    }
+
+    /// Each particle's working site by working number, kept or rebuilt.
+    fn sites(&self) -> &[u32] {
+        if self.tracking {
+            &self.site_of
+        } else {
+            self.inverse.get_or_init(|| self.rebuilt_sites())
+        }
+    }
+
     /// The particle on `site`, or [`EMPTY`] (a void or empty space).
     pub fn occupant(&self, site: u32) -> u32 {
         match self.occ[self.layout.perm[site as usize] as usize] {
@@ -164,7 +208,7 @@ impl VoidState {
 
     /// The site of particle `id`, or [`EMPTY`] while it is drained.
     pub fn site_of(&self, id: u32) -> u32 {
-        match self.site_of[self.layout.perm[id as usize] as usize] {
+        match self.sites()[self.layout.perm[id as usize] as usize] {
             EMPTY => EMPTY,
             t => self.layout.inv[t as usize],
         }
@@ -172,7 +216,7 @@ impl VoidState {
 
     /// The site of every particle by id ([`EMPTY`] while drained): a snapshot for checks.
     pub fn particle_sites(&self) -> Vec<u32> {
-        (0..self.site_of.len() as u32)
+        (0..self.returns.len() as u32)
             .map(|id| self.site_of(id))
             .collect()
     }
@@ -204,7 +248,7 @@ impl VoidState {
         if self.scratch.is_empty() {
             return false;
         }
-        let t = self.scratch[rng.random_range(0..self.scratch.len())];
+        let t = self.scratch[crate::rng::below(rng, self.scratch.len())];
         self.open_working(t)
     }
 
@@ -221,7 +265,11 @@ impl VoidState {
             return false;
         }
         self.occ[t as usize] = VOID;
-        self.site_of[particle as usize] = EMPTY;
+        if self.tracking {
+            self.site_of[particle as usize] = EMPTY;
+        } else {
+            self.inverse = std::sync::OnceLock::new();
+        }
         if self.regime == Regime::Steady {
             self.waiting.push_back(particle);
         }
@@ -238,10 +286,25 @@ impl VoidState {
     /// Moves every void once in a random order; `on_move(particle, from_site, to_site)` is told
     /// of every particle that drops.
     #[inline]
-    pub fn move_voids(&mut self, rng: &mut SimRng, mut on_move: impl FnMut(u32, u32, u32)) {
+    pub fn move_voids(&mut self, rng: &mut SimRng, on_move: impl FnMut(u32, u32, u32)) {
+        if self.tracking {
+            self.move_voids_with::<true>(rng, on_move);
+        } else {
+            self.inverse = std::sync::OnceLock::new();
+            self.move_voids_with::<false>(rng, on_move);
+        }
+    }
+
+    /// [`VoidState::move_voids`], keeping `site_of` when `TRACK`.
+    #[inline]
+    fn move_voids_with<const TRACK: bool>(
+        &mut self,
+        rng: &mut SimRng,
+        mut on_move: impl FnMut(u32, u32, u32),
+    ) {
         let n = self.voids.len();
         for i in (1..n).rev() {
-            let j = rng.random_range(0..=i);
+            let j = crate::rng::below(rng, i + 1);
             self.voids.swap(i, j);
         }
         let Self {
@@ -276,9 +339,12 @@ impl VoidState {
                 for &t in &voids[k..gathered] {
                     for &q in &layout.ups[t as usize * stride..(t as usize + 1) * stride] {
                         let p = occ[q as usize];
-                        // The particle's entry, which a hop rewrites (the markers and the
-                        // padding's EMPTY lie past the end: nothing to load).
-                        touched ^= p ^ site_of.get(p as usize).copied().unwrap_or(0);
+                        touched ^= p;
+                        if TRACK {
+                            // The particle's entry, which a hop rewrites (the markers and the
+                            // padding's EMPTY lie past the end: nothing to load).
+                            touched ^= site_of.get(p as usize).copied().unwrap_or(0);
+                        }
                     }
                 }
             }
@@ -309,7 +375,9 @@ impl VoidState {
                 occ[site as usize] = EMPTY;
                 if let Some(p) = waiting.pop_front() {
                     occ[site as usize] = p;
-                    site_of[p as usize] = site;
+                    if TRACK {
+                        site_of[p as usize] = site;
+                    }
                     returns[p as usize] += 1;
                 }
                 voids.swap_remove(k);
@@ -318,11 +386,13 @@ impl VoidState {
             let above = if count == 1 {
                 choice[0]
             } else {
-                choice[rng.random_range(0..count)]
+                choice[crate::rng::below(rng, count)]
             };
             let particle = occ[above as usize];
             occ[site as usize] = particle;
-            site_of[particle as usize] = site;
+            if TRACK {
+                site_of[particle as usize] = site;
+            }
             occ[above as usize] = VOID;
             *void_moves += 1;
             voids[k] = above;
@@ -364,7 +434,7 @@ impl VoidState {
 /// Particle `i` starts on site `i`, so origins cost nothing to keep.
 impl ParticleSet for VoidState {
     fn count(&self) -> usize {
-        self.site_of.len()
+        self.returns.len()
     }
     fn position(&self, id: usize) -> Option<Point3<f64>> {
         let site = self.site_of(id as u32);
@@ -438,7 +508,7 @@ impl Model for VoidModel {
             &self.config.field_path,
         )
         .map_err(Error::Invalid)?;
-        let state = VoidState::full(lattice, self.config.regime);
+        let mut state = VoidState::full(lattice, self.config.regime);
         // Each tracer is the particle on the site nearest its seed.
         self.tracer_ids = request
             .tracer_seeds
@@ -461,6 +531,17 @@ impl Model for VoidModel {
             })
             .collect();
         self.needs = request.needs;
+        // Positions are read every step only by tracers (and paths, residence), layers,
+        // diffusion and packing; velocity, maps and fluctuations use the recorded moves. The
+        // end of a compare reads every position once (a rebuild).
+        let positions = [
+            Needs::TRACERS,
+            Needs::PATHS,
+            Needs::LAYERS,
+            Needs::DIFFUSION,
+            Needs::PACKING,
+        ];
+        state.set_tracking(positions.iter().any(|&n| request.needs.contains(n)));
         let top = state
             .lattice
             .positions
