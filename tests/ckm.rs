@@ -595,7 +595,7 @@ fn auto_above_a_disc_reports_an_honest_error_estimate() {
     ];
     let heights = vec![5.0, 10.0, 20.0];
     for (case, b) in cases {
-        for tolerance in [1e-3, 1e-4, 1e-5, 1e-6] {
+        for tolerance in [1e-2, 1e-3, 1e-4, 1e-5, 1e-6] {
             let m = set_up(
                 CkmConfig {
                     tolerance,
@@ -605,7 +605,11 @@ fn auto_above_a_disc_reports_an_honest_error_estimate() {
                 heights.clone(),
             );
             let text = m.describe();
-            assert!(text.starts_with("auto: compact-4"), "{text}");
+            // The cheapest first: ADI on 16^2 and 32^2 cells where that meets the tolerance.
+            assert!(
+                text.starts_with("auto: compact-4") || text.starts_with("auto: adi"),
+                "{text}"
+            );
             let estimate: f64 = text.rsplit(' ').next().unwrap().parse().unwrap();
             let cells = described_cells(&m);
             let truth = heights

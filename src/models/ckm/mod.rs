@@ -1,7 +1,9 @@
 //! The continuum kinematic model (Nedderman and Tuzun 1979): `dv/dz = b lap_h v`.
 //!
 //! Solved once, in `setup`, either exactly ([`exact`]) where the orifice is a slot or rectangle
-//! (any `b(z)`), or by finite differences ([`fd`]) otherwise or on request. `step` then advects
+//! (any `b(z)`), or by finite differences otherwise or on request: above a disc orifice the
+//! fourth-order compact scheme ([`compact`]) from the exact solution by quadrature ([`disc`]),
+//! the second-order methods of [`fd`] by name or in a silo periodic in y. `step` then advects
 //! tracers through the steady field ([`tracer`]) for the time in which one step's volume drains.
 //!
 //! The configuration is in `config.rs`, the fields in `field.rs`, how they are computed

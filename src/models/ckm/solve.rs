@@ -204,10 +204,11 @@ fn solve_fd(
     ))
 }
 
-/// `auto` without an exact solution (a disc orifice): the compact scheme
-/// ([`solve_auto_compact`]) between walls; in a silo periodic in y (where the compact scheme
-/// has no cyclic form) ADI (3D) or Crank-Nicolson (2D) with dz = dx, the grid doubled until
-/// the Richardson estimate of the error at the requested heights is below the tolerance.
+/// `auto` without an exact solution (a disc orifice): ADI (3D) or Crank-Nicolson (2D) with
+/// dz = dx, the grid doubled from 16 cells until the Richardson estimate of the error at the
+/// requested heights is below the tolerance; between walls only the first pair (16 and 32
+/// cells) is tried, then the compact scheme ([`solve_auto_compact`]), which has no cyclic
+/// form for a silo periodic in y.
 fn solve_auto_fd(
     cfg: &CkmConfig,
     silo: &Silo,
@@ -215,9 +216,7 @@ fn solve_auto_fd(
     top: f64,
     every_step: bool,
 ) -> Result<(GridField, u64, String)> {
-    if !silo.periodic_y() {
-        return solve_auto_compact(cfg, silo, heights, top, every_step);
-    }
+    let walled = !silo.periodic_y();
     let method = if silo.is_3d() {
         FdMethod::Adi
     } else {
@@ -260,6 +259,14 @@ fn solve_auto_fd(
                     grid.dx
                 );
                 return Ok((field, updates, text));
+            }
+            if walled {
+                // Between walls the first pair of second-order grids is tried only because it
+                // is cheapest where it suffices (a loose tolerance: 16^2 and 32^2 ADI cost
+                // 0.5 ms, the compact ladder's first pair tens of ms); beyond it the compact
+                // scheme reaches any tolerance on far fewer cells.
+                let (field, more, text) = solve_auto_compact(cfg, silo, heights, top, every_step)?;
+                return Ok((field, updates + more, text));
             }
             if cells * 2 > MAX_CELLS || (silo.is_3d() && cells * 2 > 512) {
                 return Err(cfg.invalid(
