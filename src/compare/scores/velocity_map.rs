@@ -383,6 +383,12 @@ fn charts(
     scatter: Vec<Scatter>,
     out: &mut Scored,
 ) {
+    heat_maps(o, grid, maps, out);
+    temperature_scatter(o, &scatter, out);
+}
+
+/// The heat maps of mean v_z, v_x and their spreads, one panel a model, with captions.
+fn heat_maps(o: &Outcomes, grid: &MapGrid, maps: &[(usize, Vec<Cell>)], out: &mut Scored) {
     let (w, h) = (o.scene.silo.width(), o.scene.silo.height());
     let replicas = |m: usize| {
         let n = o.of(m).len();
@@ -478,12 +484,16 @@ fn charts(
             ),
         ));
     }
+}
+
+/// The thesis's Fig. 12: std(v_x) against v_z per cell, with each model's log-log line.
+fn temperature_scatter(o: &Outcomes, scatter: &[Scatter], out: &mut Scored) {
     if scatter.is_empty() {
         return;
     }
     let mut series = Vec::new();
     let mut lines = Vec::new();
-    for (m, points, line) in &scatter {
+    for (m, points, line) in scatter {
         series.push(Series {
             label: format!("{} cells", o.names[*m]),
             points: points.clone(),

@@ -7,7 +7,7 @@ use super::config::{CkmConfig, CkmMethod, CkmSource};
 use super::disc::DiscSource;
 use super::fd::{FdMethod, Grid, Marcher};
 use super::field::{ExactField, GridField, source_profile};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::model::SteadyField;
 use crate::silo::{Orifice, Silo};
 
@@ -269,13 +269,7 @@ fn solve_auto_fd(
                 return Ok((field, updates + more, text));
             }
             if cells * 2 > MAX_CELLS || (silo.is_3d() && cells * 2 > 512) {
-                return Err(cfg.invalid(
-                    "tolerance",
-                    format!(
-                        "{} not reached: {estimate:.2e} on the finest grid tried ({} cells across)",
-                        cfg.tolerance, cells
-                    ),
-                ));
+                return Err(tolerance_not_reached(cfg, estimate, cells));
             }
         }
         previous = Some(field);
@@ -609,13 +603,7 @@ fn solve_auto_compact(
                 return Ok((field, updates, text));
             }
             if cells * 2 > AUTO_MAX_CELLS_3D {
-                return Err(cfg.invalid(
-                    "tolerance",
-                    format!(
-                        "{} not reached: {estimate:.2e} on the finest grid tried ({} cells across)",
-                        cfg.tolerance, cells
-                    ),
-                ));
+                return Err(tolerance_not_reached(cfg, estimate, cells));
             }
         }
         previous = Some(field);
@@ -695,4 +683,16 @@ fn richardson_estimate_point(coarse: &GridField, fine: &GridField, heights: &[f6
         worst = worst.max((num / den).sqrt() / 15.0);
     }
     worst
+}
+
+/// `auto`'s refinement stopped at its finest grid, `cells` across, with `estimate` still
+/// above the tolerance.
+fn tolerance_not_reached(cfg: &CkmConfig, estimate: f64, cells: usize) -> Error {
+    cfg.invalid(
+        "tolerance",
+        format!(
+            "{} not reached: {estimate:.2e} on the finest grid tried ({cells} cells across)",
+            cfg.tolerance
+        ),
+    )
 }

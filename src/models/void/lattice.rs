@@ -167,23 +167,15 @@ pub struct Lattice {
 /// whole thickness for a single row through the slab. Slots and rectangles overlap cells
 /// exactly; a disc is sampled at 64 x 64 points of the cell.
 fn orifice_cells(bottom: &[[f64; 3]], silo: &Silo) -> (Vec<u32>, Vec<f64>) {
-    let smallest_gap = |values: &mut Vec<f64>| {
-        values.sort_by(f64::total_cmp);
-        values
-            .windows(2)
-            .map(|w| w[1] - w[0])
-            .filter(|&g| g > EPS)
-            .fold(f64::INFINITY, f64::min)
-    };
     let row_y = bottom.first().map_or(0.0, |p| p[1]);
-    let mut row_x: Vec<f64> = bottom
+    let row_x: Vec<f64> = bottom
         .iter()
         .filter(|p| (p[1] - row_y).abs() < EPS)
         .map(|p| p[0])
         .collect();
-    let mut ys: Vec<f64> = bottom.iter().map(|p| p[1]).collect();
-    let gx = smallest_gap(&mut row_x).min(silo.width());
-    let gy = smallest_gap(&mut ys);
+    let ys: Vec<f64> = bottom.iter().map(|p| p[1]).collect();
+    let gx = smallest_gap(row_x, EPS).min(silo.width());
+    let gy = smallest_gap(ys, EPS);
     let thickness = silo.thickness().unwrap_or(1.0);
     let overlap = |a: f64, b: f64, c: f64, d: f64| (b.min(d) - a.max(c)).max(0.0);
     let fraction = |p: [f64; 3]| -> f64 {
@@ -233,6 +225,17 @@ fn orifice_cells(bottom: &[[f64; 3]], silo: &Silo) -> (Vec<u32>, Vec<f64>) {
             (f > 1e-12).then_some((s as u32, if f > 1.0 - 1e-12 { 1.0 } else { f }))
         })
         .unzip()
+}
+
+/// The smallest gap above `eps` (d) between the sorted `values` (d); infinite when there is
+/// none (a single distinct value).
+fn smallest_gap(mut values: Vec<f64>, eps: f64) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|&gap| gap > eps)
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// One of `candidates` (indices into the orifice list) with probability proportional to
@@ -459,15 +462,6 @@ impl Lattice {
     /// uniform, and over one layer spacing the density of layers. A period is 0 where there
     /// is a single column or layer.
     pub fn cell(&self) -> [f64; 2] {
-        let smallest_gap = |mut values: Vec<f64>| {
-            values.sort_by(f64::total_cmp);
-            let gap = values
-                .windows(2)
-                .map(|w| w[1] - w[0])
-                .filter(|&gap| gap > EPS * self.spacing)
-                .fold(f64::INFINITY, f64::min);
-            if gap.is_finite() { gap } else { 0.0 }
-        };
         let first_layer = |k: usize| {
             self.positions
                 .get(self.layer_start[k] as usize)
@@ -478,7 +472,12 @@ impl Lattice {
             _ => 0.0,
         };
         [
-            smallest_gap(self.positions.iter().map(|p| p[0]).collect()),
+            Some(smallest_gap(
+                self.positions.iter().map(|p| p[0]).collect(),
+                EPS * self.spacing,
+            ))
+            .filter(|g| g.is_finite())
+            .unwrap_or(0.0),
             layer,
         ]
     }
