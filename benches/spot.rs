@@ -6,7 +6,8 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::RngExt;
 use siloflow::models::spot::walk::Walk;
 use siloflow::models::spot::{
-    Influence, Packing, RelaxConfig, Relaxation, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
+    Influence, Packing, RelaxConfig, Relaxation, Schedule, SpotConfig, SpotState, SpotWalk, Timing,
+    WallRule,
 };
 use siloflow::models::void::Regime;
 use siloflow::models::void::lattice::LatticeKind;
@@ -34,6 +35,7 @@ fn rycroft_config(packing: Packing, relax: RelaxConfig) -> SpotConfig {
         planar: false,
         relax,
         retire_early: true,
+        schedule: Schedule::Serial,
     }
 }
 

@@ -381,7 +381,8 @@ use rand::RngExt;
 use siloflow::models::ckm::exact::Source1d;
 use siloflow::models::spot::walk::{Calibration, Walk, WalkKind};
 use siloflow::models::spot::{
-    Influence, Packing, RelaxConfig, Relaxation, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
+    Influence, Packing, RelaxConfig, Relaxation, Schedule, SpotConfig, SpotState, SpotWalk, Timing,
+    WallRule,
 };
 use statrs::distribution::StudentsT;
 
@@ -403,6 +404,7 @@ fn spot_config(radius: f64, alpha: f64, walk: Walk, influence: Influence) -> Spo
         planar: false,
         relax: RelaxConfig::OFF,
         retire_early: true,
+        schedule: Schedule::Serial,
     }
 }
 

@@ -6,7 +6,8 @@ use siloflow::check::vm_limit;
 use siloflow::models::ckm::exact::Source1d;
 use siloflow::models::spot::walk::{Calibration, Walk, WalkKind};
 use siloflow::models::spot::{
-    Influence, Packing, RelaxConfig, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
+    Influence, Packing, RelaxConfig, Relaxation, Schedule, SpotConfig, SpotState, SpotWalk, Timing,
+    WallRule,
 };
 use siloflow::models::void::Regime;
 use siloflow::models::void::lattice::LatticeKind;
@@ -31,6 +32,7 @@ fn config(radius: f64, alpha: f64, walk: Walk, influence: Influence) -> SpotConf
         planar: false,
         relax: RelaxConfig::OFF,
         retire_early: true,
+        schedule: Schedule::Serial,
     }
 }
 
@@ -538,5 +540,91 @@ fn band_filtered_moves_give_the_same_profiles() {
             .map(|r| r[2].parse::<f64>().unwrap())
             .sum();
         assert!(flux > 0.5, "height {h}: {flux}");
+    }
+}
+
+/// The striped schedule's result is a function of the seed alone: on 1, 2 and 3 threads the
+/// same run leaves every particle, every recorded move and every counter the same, bit for
+/// bit, between walls and in a periodic slab. The silo is 40 d high, so each colour has two or
+/// three stripes moving at once (Rycroft's relaxed spot: stripes 4.2 d high, one colour's 17 d
+/// apart), and the relaxation after every move gives the tasks the most to race over.
+#[test]
+fn striped_runs_are_the_same_on_any_number_of_threads() {
+    let walk = Walk::calibrated(
+        WalkKind::Discrete {
+            dx: 1.1709,
+            dy: 1.1709,
+        },
+        1.0,
+        0.3,
+        Calibration::LongRun,
+        2,
+    );
+    for periodic in [false, true] {
+        let silo = Silo::new(
+            16.0,
+            Some(6.0),
+            40.0,
+            Orifice::Slot {
+                center_x: 8.0,
+                half_width: 3.0,
+            },
+        )
+        .unwrap()
+        .with_periodic_y(periodic)
+        .unwrap();
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut state = SpotState::new(
+                    SpotConfig {
+                        regime: Regime::Steady,
+                        relax: RelaxConfig {
+                            when: Relaxation::Every,
+                            push: 0.8,
+                        },
+                        schedule: Schedule::Stripes,
+                        ..config(2.6, 0.18, walk, Influence::Step)
+                    },
+                    &silo,
+                    None,
+                    &mut rng::stream(0, 0, 0),
+                )
+                .unwrap();
+                let mut rng = rng::stream(19, 0, 0);
+                let mut moves = std::collections::hash_map::DefaultHasher::new();
+                for _ in 0..100 {
+                    state.step(&mut rng, |id, from, to| {
+                        use std::hash::Hash;
+                        (id, from.map(f64::to_bits), to.map(f64::to_bits)).hash(&mut moves);
+                    });
+                }
+                assert!(state.drained > 20, "drained {}", state.drained);
+                assert_eq!(state.spill_count, 0, "a move left its stripe's window");
+                let positions: Vec<_> = (0..state.origins.len() as u32)
+                    .map(|id| state.position(id).map(|p| p.map(f64::to_bits)))
+                    .collect();
+                let counters = [
+                    state.steps,
+                    state.spots_inserted,
+                    state.drained,
+                    state.spot_moves,
+                    state.particle_updates,
+                    state.relaxations,
+                    state.relaxed_particles,
+                ];
+                (positions, std::hash::Hasher::finish(&moves), counters)
+            })
+        };
+        let one = run(1);
+        for threads in [2, 3] {
+            let other = run(threads);
+            assert!(one.0 == other.0, "positions differ on {threads} threads");
+            assert_eq!(one.1, other.1, "moves differ on {threads} threads");
+            assert_eq!(one.2, other.2, "counters differ on {threads} threads");
+        }
     }
 }

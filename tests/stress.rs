@@ -89,7 +89,8 @@ fn ckm_extreme_b_grids_and_heights() {
 mod particle_models {
     use siloflow::models::spot::walk::{Calibration, Walk, WalkKind};
     use siloflow::models::spot::{
-        Influence, Packing, RelaxConfig, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
+        Influence, Packing, RelaxConfig, Schedule, SpotConfig, SpotState, SpotWalk, Timing,
+        WallRule,
     };
     use siloflow::models::void::lattice::{Lattice, LatticeKind};
     use siloflow::models::void::{Regime, VoidState};
@@ -114,6 +115,7 @@ mod particle_models {
             planar: false,
             relax: RelaxConfig::OFF,
             retire_early: true,
+            schedule: Schedule::Serial,
         };
         SpotState::new(config, silo, None, &mut rng::stream(0, 0, 0)).unwrap()
     }
@@ -232,6 +234,7 @@ mod particle_models {
                 planar: false,
                 relax: RelaxConfig { when, push: 0.8 },
                 retire_early: true,
+                schedule: Schedule::Serial,
             };
             let mut rng = rng::stream(5, 0, 0);
             let mut state = SpotState::new(config, &silo, None, &mut rng).unwrap();

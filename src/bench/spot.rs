@@ -6,7 +6,7 @@ use super::{Rung, cpu, replica_rungs};
 use crate::check::ckm::relative_l2;
 use crate::models::spot::walk::{Calibration, Walk, WalkKind};
 use crate::models::spot::{
-    Influence, Packing, RelaxConfig, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
+    Influence, Packing, RelaxConfig, Schedule, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
 };
 use crate::models::void::Regime;
 use crate::models::void::lattice::LatticeKind;
@@ -46,6 +46,7 @@ fn ladder_spot(dz: f64, frozen: bool, constant_occupancy: bool) -> (Silo, SpotCo
         planar: true,
         relax: RelaxConfig::OFF,
         retire_early: true,
+        schedule: Schedule::Serial,
     };
     (silo, config)
 }

@@ -4,7 +4,7 @@
 
 use super::CheckReport;
 use crate::models::spot::{
-    Influence, Packing, RelaxConfig, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
+    Influence, Packing, RelaxConfig, Schedule, SpotConfig, SpotState, SpotWalk, Timing, WallRule,
 };
 use crate::models::void::lattice::{Lattice, LatticeKind};
 use crate::models::void::{EMPTY, Regime, VoidState};
@@ -31,6 +31,7 @@ pub fn limit_config(lattice: LatticeKind, regime: Regime) -> SpotConfig {
         planar: false,
         relax: RelaxConfig::OFF,
         retire_early: true,
+        schedule: Schedule::Serial,
     }
 }
 

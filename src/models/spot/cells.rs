@@ -11,10 +11,16 @@
 //! by the skin, so they stay exact, and a spot-model shift (~1e-3 d) costs one add instead
 //! of a cell computation. Nothing is ever rebuilt wholesale.
 //!
+//! A [`CellWindow`] is a mutable view of a run of whole cell layers: the spot model's striped
+//! schedule moves spots in windows on disjoint layers at once, one thread each.
+//!
 //! In a slab periodic in y the particles are stored wrapped into `0 <= y < T`, and the
 //! `*_images` queries look from every image `p + k T y` of the query point whose range
 //! reaches the box: a particle within range of two images (a slab thinner than twice the
 //! range) is found once through each, with its distance to that image.
+
+use std::sync::atomic::AtomicU64;
+use std::sync::atomic::Ordering::Relaxed;
 
 /// Largest distance (d, per axis) a particle may stray outside its cell before re-binning.
 pub const SKIN: f64 = 0.05;
@@ -44,15 +50,94 @@ pub struct Found {
     pub r2: f64,
 }
 
-/// Particles binned by position.
-#[derive(Debug, Clone)]
-pub struct CellList {
+/// The cells' geometry: their size and how many along each axis.
+#[derive(Debug, Clone, Copy)]
+struct Grid {
     size: f64,
     inv_size: f64,
     dims: [usize; 3],
+}
+
+impl Grid {
+    #[inline]
+    fn coord(&self, v: f64, axis: usize) -> usize {
+        ((v * self.inv_size).max(0.0) as usize).min(self.dims[axis] - 1)
+    }
+
+    #[inline]
+    fn cell_of_point(&self, p: [f64; 3]) -> usize {
+        (self.coord(p[2], 2) * self.dims[1] + self.coord(p[1], 1)) * self.dims[0]
+            + self.coord(p[0], 0)
+    }
+
+    /// Cells in one layer (one z coordinate).
+    #[inline]
+    fn layer_cells(&self) -> usize {
+        self.dims[0] * self.dims[1]
+    }
+
+    /// The lowest and highest cell coordinates that points within `reach` (d) of `p` can be
+    /// in, the z coordinates kept to `layers` (inclusive).
+    #[inline]
+    fn cell_range(&self, p: [f64; 3], reach: f64, layers: [usize; 2]) -> ([usize; 3], [usize; 3]) {
+        let corner = |sign: f64| [0, 1, 2].map(|a| self.coord(p[a] + sign * reach, a));
+        let (mut lo, mut hi) = (corner(-1.0), corner(1.0));
+        lo[2] = lo[2].max(layers[0]);
+        hi[2] = hi[2].min(layers[1]);
+        (lo, hi)
+    }
+}
+
+/// `(cell, index)` packed in one word, so that a slot can be written through a shared
+/// reference ([`CellWindow`]s of disjoint layers write the slots of disjoint particles).
+#[inline]
+fn pack(cell: u32, index: u32) -> u64 {
+    (u64::from(cell) << 32) | u64::from(index)
+}
+
+#[inline]
+fn unpack(slot: u64) -> (u32, u32) {
+    ((slot >> 32) as u32, slot as u32)
+}
+
+/// Particles binned by position.
+#[derive(Debug)]
+pub struct CellList {
+    grid: Grid,
     cells: Vec<Vec<Entry>>,
-    /// `(cell, index)` of each particle id, `cell == NOWHERE` when absent.
-    slot: Vec<(u32, u32)>,
+    /// `(cell, index)` of each particle id ([`pack`]), `cell == NOWHERE` when absent. Atomic
+    /// only so that windows on disjoint layers can share it safely; every access is
+    /// `Relaxed` (a plain load or store on x86 and ARM): a particle's slot is only ever
+    /// touched by the window that holds the particle.
+    slot: Vec<AtomicU64>,
+}
+
+impl Clone for CellList {
+    fn clone(&self) -> Self {
+        Self {
+            grid: self.grid,
+            cells: self.cells.clone(),
+            slot: self
+                .slot
+                .iter()
+                .map(|s| AtomicU64::new(s.load(Relaxed)))
+                .collect(),
+        }
+    }
+}
+
+/// A mutable window on a run of whole cell layers `layers[0]..=layers[1]` (z coordinates) of a
+/// [`CellList`]: queries see only its layers, and a particle moved out of them is handed back
+/// ([`CellWindow::rebin`]) rather than stored. Windows on disjoint layers work in parallel.
+#[derive(Debug)]
+pub struct CellWindow<'a> {
+    grid: Grid,
+    /// Index of the window's first cell in the whole list.
+    first: usize,
+    /// Lowest and highest z coordinate of its layers.
+    layers: [usize; 2],
+    cells: &'a mut [Vec<Entry>],
+    slot: &'a [AtomicU64],
 }
 
 impl CellList {
@@ -66,99 +151,99 @@ impl CellList {
             .fold(f64::INFINITY, f64::min)
             .max(target);
         Self {
-            size,
-            inv_size: 1.0 / size,
-            dims,
+            grid: Grid {
+                size,
+                inv_size: 1.0 / size,
+                dims,
+            },
             cells: vec![Vec::new(); dims.iter().product()],
-            slot: vec![(NOWHERE, 0); particles],
+            slot: (0..particles)
+                .map(|_| AtomicU64::new(pack(NOWHERE, 0)))
+                .collect(),
         }
     }
 
-    #[inline]
-    fn coord(&self, v: f64, axis: usize) -> usize {
-        ((v * self.inv_size).max(0.0) as usize).min(self.dims[axis] - 1)
+    /// The cell width (d).
+    pub fn cell_size(&self) -> f64 {
+        self.grid.size
     }
 
-    #[inline]
-    fn cell_of_point(&self, p: [f64; 3]) -> usize {
-        (self.coord(p[2], 2) * self.dims[1] + self.coord(p[1], 1)) * self.dims[0]
-            + self.coord(p[0], 0)
+    /// The z coordinate of the cell layer holding height `z` (d).
+    pub fn layer_of(&self, z: f64) -> usize {
+        self.grid.coord(z, 2)
+    }
+
+    /// The number of cell layers.
+    pub fn layers(&self) -> usize {
+        self.grid.dims[2]
+    }
+
+    /// A window on every layer.
+    pub fn window(&mut self) -> CellWindow<'_> {
+        let top = self.grid.dims[2] - 1;
+        CellWindow {
+            grid: self.grid,
+            first: 0,
+            layers: [0, top],
+            cells: &mut self.cells,
+            slot: &self.slot,
+        }
+    }
+
+    /// Windows on the layer runs `runs` (inclusive z coordinates), which must be in increasing
+    /// order and disjoint; `None` if they are not.
+    pub fn windows(&mut self, runs: &[[usize; 2]]) -> Option<Vec<CellWindow<'_>>> {
+        let per_layer = self.grid.layer_cells();
+        let mut rest: &mut [Vec<Entry>] = &mut self.cells;
+        let mut start = 0; // the first layer of `rest`
+        let mut out = Vec::with_capacity(runs.len());
+        for &[lo, hi] in runs {
+            if lo < start || hi < lo || hi >= self.grid.dims[2] {
+                return None;
+            }
+            let (_, tail) = std::mem::take(&mut rest).split_at_mut((lo - start) * per_layer);
+            let (mine, tail) = tail.split_at_mut((hi + 1 - lo) * per_layer);
+            out.push(CellWindow {
+                grid: self.grid,
+                first: lo * per_layer,
+                layers: [lo, hi],
+                cells: mine,
+                slot: &self.slot,
+            });
+            rest = tail;
+            start = hi + 1;
+        }
+        Some(out)
     }
 
     /// Puts particle `id` at `p` (d).
     pub fn insert(&mut self, id: u32, p: [f64; 3]) {
-        let cell = self.cell_of_point(p);
-        self.slot[id as usize] = (cell as u32, self.cells[cell].len() as u32);
-        self.cells[cell].push(Entry {
-            position: p,
-            id,
-            drift: 0.0,
-        });
+        let stored = self.window().insert(id, p);
+        debug_assert!(stored, "the whole list's window holds every point");
     }
 
     /// Takes particle `id` out.
     pub fn remove(&mut self, id: u32) {
-        let (cell, index) = self.slot[id as usize];
-        if cell == NOWHERE {
-            return;
-        }
-        let list = &mut self.cells[cell as usize];
-        list.swap_remove(index as usize);
-        if let Some(moved) = list.get(index as usize) {
-            self.slot[moved.id as usize] = (cell, index);
-        }
-        self.slot[id as usize] = (NOWHERE, 0);
+        self.window().remove(id)
     }
 
     /// Where particle `id` is (d), if present.
     #[inline]
     pub fn position(&self, id: u32) -> Option<[f64; 3]> {
-        let (cell, index) = self.slot[id as usize];
+        let (cell, index) = unpack(self.slot[id as usize].load(Relaxed));
         (cell != NOWHERE).then(|| self.cells[cell as usize][index as usize].position)
-    }
-
-    /// The entry a query found.
-    #[inline]
-    pub fn entry(&self, found: &Found) -> Entry {
-        self.cells[found.cell as usize][found.index as usize]
-    }
-
-    /// Moves a found entry to `p` (d), a step of largest component `step` (d), without
-    /// re-binning; returns whether its drift now exceeds the skin (re-bin it with
-    /// [`CellList::rebin`] once the query's results are no longer needed, since re-binning
-    /// moves entries).
-    #[inline]
-    pub fn set_position(&mut self, found: &Found, p: [f64; 3], step: f64) -> bool {
-        let e = &mut self.cells[found.cell as usize][found.index as usize];
-        e.position = p;
-        e.drift += step as f32;
-        e.drift > SKIN as f32
-    }
-
-    /// Moves particle `id` to the cell its stored position belongs to, drift reset.
-    pub fn rebin(&mut self, id: u32) {
-        if let Some(p) = self.position(id) {
-            self.remove(id);
-            self.insert(id, p);
-        }
-    }
-
-    /// The lowest and highest cell coordinates that points within `reach` (d) of `p` can be in.
-    #[inline]
-    fn cell_range(&self, p: [f64; 3], reach: f64) -> ([usize; 3], [usize; 3]) {
-        let corner = |sign: f64| [0, 1, 2].map(|a| self.coord(p[a] + sign * reach, a));
-        (corner(-1.0), corner(1.0))
     }
 
     /// Some particle within `range` (d) of `p`, if any (the lattice walk's occupancy test).
     pub fn first_within(&self, p: [f64; 3], range: f64) -> Option<u32> {
         let range2 = range * range;
         let reach = range + SKIN;
-        let (lo, hi) = self.cell_range(p, reach);
+        let (lo, hi) = self.grid.cell_range(p, reach, [0, self.grid.dims[2] - 1]);
+        let dims = self.grid.dims;
         for cz in lo[2]..=hi[2] {
             for cy in lo[1]..=hi[1] {
                 for cx in lo[0]..=hi[0] {
-                    let cell = (cz * self.dims[1] + cy) * self.dims[0] + cx;
+                    let cell = (cz * dims[1] + cy) * dims[0] + cx;
                     for e in &self.cells[cell] {
                         let r2 = (e.position[0] - p[0]).powi(2)
                             + (e.position[1] - p[1]).powi(2)
@@ -173,26 +258,208 @@ impl CellList {
         None
     }
 
+    /// [`CellList::first_within`] in a box periodic in y with `period` (d).
+    pub fn first_within_images(&self, p: [f64; 3], range: f64, period: f64) -> Option<u32> {
+        image_shifts(p[1], range + SKIN, period)
+            .find_map(|shift| self.first_within([p[0], p[1] + shift, p[2]], range))
+    }
+
     /// Writes to `out[..count]` every particle within `range` (d) of `p` (squared distance
-    /// `<= range^2`) and returns `count`, skipping cells entirely out of range (by more than
-    /// the skin allows). `out` is scratch: it only grows, and entries past `count` are junk.
+    /// `<= range^2`) and returns `count` (see [`CellWindow::query`]).
+    pub fn query(&self, p: [f64; 3], range: f64, out: &mut Vec<Found>) -> usize {
+        let top = self.grid.dims[2] - 1;
+        query_into(&self.grid, &self.cells, 0, [0, top], p, range, out, 0)
+    }
+}
+
+/// The images `y + k period` of a query at height `y` (d) whose range (d) reaches the box
+/// `0 <= y < period`, as shifts `k period` (d).
+fn image_shifts(y: f64, range: f64, period: f64) -> impl Iterator<Item = f64> {
+    let lo = ((-range - y) / period).floor() as i64;
+    let hi = ((period + range - y) / period).ceil() as i64;
+    (lo..=hi)
+        .map(move |k| k as f64 * period)
+        .filter(move |&shift| y + shift + range >= 0.0 && y + shift - range <= period)
+}
+
+/// The query of [`CellWindow::query`] over `cells`, the cells of layers `layers` (inclusive)
+/// whose first is cell `first` of the whole list, appending after the first `start` entries
+/// of `out`; returns the new count.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn query_into(
+    grid: &Grid,
+    cells: &[Vec<Entry>],
+    first: usize,
+    layers: [usize; 2],
+    p: [f64; 3],
+    range: f64,
+    out: &mut Vec<Found>,
+    start: usize,
+) -> usize {
+    let range2 = range * range;
+    let reach = range + SKIN;
+    let prune2 = (range + 3f64.sqrt() * SKIN).powi(2);
+    let (lo, hi) = grid.cell_range(p, reach, layers);
+    // Squared distance from p to the slab of cell c along one axis.
+    let gap = |c: usize, v: f64, axis: usize| {
+        let a = c as f64 * grid.size;
+        let b = if c + 1 == grid.dims[axis] {
+            f64::INFINITY
+        } else {
+            a + grid.size
+        };
+        let d = if v < a {
+            a - v
+        } else if v > b {
+            v - b
+        } else {
+            0.0
+        };
+        d * d
+    };
+    let mut count = start;
+    for cz in lo[2]..=hi[2] {
+        let gz = gap(cz, p[2], 2);
+        for cy in lo[1]..=hi[1] {
+            let gy = gz + gap(cy, p[1], 1);
+            if gy > prune2 {
+                continue;
+            }
+            let row = (cz * grid.dims[1] + cy) * grid.dims[0];
+            for cx in lo[0]..=hi[0] {
+                if gy + gap(cx, p[0], 0) > prune2 {
+                    continue;
+                }
+                let cell = row + cx;
+                let entries = &cells[cell - first];
+                if out.len() < count + entries.len() {
+                    out.resize(
+                        2 * (count + entries.len()),
+                        Found {
+                            cell: 0,
+                            index: 0,
+                            r2: 0.0,
+                        },
+                    );
+                }
+                // Branch-free compaction: about half the candidates are inside, so a
+                // branch on it would be mispredicted half the time.
+                let slots = &mut out[count..count + entries.len()];
+                let mut k = 0;
+                for (index, e) in entries.iter().enumerate() {
+                    let r2 = (e.position[0] - p[0]).powi(2)
+                        + (e.position[1] - p[1]).powi(2)
+                        + (e.position[2] - p[2]).powi(2);
+                    slots[k] = Found {
+                        cell: cell as u32,
+                        index: index as u32,
+                        r2,
+                    };
+                    k += (r2 <= range2) as usize;
+                }
+                count += k;
+            }
+        }
+    }
+    count
+}
+
+impl CellWindow<'_> {
+    /// The cells of `cell`, a cell index of the whole list inside the window.
+    #[inline]
+    fn list(&mut self, cell: u32) -> &mut Vec<Entry> {
+        &mut self.cells[cell as usize - self.first]
+    }
+
+    /// Puts particle `id` at `p` (d); returns `false` (and stores nothing) when `p`'s cell
+    /// lies outside the window.
+    pub fn insert(&mut self, id: u32, p: [f64; 3]) -> bool {
+        let z = self.grid.coord(p[2], 2);
+        if z < self.layers[0] || z > self.layers[1] {
+            return false;
+        }
+        let cell = self.grid.cell_of_point(p) as u32;
+        let list = self.list(cell);
+        let index = list.len() as u32;
+        list.push(Entry {
+            position: p,
+            id,
+            drift: 0.0,
+        });
+        self.slot[id as usize].store(pack(cell, index), Relaxed);
+        true
+    }
+
+    /// Takes particle `id` out (it must be in the window, or absent).
+    pub fn remove(&mut self, id: u32) {
+        let (cell, index) = unpack(self.slot[id as usize].load(Relaxed));
+        if cell == NOWHERE {
+            return;
+        }
+        let list = self.list(cell);
+        list.swap_remove(index as usize);
+        if let Some(moved) = list.get(index as usize) {
+            let moved = moved.id;
+            self.slot[moved as usize].store(pack(cell, index), Relaxed);
+        }
+        self.slot[id as usize].store(pack(NOWHERE, 0), Relaxed);
+    }
+
+    /// Where particle `id` is (d), if present (it must be in the window, or absent).
+    #[inline]
+    pub fn position(&self, id: u32) -> Option<[f64; 3]> {
+        let (cell, index) = unpack(self.slot[id as usize].load(Relaxed));
+        (cell != NOWHERE).then(|| self.cells[cell as usize - self.first][index as usize].position)
+    }
+
+    /// The entry a query found.
+    #[inline]
+    pub fn entry(&self, found: &Found) -> Entry {
+        self.cells[found.cell as usize - self.first][found.index as usize]
+    }
+
+    /// Moves a found entry to `p` (d), a step of largest component `step` (d), without
+    /// re-binning; returns whether its drift now exceeds the skin (re-bin it with
+    /// [`CellWindow::rebin`] once the query's results are no longer needed, since re-binning
+    /// moves entries).
+    #[inline]
+    pub fn set_position(&mut self, found: &Found, p: [f64; 3], step: f64) -> bool {
+        let e = &mut self.cells[found.cell as usize - self.first][found.index as usize];
+        e.position = p;
+        e.drift += step as f32;
+        e.drift > SKIN as f32
+    }
+
+    /// Moves particle `id` to the cell its stored position belongs to, drift reset. If that
+    /// cell lies outside the window the particle is taken out and its position returned, for
+    /// the caller to insert once the window is gone.
+    pub fn rebin(&mut self, id: u32) -> Option<[f64; 3]> {
+        let p = self.position(id)?;
+        self.remove(id);
+        (!self.insert(id, p)).then_some(p)
+    }
+
+    /// Writes to `out[..count]` every particle within `range` (d) of `p` (squared distance
+    /// `<= range^2`) in the window's layers and returns `count`, skipping cells entirely out of
+    /// range (by more than the skin allows). `out` is scratch: it only grows, and entries past
+    /// `count` are junk.
     #[inline]
     pub fn query(&self, p: [f64; 3], range: f64, out: &mut Vec<Found>) -> usize {
-        self.query_into(p, range, out, 0)
+        query_into(
+            &self.grid,
+            self.cells,
+            self.first,
+            self.layers,
+            p,
+            range,
+            out,
+            0,
+        )
     }
 
-    /// The images `y + k period` of a query at height `y` (d) whose range (d) reaches the box
-    /// `0 <= y < period`, as shifts `k period` (d).
-    fn image_shifts(y: f64, range: f64, period: f64) -> impl Iterator<Item = f64> {
-        let lo = ((-range - y) / period).floor() as i64;
-        let hi = ((period + range - y) / period).ceil() as i64;
-        (lo..=hi)
-            .map(move |k| k as f64 * period)
-            .filter(move |&shift| y + shift + range >= 0.0 && y + shift - range <= period)
-    }
-
-    /// [`CellList::query`] in a box periodic in y with `period` (d): every (particle, image of
-    /// `p`) pair within `range`, so a particle near two images of `p` is found twice, each
+    /// [`CellWindow::query`] in a box periodic in y with `period` (d): every (particle, image
+    /// of `p`) pair within `range`, so a particle near two images of `p` is found twice, each
     /// time with its squared distance to that image. Returns the count.
     pub fn query_images(
         &self,
@@ -202,86 +469,18 @@ impl CellList {
         out: &mut Vec<Found>,
     ) -> usize {
         let mut count = 0;
-        for shift in Self::image_shifts(p[1], range, period) {
-            count = self.query_into([p[0], p[1] + shift, p[2]], range, out, count);
-        }
-        count
-    }
-
-    /// [`CellList::first_within`] in a box periodic in y with `period` (d).
-    pub fn first_within_images(&self, p: [f64; 3], range: f64, period: f64) -> Option<u32> {
-        Self::image_shifts(p[1], range + SKIN, period)
-            .find_map(|shift| self.first_within([p[0], p[1] + shift, p[2]], range))
-    }
-
-    /// [`CellList::query`] appending after the first `start` entries of `out`; returns the
-    /// new count.
-    #[inline]
-    fn query_into(&self, p: [f64; 3], range: f64, out: &mut Vec<Found>, start: usize) -> usize {
-        let range2 = range * range;
-        let reach = range + SKIN;
-        let prune2 = (range + 3f64.sqrt() * SKIN).powi(2);
-        let (lo, hi) = self.cell_range(p, reach);
-        // Squared distance from p to the slab of cell c along one axis.
-        let gap = |c: usize, v: f64, axis: usize| {
-            let a = c as f64 * self.size;
-            let b = if c + 1 == self.dims[axis] {
-                f64::INFINITY
-            } else {
-                a + self.size
-            };
-            let d = if v < a {
-                a - v
-            } else if v > b {
-                v - b
-            } else {
-                0.0
-            };
-            d * d
-        };
-        let mut count = start;
-        for cz in lo[2]..=hi[2] {
-            let gz = gap(cz, p[2], 2);
-            for cy in lo[1]..=hi[1] {
-                let gy = gz + gap(cy, p[1], 1);
-                if gy > prune2 {
-                    continue;
-                }
-                let row = (cz * self.dims[1] + cy) * self.dims[0];
-                for cx in lo[0]..=hi[0] {
-                    if gy + gap(cx, p[0], 0) > prune2 {
-                        continue;
-                    }
-                    let cell = row + cx;
-                    let entries = &self.cells[cell];
-                    if out.len() < count + entries.len() {
-                        out.resize(
-                            2 * (count + entries.len()),
-                            Found {
-                                cell: 0,
-                                index: 0,
-                                r2: 0.0,
-                            },
-                        );
-                    }
-                    // Branch-free compaction: about half the candidates are inside, so a
-                    // branch on it would be mispredicted half the time.
-                    let slots = &mut out[count..count + entries.len()];
-                    let mut k = 0;
-                    for (index, e) in entries.iter().enumerate() {
-                        let r2 = (e.position[0] - p[0]).powi(2)
-                            + (e.position[1] - p[1]).powi(2)
-                            + (e.position[2] - p[2]).powi(2);
-                        slots[k] = Found {
-                            cell: cell as u32,
-                            index: index as u32,
-                            r2,
-                        };
-                        k += (r2 <= range2) as usize;
-                    }
-                    count += k;
-                }
-            }
+        for shift in image_shifts(p[1], range, period) {
+            let q = [p[0], p[1] + shift, p[2]];
+            count = query_into(
+                &self.grid,
+                self.cells,
+                self.first,
+                self.layers,
+                q,
+                range,
+                out,
+                count,
+            );
         }
         count
     }

@@ -82,6 +82,17 @@ pub enum Relaxation {
     OneIn(u32),
 }
 
+/// The order in which the spots of a step move.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Schedule {
+    /// One after another in a freshly shuffled order (the thesis, Rycroft et al.).
+    Serial,
+    /// In horizontal stripes, those of one colour at once on as many threads as there are
+    /// (see `SpotState::step_striped`): the same for any thread count, statistically the
+    /// serial order. Free walks only.
+    Stripes,
+}
+
 /// How the packing is relaxed after spot moves (Rycroft et al. 2006).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RelaxConfig {
@@ -136,6 +147,8 @@ pub struct SpotConfig {
     /// looked at plus their range (exact there: nothing lower depends on them); `false` keeps
     /// them to the top of the packing. A moving packing keeps them always.
     pub retire_early: bool,
+    /// The order in which a step's spots move.
+    pub schedule: Schedule,
 }
 
 /// Distance (d) a spot's centre keeps from the side walls: the wall buffer, or a full radius

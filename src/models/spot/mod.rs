@@ -49,11 +49,12 @@ pub mod settings;
 mod shift;
 mod state;
 mod step;
+mod stripes;
 pub mod walk;
 
 pub use config::{
-    Influence, Packing, RelaxConfig, Relaxation, SpotConfig, SpotWalk, Timing, WallRule,
+    Influence, Packing, RelaxConfig, Relaxation, Schedule, SpotConfig, SpotWalk, Timing, WallRule,
 };
 pub use model::SpotModel;
-pub use shift::{EveryMove, ShiftSink};
+pub use shift::{EveryMove, ShiftSink, SplitSink};
 pub use state::{ShiftStats, Spot, SpotState};

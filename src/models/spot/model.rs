@@ -2,7 +2,7 @@
 //! detection, the view the probes see, work counters and the manifest's description).
 
 use super::config::{Relaxation, SpotConfig, SpotWalk};
-use super::shift::ShiftSink;
+use super::shift::{ShiftSink, SplitSink};
 use super::state::SpotState;
 use crate::error::{Error, Result};
 use crate::model::{
@@ -130,14 +130,13 @@ impl Model for SpotModel {
         if self.needs.contains(Needs::VELOCITY) {
             // The driver observes after every step, so this is the probes' step number.
             let all = self.filter.all_on_step(state.steps + 1);
-            state.step_into(
-                rng,
-                &mut Recorder {
-                    moves: &mut self.moves,
-                    filter: &self.filter,
-                    all,
-                },
-            );
+            let mut recorder = Recorder {
+                moves: std::mem::take(&mut self.moves),
+                filter: &self.filter,
+                all,
+            };
+            state.step_into(rng, &mut recorder);
+            self.moves = recorder.moves;
         } else {
             state.step(rng, |_, _, _| {});
         }
@@ -259,7 +258,7 @@ impl Model for SpotModel {
 /// The model's sink: records the moves the probes' [`MoveFilter`] asks for, as [`Move`]s
 /// (every move on the steps it reads all of, elsewhere those with midpoints in its bands).
 struct Recorder<'a> {
-    moves: &'a mut Vec<Move>,
+    moves: Vec<Move>,
     filter: &'a MoveFilter,
     /// Every move of this step is read.
     all: bool,
@@ -281,5 +280,21 @@ impl ShiftSink for Recorder<'_> {
                 to: Point3::from(to),
             });
         }
+    }
+}
+
+impl<'a> SplitSink for Recorder<'a> {
+    type Part = Recorder<'a>;
+
+    fn part(&self) -> Self {
+        Recorder {
+            moves: Vec::new(),
+            filter: self.filter,
+            all: self.all,
+        }
+    }
+
+    fn absorb(&mut self, mut part: Self) {
+        self.moves.append(&mut part.moves);
     }
 }

@@ -5,7 +5,8 @@
 
 use super::walk::{Calibration, Walk, WalkKind};
 use super::{
-    Influence, Packing, RelaxConfig, Relaxation, SpotConfig, SpotModel, SpotWalk, Timing, WallRule,
+    Influence, Packing, RelaxConfig, Relaxation, Schedule, SpotConfig, SpotModel, SpotWalk, Timing,
+    WallRule,
 };
 use crate::budget::{Footprint, RunPlan};
 use crate::error::InvalidField;
@@ -93,6 +94,11 @@ pub struct SpotSpec {
     /// (default); `false` keeps them. A moving packing keeps them always.
     #[serde(default = "default_true")]
     pub retire_early: bool,
+    /// `serial` (default: spots move one after another in a shuffled order) or `stripes`
+    /// (spots in horizontal stripes far enough apart move at once, one thread each; free
+    /// walks only).
+    #[serde(default = "default_schedule")]
+    pub schedule: String,
 }
 
 fn default_packing() -> String {
@@ -124,6 +130,9 @@ fn default_mode() -> String {
 }
 fn default_relaxation() -> String {
     "off".into()
+}
+fn default_schedule() -> String {
+    "serial".into()
 }
 fn default_relax_push() -> f64 {
     0.8
@@ -178,6 +187,7 @@ impl ModelTable for SpotSpec {
         check_fit(v, path, silo, radius, walls, planar, influence)?;
         let regime = parse_regime(field(path, "regime"), &v.regime)?;
         let relax = parse_relaxation(v, path, walk)?;
+        let schedule = parse_schedule(v, path, walk)?;
         if packing == Packing::Random && walk == SpotWalk::Lattice {
             return Err(bad(
                 field(path, "packing"),
@@ -202,6 +212,7 @@ impl ModelTable for SpotSpec {
             planar,
             relax,
             retire_early: v.retire_early,
+            schedule,
         })
     }
 }
@@ -408,6 +419,23 @@ fn parse_timing(v: &SpotSpec, path: &str, walk: SpotWalk) -> Result<Timing, Inva
         ));
     }
     Ok(timing)
+}
+
+/// `schedule`; the lattice walk moves serially (its spots queue behind each other on sites).
+fn parse_schedule(v: &SpotSpec, path: &str, walk: SpotWalk) -> Result<Schedule, InvalidField> {
+    let schedule = choose(
+        field(path, "schedule"),
+        "schedule",
+        &v.schedule,
+        &[("serial", Schedule::Serial), ("stripes", Schedule::Stripes)],
+    )?;
+    if schedule == Schedule::Stripes && walk == SpotWalk::Lattice {
+        return Err(bad(
+            field(path, "schedule"),
+            "the lattice walk's spots queue behind each other on the lattice's sites, which stripes moving at once would not see; use schedule = \"serial\"",
+        ));
+    }
+    Ok(schedule)
 }
 
 /// `walls`, with `wall_buffer` for `truncate`.

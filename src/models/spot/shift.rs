@@ -10,12 +10,14 @@
 //! image's line of centres, with no front and back walls.
 
 use super::SpotState;
-use super::cells::Found;
-use super::config::{Influence, Relaxation, influence_range};
-use super::relax;
-use super::state::{R_P, ShiftStats};
+use super::cells::{CellWindow, Found};
+use super::config::{Influence, Relaxation, SpotConfig, Timing, influence_range, wall_margin};
+use super::relax::{self, Relaxer};
+use super::state::{R_P, ShiftStats, Spot};
+use super::walk::Walk;
 use crate::models::void::Regime;
 use crate::rng::SimRng;
+use crate::silo::Silo;
 use rand::RngExt;
 
 /// What sees the particle moves of a spot step: each move is offered to
@@ -43,15 +45,107 @@ impl<F: FnMut(u32, [f64; 3], [f64; 3])> ShiftSink for EveryMove<F> {
     }
 }
 
-impl SpotState {
+/// A sink whose moves can be gathered in parts, one per task of a striped step
+/// (`SpotState::step_striped`), and taken back in a fixed order, so that what it sees does not
+/// depend on the number of threads.
+pub trait SplitSink: ShiftSink {
+    /// A sink for one task's moves.
+    type Part: ShiftSink + Send;
+    /// An empty part that wants what this sink wants.
+    fn part(&self) -> Self::Part;
+    /// Takes in a part's moves, after those taken before.
+    fn absorb(&mut self, part: Self::Part);
+}
+
+/// The moves `(id, from, to)` (d) of one task, kept in order.
+#[derive(Debug, Default)]
+pub struct MoveList(pub Vec<(u32, [f64; 3], [f64; 3])>);
+
+impl ShiftSink for MoveList {
+    #[inline(always)]
+    fn record(&mut self, id: u32, from: [f64; 3], to: [f64; 3]) {
+        self.0.push((id, from, to));
+    }
+}
+
+impl<F: FnMut(u32, [f64; 3], [f64; 3])> SplitSink for EveryMove<F> {
+    type Part = MoveList;
+    fn part(&self) -> MoveList {
+        MoveList::default()
+    }
+    fn absorb(&mut self, part: MoveList) {
+        for (id, from, to) in part.0 {
+            (self.0)(id, from, to);
+        }
+    }
+}
+
+/// What a spot move reads and never writes: the configuration and the silo's geometry.
+#[derive(Clone, Copy)]
+pub(super) struct MoveEnv<'a> {
+    pub config: &'a SpotConfig,
+    pub silo: &'a Silo,
+    /// Width and thickness (d; thickness 0 in 2D and in a periodic slab).
+    pub walls: [f64; 2],
+    /// The period in y (d) of a periodic slab.
+    pub period_y: Option<f64>,
+    /// The lattice walk's entry columns outside the opening (see `SpotState`).
+    pub entry_columns: &'a [[f64; 2]],
+}
+
+/// A spot move's scratch space and what it leaves to be settled: one per thread, reused
+/// between moves so that the hot path never allocates once it has seen its largest
+/// neighbourhood. [`SpotState`] takes in its counters, drained and spilled particles
+/// (`SpotState::absorb`).
+#[derive(Debug, Clone, Default)]
+pub(super) struct Worker {
+    /// The relaxation pass and its local grid.
+    relaxer: Relaxer,
+    /// Scratch of a relaxation: the particles found around the move, mobile ones first.
+    relax_found: Vec<Found>,
+    /// Scratch of a relaxation: their positions (d).
+    relax_points: Vec<[f64; 3]>,
+    /// Scratch of a relaxation: the moves (d) the pass gives them.
+    relax_moves: Vec<[f64; 3]>,
+    /// Scratch of a shift: the particles within the spot's range.
+    found: Vec<Found>,
+    /// Particles a shift moved out of their cells, to re-bin once the query is done.
+    rebin: Vec<u32>,
+    /// Particles a shift moved out through the orifice, to drain once the query is done.
+    leaving: Vec<u32>,
+    /// Particles drained through the orifice, in order.
+    pub drained: Vec<u32>,
+    /// Particles moved out of the window's layers (id, position in d), to insert once it is
+    /// gone (a striped step's windows leave a margin no realistic move crosses).
+    pub spilled: Vec<(u32, [f64; 3])>,
+    /// Spot moves made (waits are not moves).
+    pub spot_moves: u64,
+    /// Particle shifts applied (or, frozen, computed).
+    pub particle_updates: u64,
+    /// Relaxation passes run.
+    pub relaxations: u64,
+    /// Mobile particles the relaxation passes moved (or examined).
+    pub relaxed_particles: u64,
+}
+
+/// A spot move in the making: the environment, the cells it may change and its scratch.
+pub(super) struct Mover<'e, 'w> {
+    pub env: MoveEnv<'e>,
+    pub cells: CellWindow<'w>,
+    pub work: &'w mut Worker,
+}
+
+impl Mover<'_, '_> {
     /// The influence range (d).
-    pub fn range(&self) -> f64 {
-        influence_range(&self.config)
+    #[inline]
+    fn range(&self) -> f64 {
+        influence_range(self.env.config)
     }
 
     /// A spot's weight for a particle at squared distance `r2` (d^2) from its centre.
+    #[inline]
     fn weight(&self, r2: f64) -> f64 {
-        match self.config.influence {
+        match self.env.config.influence {
             Influence::Step => 1.0,
             Influence::Bump { cutoff } => {
                 let s = 1.0 - r2 / (cutoff * cutoff);
@@ -61,25 +155,15 @@ impl SpotState {
     }
 
     /// Shifts the particles around `centre` (d) by `-alpha w_i d_s / sum w` for a spot move
-    /// `d_s` (d); `on_shift(id, from, to)` sees every shift. Frozen: computed, not applied.
-    pub fn shift(
-        &mut self,
-        centre: [f64; 3],
-        d_s: [f64; 3],
-        on_shift: impl FnMut(u32, [f64; 3], [f64; 3]),
-    ) -> ShiftStats {
-        self.shift_into(centre, d_s, &mut EveryMove(on_shift))
-    }
-
-    /// [`Self::shift`] into a sink.
+    /// `d_s` (d) into `sink`. Frozen: computed, not applied.
     pub fn shift_into(
         &mut self,
         centre: [f64; 3],
         d_s: [f64; 3],
         sink: &mut impl ShiftSink,
     ) -> ShiftStats {
-        let mut scratch = std::mem::take(&mut self.found);
-        let count = match self.period_y {
+        let mut scratch = std::mem::take(&mut self.work.found);
+        let count = match self.env.period_y {
             Some(t) => self
                 .cells
                 .query_images(centre, self.range(), t, &mut scratch),
@@ -91,18 +175,19 @@ impl SpotState {
             ..ShiftStats::default()
         };
         if count == 0 {
-            self.found = scratch;
+            self.work.found = scratch;
             return stats;
         }
-        let step = matches!(self.config.influence, Influence::Step);
+        let config = self.env.config;
+        let step = matches!(config.influence, Influence::Step);
         // Weights are cheap: computed again in the loop rather than stored.
-        let total = match self.config.constant_occupancy {
+        let total = match config.constant_occupancy {
             Some(n) => n,
             None if step => count as f64,
             None => found.iter().map(|f| self.weight(f.r2)).sum(),
         };
-        let scale = -self.config.alpha / total;
-        let frozen = self.config.frozen;
+        let scale = -config.alpha / total;
+        let frozen = config.frozen;
         // A shifted particle starts within the range of the centre's height and moves by at
         // most |scale d_s,z| (w <= 1) or up to the floor's R_P (confinement): its midpoint
         // lies within this of the centre's height (1 d to spare).
@@ -124,8 +209,8 @@ impl SpotState {
                 self.place(f, entry.id, to, d);
             }
         }
-        self.particle_updates += count as u64;
-        self.found = scratch;
+        self.work.particle_updates += count as u64;
+        self.work.found = scratch;
         self.settle_moved();
         stats
     }
@@ -136,7 +221,7 @@ impl SpotState {
     fn place(&mut self, f: &Found, id: u32, mut to: [f64; 3], d: [f64; 3]) {
         // Across the seam of a periodic slab: back into the period, and into the cell there.
         let mut wrapped = false;
-        if let Some(t) = self.period_y
+        if let Some(t) = self.env.period_y
             && !(0.0..t).contains(&to[1])
         {
             to[1] = crate::silo::wrap(to[1], t);
@@ -144,62 +229,53 @@ impl SpotState {
         }
         let (to, leaves) = self.confine(to);
         if leaves {
-            self.leaving.push(id);
+            self.work.leaving.push(id);
         }
         let step = d[0].abs().max(d[1].abs()).max(d[2].abs());
         if self.cells.set_position(f, to, step) || wrapped {
-            self.rebin.push(id);
+            self.work.rebin.push(id);
         }
     }
 
     /// Re-bins and drains the particles [`Self::place`] queued: entries move only once a
     /// query's slots are no longer needed.
     fn settle_moved(&mut self) {
-        for id in std::mem::take(&mut self.rebin) {
-            self.cells.rebin(id);
+        let rebin = std::mem::take(&mut self.work.rebin);
+        for &id in &rebin {
+            if let Some(p) = self.cells.rebin(id) {
+                self.work.spilled.push((id, p));
+            }
         }
-        let leaving = std::mem::take(&mut self.leaving);
+        self.work.rebin = rebin;
+        self.work.rebin.clear();
+        let leaving = std::mem::take(&mut self.work.leaving);
         for &id in &leaving {
             // A particle shifted through two images of a spot is queued twice: drain it once.
             if self.cells.position(id).is_none() {
                 continue;
             }
             self.cells.remove(id);
-            self.drained += 1;
-            if self.config.regime == Regime::Steady {
-                self.waiting.push_back(id);
-            }
+            self.work.drained.push(id);
         }
-        self.leaving = leaving;
-        self.leaving.clear();
+        self.work.leaving = leaving;
+        self.work.leaving.clear();
     }
 
-    /// Relaxes the packing around `centre` (d), Rycroft et al. 2006: the particles within
-    /// `r_s + d` are mobile, those in the next 1 d shell fixed; one Jacobi pass pushes every
-    /// overlapping pair apart by `push` times its overlap (half each between mobile particles)
-    /// and particles off the walls. `on_shift(id, from, to)` sees every move.
-    pub fn relax(&mut self, centre: [f64; 3], on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
-        self.relax_into(centre, &mut EveryMove(on_shift))
-    }
-
-    /// [`Self::relax`] into a sink (which filters each move itself: no bound on the heights
-    /// is asked for).
+    /// Relaxes the packing around `centre` (d), Rycroft et al. 2006 (see
+    /// [`SpotState::relax`]), into `sink` (which filters each move itself: no bound on the
+    /// heights is asked for).
     pub fn relax_into(&mut self, centre: [f64; 3], sink: &mut impl ShiftSink) {
-        // Mobile: everything the move shifted (r_s, or the bump's cutoff) plus one diameter.
-        let shifted = match self.config.influence {
-            Influence::Step => self.config.radius,
-            Influence::Bump { cutoff } => cutoff,
-        };
-        let mobile_range = shifted + 1.0;
-        let mut found = std::mem::take(&mut self.relax_found);
-        let count = match self.period_y {
+        let config = self.env.config;
+        let mobile_range = relax_mobile_range(config);
+        let mut found = std::mem::take(&mut self.work.relax_found);
+        let count = match self.env.period_y {
             Some(t) => self
                 .cells
                 .query_images(centre, mobile_range + 1.0, t, &mut found),
             None => self.cells.query(centre, mobile_range + 1.0, &mut found),
         };
         found.truncate(count);
-        if self.period_y.is_some() {
+        if self.env.period_y.is_some() {
             // Each particle once, at its distance to the nearest image of the centre.
             found.sort_unstable_by(|a, b| {
                 (a.cell, a.index, a.r2)
@@ -216,19 +292,23 @@ impl SpotState {
                 mobile += 1;
             }
         }
-        let mut points = std::mem::take(&mut self.relax_points);
+        let mut points = std::mem::take(&mut self.work.relax_points);
         points.clear();
         points.extend(found.iter().map(|f| self.cells.entry(f).position));
-        let [w, t] = self.walls;
-        let push = self.config.relax.push;
-        let silo = &self.silo;
-        let mut moves = std::mem::take(&mut self.relax_moves);
+        let [w, t] = self.env.walls;
+        let push = config.relax.push;
+        let silo = self.env.silo;
+        let mut moves = std::mem::take(&mut self.work.relax_moves);
         let wall = |p| relax::wall_push(p, w, t, push, |x, y| silo.orifice_contains(x, y));
-        match self.period_y {
+        match self.env.period_y {
             Some(period) => self
+                .work
                 .relaxer
                 .pass_periodic_y(&points, mobile, push, period, wall, &mut moves),
-            None => self.relaxer.pass(&points, mobile, push, wall, &mut moves),
+            None => self
+                .work
+                .relaxer
+                .pass(&points, mobile, push, wall, &mut moves),
         }
         for (k, &d) in moves.iter().enumerate() {
             if d == [0.0; 3] {
@@ -240,17 +320,17 @@ impl SpotState {
             sink.record(id, from, to);
             self.place(&found[k], id, to, d);
         }
-        self.relaxations += 1;
-        self.relaxed_particles += mobile as u64;
-        self.relax_found = found;
-        self.relax_points = points;
-        self.relax_moves = moves;
+        self.work.relaxations += 1;
+        self.work.relaxed_particles += mobile as u64;
+        self.work.relax_found = found;
+        self.work.relax_points = points;
+        self.work.relax_moves = moves;
         self.settle_moved();
     }
 
     /// Shifts the particles for a spot move `d_s` (d) about `centre` (d), then relaxes the
     /// packing there if this move is one the configuration relaxes after.
-    pub(super) fn move_particles(
+    pub fn move_particles(
         &mut self,
         centre: [f64; 3],
         d_s: [f64; 3],
@@ -262,7 +342,7 @@ impl SpotState {
             // Nothing moved (a late shift's first step): nothing to relax.
             return;
         }
-        let relax = match self.config.relax.when {
+        let relax = match self.env.config.relax.when {
             Relaxation::Off => false,
             Relaxation::Every => true,
             Relaxation::OneIn(k) => rng.random_range(0..k) == 0,
@@ -272,11 +352,84 @@ impl SpotState {
         }
     }
 
+    /// Moves a freely walking `spot` one step of `walk` and shifts (and relaxes) the particles
+    /// about it; returns `false` when the step took it above `retire_above` (d) and it
+    /// retired instead (paying a late shift still owed).
+    pub fn advance(
+        &mut self,
+        spot: &mut Spot,
+        walk: &Walk,
+        retire_above: f64,
+        rng: &mut SimRng,
+        sink: &mut impl ShiftSink,
+    ) -> bool {
+        let config = self.env.config;
+        let silo = self.env.silo;
+        let margin = wall_margin(config);
+        let (w, t) = (silo.width(), silo.thickness().unwrap_or(0.0));
+        let h = walk.next(spot.last_step, rng);
+        spot.last_step = h;
+        let mut target = [
+            spot.position[0] + h[0],
+            spot.position[1] + h[1],
+            spot.position[2] + walk.dz,
+        ];
+        target[0] = target[0].clamp(margin, w - margin);
+        // A periodic slab has no front and back walls: the step stays whole (the centre is
+        // wrapped once the move is made).
+        if silo.is_3d() && !config.planar && self.env.period_y.is_none() {
+            target[1] = target[1].clamp(margin, t - margin);
+        }
+        self.work.spot_moves += 1;
+        if target[2] > retire_above {
+            // A late shift still owed for the spot's last move is paid as it retires.
+            if config.timing == Timing::Late {
+                self.move_particles(spot.position, spot.last_move, rng, sink);
+            }
+            return false;
+        }
+        let d_s = [
+            target[0] - spot.position[0],
+            target[1] - spot.position[1],
+            target[2] - spot.position[2],
+        ];
+        self.move_with_timing(spot, d_s, rng, sink);
+        spot.position = [target[0], silo.wrap_y(target[1]), target[2]];
+        true
+    }
+
+    /// Shifts the particles for `spot`'s move `d_s` (d) by its timing: about the move's
+    /// midpoint by this move, or about its position by its last move (late); records the
+    /// move as its last.
+    pub fn move_with_timing(
+        &mut self,
+        spot: &mut Spot,
+        d_s: [f64; 3],
+        rng: &mut SimRng,
+        sink: &mut impl ShiftSink,
+    ) {
+        match self.env.config.timing {
+            Timing::Midpoint => {
+                let mid = [
+                    spot.position[0] + 0.5 * d_s[0],
+                    self.env.silo.wrap_y(spot.position[1] + 0.5 * d_s[1]),
+                    spot.position[2] + 0.5 * d_s[2],
+                ];
+                self.move_particles(mid, d_s, rng, sink);
+            }
+            Timing::Late => {
+                let late = spot.last_move;
+                self.move_particles(spot.position, late, rng, sink);
+            }
+        }
+        spot.last_move = d_s;
+    }
+
     /// Confines a shifted centre to the box; returns it and whether it left through the
     /// orifice (its centre crossed the floor over the opening).
     #[inline(always)]
     fn confine(&self, mut p: [f64; 3]) -> ([f64; 3], bool) {
-        let [w, t] = self.walls;
+        let [w, t] = self.env.walls;
         p[0] = p[0].clamp(R_P, w - R_P);
         if t > 0.0 {
             p[1] = p[1].clamp(R_P, t - R_P);
@@ -284,8 +437,9 @@ impl SpotState {
         if p[2] < R_P {
             // A lattice walk's particle moves by whole hops, so it stands exactly on its
             // entry column.
-            let open = self.silo.orifice_contains(p[0], p[1])
+            let open = self.env.silo.orifice_contains(p[0], p[1])
                 || self
+                    .env
                     .entry_columns
                     .iter()
                     .any(|c| c[0] == p[0] && c[1] == p[1]);
@@ -297,5 +451,95 @@ impl SpotState {
             }
         }
         (p, false)
+    }
+}
+
+/// The relaxation's mobile range (d): everything a move shifted (r_s, or the bump's cutoff)
+/// plus one diameter; the fixed shell reaches 1 d beyond it.
+pub(super) fn relax_mobile_range(config: &SpotConfig) -> f64 {
+    let shifted = match config.influence {
+        Influence::Step => config.radius,
+        Influence::Bump { cutoff } => cutoff,
+    };
+    shifted + 1.0
+}
+
+impl SpotState {
+    /// The influence range (d).
+    pub fn range(&self) -> f64 {
+        influence_range(&self.config)
+    }
+
+    /// A mover over every cell, with the serial schedule's worker.
+    pub(super) fn mover(&mut self) -> Mover<'_, '_> {
+        Mover {
+            env: MoveEnv {
+                config: &self.config,
+                silo: &self.silo,
+                walls: self.walls,
+                period_y: self.period_y,
+                entry_columns: &self.entry_columns,
+            },
+            cells: self.cells.window(),
+            work: &mut self.worker,
+        }
+    }
+
+    /// Takes in what a worker's moves left: its counters, the particles it drained (queued to
+    /// return in the steady regime, in the order they drained) and those it spilled out of
+    /// its window (inserted now).
+    pub(super) fn absorb(&mut self, work: &mut Worker) {
+        for (id, p) in work.spilled.drain(..) {
+            self.spill_count += 1;
+            self.cells.insert(id, p);
+        }
+        self.drained += work.drained.len() as u64;
+        if self.config.regime == Regime::Steady {
+            self.waiting.extend(work.drained.iter().copied());
+        }
+        work.drained.clear();
+        self.spot_moves += std::mem::take(&mut work.spot_moves);
+        self.particle_updates += std::mem::take(&mut work.particle_updates);
+        self.relaxations += std::mem::take(&mut work.relaxations);
+        self.relaxed_particles += std::mem::take(&mut work.relaxed_particles);
+    }
+
+    /// [`SpotState::absorb`] of the serial schedule's own worker.
+    pub(super) fn absorb_own(&mut self) {
+        let mut work = std::mem::take(&mut self.worker);
+        self.absorb(&mut work);
+        self.worker = work;
+    }
+
+    /// Shifts the particles around `centre` (d) by `-alpha w_i d_s / sum w` for a spot move
+    /// `d_s` (d); `on_shift(id, from, to)` sees every shift. Frozen: computed, not applied.
+    pub fn shift(
+        &mut self,
+        centre: [f64; 3],
+        d_s: [f64; 3],
+        on_shift: impl FnMut(u32, [f64; 3], [f64; 3]),
+    ) -> ShiftStats {
+        self.shift_into(centre, d_s, &mut EveryMove(on_shift))
+    }
+
+    /// [`Self::shift`] into a sink.
+    pub fn shift_into(
+        &mut self,
+        centre: [f64; 3],
+        d_s: [f64; 3],
+        sink: &mut impl ShiftSink,
+    ) -> ShiftStats {
+        let stats = self.mover().shift_into(centre, d_s, sink);
+        self.absorb_own();
+        stats
+    }
+
+    /// Relaxes the packing around `centre` (d), Rycroft et al. 2006: the particles within
+    /// `r_s + d` are mobile, those in the next 1 d shell fixed; one Jacobi pass pushes every
+    /// overlapping pair apart by `push` times its overlap (half each between mobile particles)
+    /// and particles off the walls. `on_shift(id, from, to)` sees every move.
+    pub fn relax(&mut self, centre: [f64; 3], on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
+        self.mover().relax_into(centre, &mut EveryMove(on_shift));
+        self.absorb_own();
     }
 }

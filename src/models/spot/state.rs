@@ -1,11 +1,12 @@
 //! The spot model's state ([`SpotState`]): particles, spots and counters, and how it is built
 //! (the configuration checked, the packing filled, the cell list prepared).
 
-use super::cells::{CellList, Found};
+use super::cells::CellList;
 use super::config::{
     Packing, Relaxation, SpotConfig, SpotWalk, Timing, WallRule, influence_range, wall_margin,
 };
-use super::relax::{self, Relaxer};
+use super::relax;
+use super::shift::Worker;
 use crate::error::InvalidField;
 use crate::model::ParticleSet;
 use crate::models::void::lattice::Lattice;
@@ -92,20 +93,13 @@ pub struct SpotState {
     pub relaxations: u64,
     /// Mobile particles the relaxation passes moved (or examined).
     pub relaxed_particles: u64,
-    /// The relaxation pass and its local grid, reused between moves.
-    pub(super) relaxer: Relaxer,
-    /// Scratch of a relaxation: the particles found around the move, mobile ones first.
-    pub(super) relax_found: Vec<Found>,
-    /// Scratch of a relaxation: their positions (d).
-    pub(super) relax_points: Vec<[f64; 3]>,
-    /// Scratch of a relaxation: the moves (d) the pass gives them.
-    pub(super) relax_moves: Vec<[f64; 3]>,
-    /// Scratch of a shift: the particles within the spot's range.
-    pub(super) found: Vec<Found>,
-    /// Particles a shift moved out of their cells, to re-bin once the query is done.
-    pub(super) rebin: Vec<u32>,
-    /// Particles a shift moved out through the orifice, to drain once the query is done.
-    pub(super) leaving: Vec<u32>,
+    /// Particles a striped step's move carried out of its window's layers (inserted after
+    /// its phase; none in any run measured: the windows' margins exceed a move's reach).
+    pub spill_count: u64,
+    /// The serial schedule's scratch space.
+    pub(super) worker: Worker,
+    /// The striped schedule's: one per stripe of a phase.
+    pub(super) workers: Vec<Worker>,
     /// Spots at each lattice site (lattice walk; empty otherwise): a site with no particle
     /// is a spot's or empty space above the free surface, and only the latter lets a spot
     /// leave. Kept by the insertion and the step, which alone add and remove spots.
@@ -332,13 +326,9 @@ impl SpotState {
             particle_updates: 0,
             relaxations: 0,
             relaxed_particles: 0,
-            relaxer: Relaxer::default(),
-            relax_found: Vec::new(),
-            relax_points: Vec::new(),
-            relax_moves: Vec::new(),
-            found: Vec::with_capacity(512),
-            rebin: Vec::new(),
-            leaving: Vec::new(),
+            spill_count: 0,
+            worker: Worker::default(),
+            workers: Vec::new(),
             spots_at,
             config,
         })

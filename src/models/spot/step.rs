@@ -2,8 +2,8 @@
 //! order and shifts the particles around it, and in the steady regime drained particles return
 //! on top.
 
-use super::config::{SpotWalk, Timing, wall_margin};
-use super::shift::{EveryMove, ShiftSink};
+use super::config::{Schedule, SpotWalk, wall_margin};
+use super::shift::{EveryMove, ShiftSink, SplitSink};
 use super::state::{R_P, Spot, SpotState};
 use crate::models::void::lattice::pick_entry;
 use crate::rng::SimRng;
@@ -100,14 +100,8 @@ impl SpotState {
         }
     }
 
-    /// One step: insertion every `kappa` steps, then every spot moves once in a shuffled order.
-    /// `on_shift(id, from, to)` sees every particle move.
-    pub fn step(&mut self, rng: &mut SimRng, on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
-        self.step_into(rng, &mut EveryMove(on_shift))
-    }
-
-    /// [`Self::step`] into a sink (which may skip moves it does not want).
-    pub fn step_into(&mut self, rng: &mut SimRng, sink: &mut impl ShiftSink) {
+    /// The start of every step: insertion every `kappa` steps, then the spots shuffled.
+    pub(super) fn begin_step(&mut self, rng: &mut SimRng, sink: &mut impl ShiftSink) {
         if self.steps.is_multiple_of(self.config.kappa) {
             self.insert_spots(rng, sink);
         }
@@ -116,113 +110,114 @@ impl SpotState {
             let j = rng.random_range(0..=i);
             self.spots.swap(i, j);
         }
-        let margin = wall_margin(&self.config);
-        let (w, t) = (self.silo.width(), self.silo.thickness().unwrap_or(0.0));
+    }
+
+    /// The end of every step: drained particles return (free walks), the step is counted.
+    pub(super) fn end_step(&mut self, rng: &mut SimRng) {
+        self.return_drained(rng);
+        self.steps += 1;
+    }
+
+    /// One step: insertion every `kappa` steps, then every spot moves once in a shuffled order
+    /// (or by stripes, `schedule = "stripes"`). `on_shift(id, from, to)` sees every particle
+    /// move.
+    pub fn step(&mut self, rng: &mut SimRng, on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
+        self.step_into(rng, &mut EveryMove(on_shift))
+    }
+
+    /// [`Self::step`] into a sink (which may skip moves it does not want).
+    pub fn step_into(&mut self, rng: &mut SimRng, sink: &mut impl SplitSink) {
+        if let (Schedule::Stripes, SpotWalk::Free(walk)) = (self.config.schedule, self.config.walk)
+        {
+            return self.step_striped(&walk, rng, sink);
+        }
+        self.begin_step(rng, sink);
         let mut k = 0;
         while k < self.spots.len() {
             let mut spot = self.spots[k];
-            let target = match self.config.walk {
-                SpotWalk::Lattice => {
-                    let mut choice = [(0u32, 0u32); 8];
-                    let mut count = 0;
-                    for &q in self.sites().up(spot.site) {
-                        if let Some(p) = self.occupant_of_site(q) {
-                            choice[count] = (q, p);
-                            count += 1;
-                        }
-                    }
-                    if count == 0 {
-                        // The void model's rules: up-neighbours that are all spots mean the
-                        // spot is inside the packing, queued behind them, and waits (no
-                        // draw, no move); else it is at the free surface and leaves.
-                        let ups = self.sites().up(spot.site);
-                        if !ups.is_empty() && ups.iter().all(|&q| self.spots_at[q as usize] > 0) {
-                            self.waits += 1;
-                            k += 1;
-                            continue;
-                        }
-                        None
-                    } else {
-                        let (q, _) = if count == 1 {
-                            choice[0]
-                        } else {
-                            choice[rng.random_range(0..count)]
-                        };
-                        self.spots_at[spot.site as usize] -= 1;
-                        self.spots_at[q as usize] += 1;
-                        spot.site = q;
-                        Some(self.sites().positions[q as usize])
-                    }
-                }
+            let stays = match self.config.walk {
                 SpotWalk::Free(walk) => {
-                    let h = walk.next(spot.last_step, rng);
-                    spot.last_step = h;
-                    let mut p = [
-                        spot.position[0] + h[0],
-                        spot.position[1] + h[1],
-                        spot.position[2] + walk.dz,
-                    ];
-                    p[0] = p[0].clamp(margin, w - margin);
-                    // A periodic slab has no front and back walls: the step stays whole (the
-                    // centre is wrapped once the move is made).
-                    if self.silo.is_3d() && !self.config.planar && self.period_y.is_none() {
-                        p[1] = p[1].clamp(margin, t - margin);
-                    }
-                    (p[2] <= self.retire_above).then_some(p)
+                    let retire_above = self.retire_above;
+                    let stays = self
+                        .mover()
+                        .advance(&mut spot, &walk, retire_above, rng, sink);
+                    self.absorb_own();
+                    stays
                 }
+                SpotWalk::Lattice => match self.hop(&mut spot, rng, sink) {
+                    Some(stays) => stays,
+                    None => {
+                        k += 1;
+                        continue;
+                    }
+                },
             };
-            self.spot_moves += 1;
-            let Some(target) = target else {
-                // A late shift still owed for the spot's last move is paid as it retires.
-                if self.config.timing == Timing::Late
-                    && !matches!(self.config.walk, SpotWalk::Lattice)
-                {
-                    self.move_particles(spot.position, spot.last_move, rng, sink);
-                }
-                match self.config.walk {
-                    SpotWalk::Lattice => {
-                        self.spots_at[spot.site as usize] -= 1;
-                        if let Some(id) = self.waiting.pop_front() {
-                            self.put_back(id, self.sites().positions[spot.site as usize]);
-                        }
-                    }
-                    // Free walks return their drained particles at the end of the step
-                    // (`return_drained`), on top at random; a retiring spot takes none.
-                    SpotWalk::Free(_) => {}
-                }
+            if stays {
+                self.spots[k] = spot;
+                k += 1;
+            } else {
                 self.spots.swap_remove(k);
-                continue;
-            };
-            let mut d_s = [
-                target[0] - spot.position[0],
-                target[1] - spot.position[1],
-                target[2] - spot.position[2],
-            ];
-            if let (Some(t), SpotWalk::Lattice) = (self.period_y, self.config.walk) {
-                // A hop across the seam is to the nearest image of the site. (A free walk's
-                // target is its unwrapped position plus the step: its move is the step.)
-                d_s[1] -= t * (d_s[1] / t).round();
             }
-            match self.config.timing {
-                Timing::Midpoint => {
-                    let mid = [
-                        spot.position[0] + 0.5 * d_s[0],
-                        self.silo.wrap_y(spot.position[1] + 0.5 * d_s[1]),
-                        spot.position[2] + 0.5 * d_s[2],
-                    ];
-                    self.move_particles(mid, d_s, rng, sink);
-                }
-                Timing::Late => {
-                    let late = spot.last_move;
-                    self.move_particles(spot.position, late, rng, sink);
-                }
-            }
-            spot.position = [target[0], self.silo.wrap_y(target[1]), target[2]];
-            spot.last_move = d_s;
-            self.spots[k] = spot;
-            k += 1;
         }
-        self.return_drained(rng);
-        self.steps += 1;
+        self.end_step(rng);
+    }
+
+    /// A lattice walk's spot hops to an up-neighbour site holding a particle, chosen at
+    /// random, and moves the particles about the hop's midpoint; returns `Some(true)` if it
+    /// hopped, `Some(false)` if it left the packing (its site's particle-to-be returns
+    /// there), `None` if it waits (blocked, every up-neighbour holding a spot).
+    fn hop(
+        &mut self,
+        spot: &mut Spot,
+        rng: &mut SimRng,
+        sink: &mut impl ShiftSink,
+    ) -> Option<bool> {
+        let mut choice = [(0u32, 0u32); 8];
+        let mut count = 0;
+        for &q in self.sites().up(spot.site) {
+            if let Some(p) = self.occupant_of_site(q) {
+                choice[count] = (q, p);
+                count += 1;
+            }
+        }
+        if count == 0 {
+            // The void model's rules: up-neighbours that are all spots mean the spot is
+            // inside the packing, queued behind them, and waits (no draw, no move); else it
+            // is at the free surface and leaves.
+            let ups = self.sites().up(spot.site);
+            if !ups.is_empty() && ups.iter().all(|&q| self.spots_at[q as usize] > 0) {
+                self.waits += 1;
+                return None;
+            }
+            self.spot_moves += 1;
+            self.spots_at[spot.site as usize] -= 1;
+            if let Some(id) = self.waiting.pop_front() {
+                self.put_back(id, self.sites().positions[spot.site as usize]);
+            }
+            return Some(false);
+        }
+        self.spot_moves += 1;
+        let (q, _) = if count == 1 {
+            choice[0]
+        } else {
+            choice[rng.random_range(0..count)]
+        };
+        self.spots_at[spot.site as usize] -= 1;
+        self.spots_at[q as usize] += 1;
+        spot.site = q;
+        let target = self.sites().positions[q as usize];
+        let mut d_s = [
+            target[0] - spot.position[0],
+            target[1] - spot.position[1],
+            target[2] - spot.position[2],
+        ];
+        if let Some(t) = self.period_y {
+            // A hop across the seam is to the nearest image of the site.
+            d_s[1] -= t * (d_s[1] / t).round();
+        }
+        self.mover().move_with_timing(spot, d_s, rng, sink);
+        self.absorb_own();
+        spot.position = [target[0], self.silo.wrap_y(target[1]), target[2]];
+        Some(true)
     }
 }
