@@ -115,8 +115,8 @@ enum Command {
     Compare {
         #[command(flatten)]
         common: Common,
-        /// Worker threads (one per core by default; at most one per job); the result does
-        /// not depend on it.
+        /// Worker threads (one per core by default; beyond one per job only a spot model's
+        /// striped schedule uses them); the result does not depend on it.
         #[arg(long)]
         threads: Option<usize>,
         /// Run only shard K of N of the jobs (job i is in shard i mod N + 1) and write their
@@ -213,7 +213,7 @@ fn main() -> ExitCode {
 }
 
 /// The threads `compare` runs on: `--threads` (at least 1) or one per core, at most one per
-/// job, and no more than the memory limit holds jobs of the largest footprint at once. Says
+/// job unless a model uses more than one in a run (`ModelSettings::threaded`), and no more than the memory limit holds jobs of the largest footprint at once. Says
 /// on standard error when it uses fewer than asked.
 /// `jobs` is the number of jobs to run (the scene's, or its shard's, named by `whose`).
 fn compare_threads(
@@ -228,7 +228,9 @@ fn compare_threads(
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut threads = asked.unwrap_or(cores);
-    if threads > jobs.max(1) {
+    // A striped spot model's run uses the threads the other jobs leave.
+    let threaded = jobs > 0 && scene.models.iter().any(|m| m.threaded());
+    if threads > jobs.max(1) && !threaded {
         // An empty shard runs nothing: no remark that its threads were cut.
         if asked.is_some() && jobs > 0 {
             eprintln!(

@@ -206,6 +206,11 @@ impl ModelConfig {
     ) -> Result<Footprint, InvalidField> {
         self.settings().footprint(silo, plan)
     }
+
+    /// Whether one run of the model uses more than one thread ([`ModelSettings::threaded`]).
+    pub fn threaded(&self) -> bool {
+        self.settings().threaded()
+    }
 }
 
 /// Largest scene file read (bytes): a scene is a page of settings, and a larger file is a

@@ -115,6 +115,12 @@ pub trait ModelSettings {
     /// configuration that cannot run at all at that size (more sites than its indices count,
     /// a draining target beyond the fill).
     fn footprint(&self, silo: &Silo, plan: &RunPlan) -> Result<Footprint, InvalidField>;
+
+    /// Whether one run of the model uses more than one thread when it has them (the spot
+    /// model's striped schedule), so that threads beyond one per job are not idle.
+    fn threaded(&self) -> bool {
+        false
+    }
 }
 
 /// `value` if it is finite and lies in `[low, high]`, else "must lie in [low, high] `unit`

@@ -397,7 +397,7 @@ fn relaxation_leaves_the_mean_flow_and_the_order_of_b_p_over_b() {
     let t15 = |p: f64| StudentsT::new(0.0, 1.0, 15.0).unwrap().inverse_cdf(p);
     for h in [6.0, 10.0] {
         let d = c.get("relaxed", "mean_flow_l2", Some(h)).unwrap();
-        let (low, high) = d.interval.expect("16 replicas give an interval");
+        let (low, high) = d.interval.expect("12 replicas give an interval");
         // high^2 = D^2 + t95 se exactly when the estimate D^2 >= 0; when it is negative the
         // value is 0 and this se is an overestimate (so the bound is conservative).
         let squared = d.value * d.value;
@@ -463,4 +463,71 @@ fn relaxation_keeps_packings_physical_and_the_probe_reports_it() {
     for table in ["packing_series", "g_r", "solid_fraction_map"] {
         assert!(c.tables.iter().any(|t| t.name == table), "{table}");
     }
+}
+
+/// The striped schedule moves spots in an order fixed by stripes and colours rather than the
+/// shuffle alone; in law it should be the serial model. Both schedules of the relaxed Rycroft
+/// spot, 12 replicas each on their own random packings (tests/data/stripes-flow.toml): every
+/// profile bin far from the walls agrees within Welch's t at one in a million (Bonferroni
+/// over the bins, as in `relaxation_leaves_the_mean_flow_and_the_order_of_b_p_over_b`), the
+/// striped mean flow lies within 10 % of the serial one by its one-in-a-million upper bound,
+/// and b_p agrees within its jackknife errors at one in a million.
+#[test]
+fn the_striped_schedule_has_the_serial_schedules_mean_flow_and_b_p() {
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/stripes-flow.toml");
+    let scene = Scene::load(&path).unwrap();
+    let c = compare::compare(&scene, scene.seed, 2, false).unwrap();
+    let replicas = scene.compare.replicas;
+    let t = |p: f64| {
+        StudentsT::new(0.0, 1.0, (replicas - 1) as f64)
+            .unwrap()
+            .inverse_cdf(p)
+    };
+    let (lo, hi) = (3.0, scene.silo.width() - 3.0);
+    let mut tests = Vec::new();
+    for &h in &[6.0, 12.0, 18.0] {
+        let a = profile_with_errors(&c, "serial", h, replicas);
+        let b = profile_with_errors(&c, "stripes", h, replicas);
+        for (p, q) in a.iter().zip(&b) {
+            if p.0 >= lo && p.0 <= hi {
+                tests.push((h, p.0, (q.1 - p.1) / (p.2 * p.2 + q.2 * q.2).sqrt()));
+            }
+        }
+    }
+    let critical = t(1.0 - 1e-6 / tests.len() as f64 / 2.0);
+    let chi2: f64 = tests.iter().map(|t| t.2 * t.2).sum();
+    eprintln!(
+        "stripes - serial profiles, {} bins: sum of t^2 = {chi2:.1}, largest |t| = {:.2} (bound {critical:.1})",
+        tests.len(),
+        tests.iter().map(|t| t.2.abs()).fold(0.0, f64::max)
+    );
+    for (h, x, t) in &tests {
+        assert!(t.abs() < critical, "height {h} d, x = {x} d: t = {t}");
+    }
+    for h in [6.0, 12.0, 18.0] {
+        let d = c.get("stripes", "mean_flow_l2", Some(h)).unwrap();
+        let (low, high) = d.interval.expect("12 replicas give an interval");
+        // As in the relaxation test: the squared distance's standard error from its interval,
+        // and the bound t(11, 1 - 5e-7) of them above it.
+        let squared = d.value * d.value;
+        let se = (high * high - squared) / t(0.975);
+        let upper = (squared + t(1.0 - 5e-7) * se).sqrt();
+        eprintln!(
+            "stripes from serial at {h} d: {} in [{low}, {high}]; one-in-a-million upper bound {upper:.3}",
+            d.value
+        );
+        assert!(
+            upper < 0.10,
+            "the schedules' mean flows differ at {h} d by up to {upper}"
+        );
+    }
+    let (serial, serial_ci) = value(&c, "serial", "b_p");
+    let (stripes, stripes_ci) = value(&c, "stripes", "b_p");
+    let se = (serial_ci.powi(2) + stripes_ci.powi(2)).sqrt() / t(0.975);
+    let z = (stripes - serial) / se;
+    eprintln!(
+        "b_p: serial {serial:.5} +- {serial_ci:.5}, stripes {stripes:.5} +- {stripes_ci:.5}: t = {z:.2}"
+    );
+    assert!(z.abs() < t(1.0 - 5e-7), "b_p: t = {z}");
 }

@@ -545,8 +545,9 @@ fn band_filtered_moves_give_the_same_profiles() {
 
 /// The striped schedule's result is a function of the seed alone: on 1, 2 and 3 threads the
 /// same run leaves every particle, every recorded move and every counter the same, bit for
-/// bit, between walls and in a periodic slab. The silo is 40 d high, so each colour has two or
-/// three stripes moving at once (Rycroft's relaxed spot: stripes 4.2 d high, one colour's 17 d
+/// bit, on a lattice packing between walls and in a periodic slab and on a random packing. No
+/// move carries a particle out of its stripe's window. The silo is 40 d high, so each colour has two or
+/// three stripes moving at once (Rycroft's relaxed spot: stripes 6.4 d high, one colour's 12.8 d
 /// apart), and the relaxation after every move gives the tasks the most to race over.
 #[test]
 fn striped_runs_are_the_same_on_any_number_of_threads() {
@@ -560,7 +561,17 @@ fn striped_runs_are_the_same_on_any_number_of_threads() {
         Calibration::LongRun,
         2,
     );
-    for periodic in [false, true] {
+    let every = RelaxConfig {
+        when: Relaxation::Every,
+        push: 0.8,
+    };
+    let fcc = Packing::Lattice(LatticeKind::Fcc001);
+    for (periodic, packing, relax) in [
+        (false, fcc, every),
+        (true, fcc, every),
+        (false, Packing::Random, every),
+        (false, fcc, RelaxConfig::OFF),
+    ] {
         let silo = Silo::new(
             16.0,
             Some(6.0),
@@ -582,11 +593,9 @@ fn striped_runs_are_the_same_on_any_number_of_threads() {
                 let mut state = SpotState::new(
                     SpotConfig {
                         regime: Regime::Steady,
-                        relax: RelaxConfig {
-                            when: Relaxation::Every,
-                            push: 0.8,
-                        },
+                        relax,
                         schedule: Schedule::Stripes,
+                        packing,
                         ..config(2.6, 0.18, walk, Influence::Step)
                     },
                     &silo,
@@ -596,11 +605,18 @@ fn striped_runs_are_the_same_on_any_number_of_threads() {
                 .unwrap();
                 let mut rng = rng::stream(19, 0, 0);
                 let mut moves = std::collections::hash_map::DefaultHasher::new();
+                let mut recorded = 0;
                 for _ in 0..100 {
                     state.step(&mut rng, |id, from, to| {
                         use std::hash::Hash;
                         (id, from.map(f64::to_bits), to.map(f64::to_bits)).hash(&mut moves);
+                        recorded += 1;
                     });
+                }
+                // Without relaxation every particle update is one move: every task's moves
+                // reach the sink.
+                if relax == RelaxConfig::OFF {
+                    assert_eq!(recorded, state.particle_updates, "moves lost");
                 }
                 assert!(state.drained > 20, "drained {}", state.drained);
                 assert_eq!(state.spill_count, 0, "a move left its stripe's window");

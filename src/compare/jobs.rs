@@ -105,7 +105,7 @@ pub fn job_list(scene: &Scene) -> Vec<(usize, usize)> {
         .collect()
 }
 
-/// Runs every job of `scene` on `threads` threads (0: all cores; at most one per job), with
+/// Runs every job of `scene` on `threads` threads (0: all cores), with
 /// the probes `needs` asks for.
 pub fn run_all(
     scene: &Scene,
@@ -119,7 +119,8 @@ pub fn run_all(
 }
 
 /// Runs the jobs of `scene` at `indices` of [`job_list`] (a shard's, or all of them) on
-/// `threads` threads (0: all cores; at most one per job), returned in the order of `indices`.
+/// `threads` threads (0: all cores; threads beyond one per job serve only a spot model's
+/// striped schedule, `schedule = "stripes"`), returned in the order of `indices`.
 /// A job's outcome depends only on the scene, the seed and its index, never on which other
 /// jobs run beside it.
 pub fn run_jobs(
@@ -134,7 +135,7 @@ pub fn run_jobs(
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let threads = if threads == 0 { cores } else { threads };
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.min(indices.len()).max(1))
+        .num_threads(threads.max(1))
         .build()
         .map_err(|e| Error::Model {
             model: "compare".into(),

@@ -607,4 +607,8 @@ impl ModelSettings for SpotConfig {
     fn footprint(&self, silo: &Silo, plan: &RunPlan) -> Result<Footprint, InvalidField> {
         super::estimate::footprint(self, silo, plan)
     }
+
+    fn threaded(&self) -> bool {
+        self.schedule == Schedule::Stripes
+    }
 }

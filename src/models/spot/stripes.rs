@@ -12,16 +12,19 @@
 //! tasks of a colour are independent, and what they leave (moves, drained particles,
 //! counters) is taken back in stripe order.
 //!
-//! Why it is the serial model in law: within a stripe the spots move one after another in the
-//! step's shuffled order, as in the serial schedule; only spots within `2 reach` of each other
-//! in height, in different stripes, have their order fixed by the colours rather than the
-//! shuffle, and both the colours' order and the stripes' offset are drawn afresh each step,
-//! so that no height and no pair of spots is favoured. A pair that interacts moves in either
-//! order with probability 1/2, as in the serial order. (Tested: the mean flow and the particle
-//! diffusion of the two schedules agree within their intervals.)
+//! Why it is the serial model in law: the step's shuffled spots are cut into `ROUNDS`
+//! consecutive rounds, moved one round after another; within a round, spots of one stripe
+//! move one after another in the shuffled order, and only spots within `2 reach` of each other
+//! in height, in different stripes of one round, have their order fixed by the colours rather
+//! than the shuffle. Both the colours' order and the stripes' offset are drawn afresh for each
+//! round, so that no height and no pair of spots is favoured: a pair that interacts moves in
+//! either order with probability 1/2, as in the serial order. What the stripes do change is
+//! how the moves of many spots near one particle interleave (a stripe's run one after
+//! another); more rounds make that finer. Measured (BENCHMARKS.md): the mean flow agrees with
+//! the serial schedule's within its intervals, and b_p too within the tests' bounds.
 //!
-//! The random streams: the step's draws (insertion, shuffle, offset, colours, one seed per
-//! task) come from the model's stream in a fixed order; each task draws its spots' walk steps
+//! The random streams: the step's draws (insertion, shuffle, and per round the offset, the
+//! colours and one seed per task) come from the model's stream in a fixed order; each task draws its spots' walk steps
 //! and relaxation choices from a generator seeded by its seed. The result is thus a function
 //! of the seed alone, bit for bit, whatever the thread count; it is not the serial schedule's.
 
@@ -35,9 +38,14 @@ use crate::rng::SimRng;
 use rand::{Rng, RngExt, SeedableRng};
 use rayon::prelude::*;
 
-/// Colours of stripes: one phase each per step. More colours make the stripes thinner, so that
+/// Rounds a step's shuffled spots are cut into, each moved by stripes in turn: within a round
+/// the stripes' order replaces the shuffle's between spots of different stripes, so more
+/// rounds bring the order closer to the serial one (and give each phase fewer spots).
+const ROUNDS: usize = 8;
+
+/// Colours of stripes: one phase each per round. More colours make the stripes thinner, so that
 /// each phase has more of them to share between threads.
-const COLOURS: usize = 4;
+const COLOURS: usize = 3;
 
 /// How far (d) beyond a query's range a particle may move in one spot move before it leaves
 /// its window (it is then inserted after the phase, `SpotState::spill_count`): shifts move
@@ -123,8 +131,9 @@ fn group_stripes(
 
 impl SpotState {
     /// One step of the striped schedule for free walks of `walk`: insertion and the shuffle
-    /// as in the serial step, then the stripes colour by colour, each colour's tasks on
-    /// rayon's threads (the module docs say why this is safe and the serial model in law).
+    /// as in the serial step, then the shuffled spots in `ROUNDS` rounds of consecutive
+    /// chunks, each round's stripes colour by colour (the module docs say why this is safe
+    /// and the serial model in law).
     pub(super) fn step_striped(
         &mut self,
         walk: &Walk,
@@ -133,22 +142,41 @@ impl SpotState {
     ) {
         self.begin_step(rng, sink);
         let plan = StripePlan::new(&self.config, walk.dz, self.cells.cell_size());
+        let shuffled = std::mem::take(&mut self.spots);
+        let chunk = shuffled.len().div_ceil(ROUNDS).max(1);
+        for round in shuffled.chunks(chunk) {
+            self.striped_round(round, &plan, walk, rng, sink);
+        }
+        self.end_step(rng);
+    }
+
+    /// Moves the spots of one round (in order, within their stripes), stripes of one colour
+    /// at once on rayon's threads, with a stripe offset and a colour order drawn for it; the
+    /// spots that stay are appended to `self.spots`.
+    fn striped_round(
+        &mut self,
+        round: &[Spot],
+        plan: &StripePlan,
+        walk: &Walk,
+        rng: &mut SimRng,
+        sink: &mut impl SplitSink,
+    ) {
         let offset = plan.height * rng.random::<f64>();
         let mut colours: [usize; COLOURS] = std::array::from_fn(|c| c);
         for i in (1..COLOURS).rev() {
             colours.swap(i, rng.random_range(0..=i));
         }
-        let top = self.spots.iter().map(|s| s.position[2]).fold(0.0, f64::max);
+        let top = round.iter().map(|s| s.position[2]).fold(0.0, f64::max);
         let mut stripes: Vec<Vec<Spot>> = vec![Vec::new(); plan.stripe(top, offset) + 1];
-        for spot in self.spots.drain(..) {
-            stripes[plan.stripe(spot.position[2], offset)].push(spot);
+        for spot in round {
+            stripes[plan.stripe(spot.position[2], offset)].push(*spot);
         }
         let retire_above = self.retire_above;
         for colour in colours {
             let occupied = (colour..stripes.len())
                 .step_by(COLOURS)
                 .filter(|&k| !stripes[k].is_empty());
-            let groups = group_stripes(&plan, occupied, offset, &self.cells);
+            let groups = group_stripes(plan, occupied, offset, &self.cells);
             if groups.is_empty() {
                 continue;
             }
@@ -200,7 +228,6 @@ impl SpotState {
             }
             self.workers = workers;
         }
-        self.end_step(rng);
     }
 }
 
