@@ -262,11 +262,11 @@ mod random_invalid {
 }
 
 #[test]
-fn every_shipped_comparison_and_test_scene_loads() {
+fn every_shipped_comparison_bench_and_test_scene_loads() {
     // Long shipped scenes (packing.toml) are not run by the suite; they must at least load.
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut checked = 0;
-    for dir in ["comparisons", "tests/data"] {
+    for dir in ["comparisons", "tests/data", "benches/scenes"] {
         for entry in std::fs::read_dir(root.join(dir)).unwrap() {
             let path = entry.unwrap().path();
             if path.extension().is_some_and(|e| e == "toml") {
