@@ -471,7 +471,11 @@ fn relaxation_keeps_packings_physical_and_the_probe_reports_it() {
 /// profile bin far from the walls agrees within Welch's t at one in a million (Bonferroni
 /// over the bins, as in `relaxation_leaves_the_mean_flow_and_the_order_of_b_p_over_b`), the
 /// striped mean flow lies within 10 % of the serial one by its one-in-a-million upper bound,
-/// and b_p agrees within its jackknife errors at one in a million.
+/// and b_p agrees within its jackknife errors at one in a million (measured at this seed: sum
+/// of t^2 23.8 over 30 bins, upper bounds 0.046-0.064, b_p t = 0.04). The b_p bound is
+/// lenient: a first design, one round of stripes a step, gave b_p 7-9 % low (t about -2 at
+/// 16 replicas), which it would not have caught (BENCHMARKS.md); that it records every move is
+/// `striped_runs_are_the_same_on_any_number_of_threads`'s to check (profiles are normalised).
 #[test]
 fn the_striped_schedule_has_the_serial_schedules_mean_flow_and_b_p() {
     use statrs::distribution::{ContinuousCDF, StudentsT};

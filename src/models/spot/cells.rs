@@ -446,16 +446,14 @@ impl CellWindow<'_> {
     /// `count` are junk.
     #[inline]
     pub fn query(&self, p: [f64; 3], range: f64, out: &mut Vec<Found>) -> usize {
-        query_into(
-            &self.grid,
-            self.cells,
-            self.first,
-            self.layers,
-            p,
-            range,
-            out,
-            0,
-        )
+        self.query_after(p, range, out, 0)
+    }
+
+    /// [`CellWindow::query`] appending after the first `start` entries of `out`.
+    #[inline]
+    fn query_after(&self, p: [f64; 3], range: f64, out: &mut Vec<Found>, start: usize) -> usize {
+        let (grid, cells, first, layers) = (&self.grid, &*self.cells, self.first, self.layers);
+        query_into(grid, cells, first, layers, p, range, out, start)
     }
 
     /// [`CellWindow::query`] in a box periodic in y with `period` (d): every (particle, image
@@ -470,17 +468,7 @@ impl CellWindow<'_> {
     ) -> usize {
         let mut count = 0;
         for shift in image_shifts(p[1], range, period) {
-            let q = [p[0], p[1] + shift, p[2]];
-            count = query_into(
-                &self.grid,
-                self.cells,
-                self.first,
-                self.layers,
-                q,
-                range,
-                out,
-                count,
-            );
+            count = self.query_after([p[0], p[1] + shift, p[2]], range, out, count);
         }
         count
     }

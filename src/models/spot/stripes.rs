@@ -21,12 +21,14 @@
 //! either order with probability 1/2, as in the serial order. What the stripes do change is
 //! how the moves of many spots near one particle interleave (a stripe's run one after
 //! another); more rounds make that finer. Measured (BENCHMARKS.md): the mean flow agrees with
-//! the serial schedule's within its intervals, and b_p too within the tests' bounds.
+//! the serial schedule's within its intervals; b_p came out 7-9 % low with one round and
+//! within 2 % with the 8 kept.
 //!
 //! The random streams: the step's draws (insertion, shuffle, and per round the offset, the
-//! colours and one seed per task) come from the model's stream in a fixed order; each task draws its spots' walk steps
-//! and relaxation choices from a generator seeded by its seed. The result is thus a function
-//! of the seed alone, bit for bit, whatever the thread count; it is not the serial schedule's.
+//! colours and one seed per task) come from the model's stream in a fixed order; each task
+//! draws its spots' walk steps and relaxation choices from a generator seeded by its seed. The
+//! result is thus a function of the seed alone, bit for bit, whatever the thread count; it is
+//! not the serial schedule's.
 
 use super::SpotState;
 use super::cells::{CellList, SKIN};
@@ -43,8 +45,9 @@ use rayon::prelude::*;
 /// rounds bring the order closer to the serial one (and give each phase fewer spots).
 const ROUNDS: usize = 8;
 
-/// Colours of stripes: one phase each per round. More colours make the stripes thinner, so that
-/// each phase has more of them to share between threads.
+/// Colours of stripes: one phase each per round. More colours make the stripes thinner, but a
+/// colour's stripes stay `2 reach + dz` and a cell apart, so a column holds about as many of
+/// them a phase whatever the count (3 measured fastest of 2, 3, 4 and 6: BENCHMARKS.md).
 const COLOURS: usize = 3;
 
 /// How far (d) beyond a query's range a particle may move in one spot move before it leaves
