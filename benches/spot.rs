@@ -4,40 +4,11 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::RngExt;
-use siloflow::models::spot::walk::Walk;
-use siloflow::models::spot::{
-    Influence, Packing, RelaxConfig, Relaxation, Schedule, SpotConfig, SpotState, SpotWalk, Timing,
-    WallRule,
-};
-use siloflow::models::void::Regime;
+use siloflow::models::spot::{Packing, RelaxConfig, Relaxation, SpotConfig, SpotState};
 use siloflow::models::void::lattice::LatticeKind;
 use siloflow::scene::{ModelConfig, Scene};
 use siloflow::{Orifice, Silo, rng};
 use std::hint::black_box;
-
-/// The Rycroft et al. 2010 spot on `packing`, relaxed as `relax` says.
-fn rycroft_config(packing: Packing, relax: RelaxConfig) -> SpotConfig {
-    let walk = Walk::rycroft_2010();
-    SpotConfig {
-        name: "rycroft".into(),
-        field_path: "bench".into(),
-        packing,
-        radius: 2.6,
-        alpha: 72.0 / 399.0,
-        kappa: 1,
-        walk: SpotWalk::Free(walk),
-        influence: Influence::Step,
-        constant_occupancy: None,
-        timing: Timing::Midpoint,
-        walls: WallRule::Truncate { buffer: 1.0 },
-        regime: Regime::Steady,
-        frozen: false,
-        planar: false,
-        relax,
-        retire_early: true,
-        schedule: Schedule::Serial,
-    }
-}
 
 /// 4096 spot centres in the bulk of a silo `width` x 8 x `height` d, with discrete-walk moves.
 fn bulk_moves(width: f64, height: f64, rng: &mut rng::SimRng) -> Vec<([f64; 3], [f64; 3])> {
@@ -69,7 +40,11 @@ fn slot_silo(width: f64, height: f64) -> Silo {
 
 fn rycroft_spot_move(c: &mut Criterion) {
     let silo = slot_silo(50.0, 60.0);
-    let config = rycroft_config(Packing::Lattice(LatticeKind::Fcc001), RelaxConfig::OFF);
+    let config = SpotConfig::rycroft_2010(
+        "rycroft",
+        Packing::Lattice(LatticeKind::Fcc001),
+        RelaxConfig::OFF,
+    );
     let mut state = SpotState::new(config, &silo, None, &mut rng::stream(0, 0, 0)).unwrap();
     let mut rng = rng::stream(1, 0, 0);
     let moves = bulk_moves(50.0, 60.0, &mut rng);
@@ -118,7 +93,7 @@ fn rycroft_relaxation(c: &mut Criterion) {
         when: Relaxation::Every,
         push: 0.8,
     };
-    let config = rycroft_config(Packing::Random, relax);
+    let config = SpotConfig::rycroft_2010("rycroft", Packing::Random, relax);
     let mut state = SpotState::new(config, &silo, None, &mut rng::stream(0, 0, 0)).unwrap();
     let mut rng = rng::stream(1, 0, 0);
     let moves = bulk_moves(width, height, &mut rng);

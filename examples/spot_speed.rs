@@ -11,38 +11,10 @@
 
 use cpu_time::ThreadTime;
 use rand::RngExt;
-use siloflow::models::spot::walk::Walk;
-use siloflow::models::spot::{
-    Influence, Packing, RelaxConfig, Relaxation, Schedule, SpotConfig, SpotState, SpotWalk, Timing,
-    WallRule,
-};
-use siloflow::models::void::Regime;
+use siloflow::models::spot::{Packing, RelaxConfig, Relaxation, SpotConfig, SpotState};
 use siloflow::models::void::lattice::LatticeKind;
 use siloflow::scene::{ModelConfig, Scene};
 use siloflow::{Orifice, Silo, rng};
-
-/// The Rycroft et al. 2010 spot on `packing`, relaxed as `relax` says (as benches/spot.rs).
-fn rycroft_config(packing: Packing, relax: RelaxConfig) -> SpotConfig {
-    SpotConfig {
-        name: "rycroft".into(),
-        field_path: "example".into(),
-        packing,
-        radius: 2.6,
-        alpha: 72.0 / 399.0,
-        kappa: 1,
-        walk: SpotWalk::Free(Walk::rycroft_2010()),
-        influence: Influence::Step,
-        constant_occupancy: None,
-        timing: Timing::Midpoint,
-        walls: WallRule::Truncate { buffer: 1.0 },
-        regime: Regime::Steady,
-        frozen: false,
-        planar: false,
-        relax,
-        retire_early: true,
-        schedule: Schedule::Serial,
-    }
-}
 
 /// 4096 spot centres in the bulk of a silo `width` x 8 x `height` d, with discrete-walk
 /// moves (as benches/spot.rs).
@@ -103,8 +75,11 @@ fn main() {
     for case in cases {
         match case {
             "move" => {
-                let config =
-                    rycroft_config(Packing::Lattice(LatticeKind::Fcc001), RelaxConfig::OFF);
+                let config = SpotConfig::rycroft_2010(
+                    "rycroft",
+                    Packing::Lattice(LatticeKind::Fcc001),
+                    RelaxConfig::OFF,
+                );
                 let silo = slot_silo(50.0, 60.0);
                 let mut state =
                     SpotState::new(config, &silo, None, &mut rng::stream(0, 0, 0)).unwrap();
@@ -131,7 +106,7 @@ fn main() {
                     when: Relaxation::Every,
                     push: 0.8,
                 };
-                let config = rycroft_config(Packing::Random, relax);
+                let config = SpotConfig::rycroft_2010("rycroft", Packing::Random, relax);
                 let silo = slot_silo(30.0, 40.0);
                 let mut state =
                     SpotState::new(config, &silo, None, &mut rng::stream(0, 0, 0)).unwrap();

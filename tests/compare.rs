@@ -347,6 +347,19 @@ fn profile_with_errors(
         .collect()
 }
 
+/// The one-in-a-million upper point of a distance score `d` (`mean_flow_l2`) whose 95 %
+/// interval comes from `df` degrees of freedom: the interval gives the squared distance's
+/// standard error (`high^2 = D^2 + t95 se` exactly when the estimate `D^2 >= 0`; when it is
+/// negative the value is 0 and this se is an overestimate, so the bound is conservative), and
+/// the bound is the squared distance plus `t(df, 1 - 5e-7)` of them.
+fn one_in_a_million_upper_bound(d: &siloflow::compare::Score, df: f64) -> f64 {
+    let t = |p: f64| StudentsT::new(0.0, 1.0, df).unwrap().inverse_cdf(p);
+    let (_, high) = d.interval.expect("a distance with an interval");
+    let squared = d.value * d.value;
+    let se = (high * high - squared) / t(0.975);
+    (squared + t(1.0 - 5e-7) * se).sqrt()
+}
+
 #[test]
 fn relaxation_leaves_the_mean_flow_and_the_order_of_b_p_over_b() {
     use statrs::distribution::{ContinuousCDF, StudentsT};
@@ -394,15 +407,10 @@ fn relaxation_leaves_the_mean_flow_and_the_order_of_b_p_over_b() {
     // the squared distance plus t(15, 1 - 5e-7) of them. Rycroft et al. 2006 found relaxation
     // to leave the mean flow close to the unrelaxed one; this holds it within 15 % (measured:
     // 0.051 and 0.076 at 6 and 10 d, upper bounds 0.082 and 0.104).
-    let t15 = |p: f64| StudentsT::new(0.0, 1.0, 15.0).unwrap().inverse_cdf(p);
     for h in [6.0, 10.0] {
         let d = c.get("relaxed", "mean_flow_l2", Some(h)).unwrap();
-        let (low, high) = d.interval.expect("12 replicas give an interval");
-        // high^2 = D^2 + t95 se exactly when the estimate D^2 >= 0; when it is negative the
-        // value is 0 and this se is an overestimate (so the bound is conservative).
-        let squared = d.value * d.value;
-        let se = (high * high - squared) / t15(0.975);
-        let upper = (squared + t15(1.0 - 5e-7) * se).sqrt();
+        let (low, high) = d.interval.expect("16 replicas give an interval");
+        let upper = one_in_a_million_upper_bound(d, (replicas - 1) as f64);
         eprintln!(
             "relaxed from unrelaxed at {h} d: {} in [{low}, {high}]; one-in-a-million upper bound {upper:.3}",
             d.value
@@ -512,11 +520,7 @@ fn the_striped_schedule_has_the_serial_schedules_mean_flow_and_b_p() {
     for h in [6.0, 12.0, 18.0] {
         let d = c.get("stripes", "mean_flow_l2", Some(h)).unwrap();
         let (low, high) = d.interval.expect("12 replicas give an interval");
-        // As in the relaxation test: the squared distance's standard error from its interval,
-        // and the bound t(11, 1 - 5e-7) of them above it.
-        let squared = d.value * d.value;
-        let se = (high * high - squared) / t(0.975);
-        let upper = (squared + t(1.0 - 5e-7) * se).sqrt();
+        let upper = one_in_a_million_upper_bound(d, (replicas - 1) as f64);
         eprintln!(
             "stripes from serial at {h} d: {} in [{low}, {high}]; one-in-a-million upper bound {upper:.3}",
             d.value

@@ -151,6 +151,33 @@ pub struct SpotConfig {
     pub schedule: Schedule,
 }
 
+impl SpotConfig {
+    /// The Rycroft et al. 2010 spot (r_s = 2.6 d, alpha = 72/399, their discrete walk, midpoint
+    /// timing, 1 d wall buffer) on `packing`, relaxed as `relax` says, in the steady regime and
+    /// the serial schedule: the benches' and examples' case, named `name`.
+    pub fn rycroft_2010(name: &str, packing: Packing, relax: RelaxConfig) -> Self {
+        Self {
+            name: name.into(),
+            field_path: name.into(),
+            packing,
+            radius: 2.6,
+            alpha: 72.0 / 399.0,
+            kappa: 1,
+            walk: SpotWalk::Free(Walk::rycroft_2010()),
+            influence: Influence::Step,
+            constant_occupancy: None,
+            timing: Timing::Midpoint,
+            walls: WallRule::Truncate { buffer: 1.0 },
+            regime: Regime::Steady,
+            frozen: false,
+            planar: false,
+            relax,
+            retire_early: true,
+            schedule: Schedule::Serial,
+        }
+    }
+}
+
 /// Distance (d) a spot's centre keeps from the side walls: the wall buffer, or a full radius
 /// for incompressible spots.
 pub(super) fn wall_margin(config: &SpotConfig) -> f64 {
