@@ -25,6 +25,9 @@ use std::sync::atomic::Ordering::Relaxed;
 /// Largest distance (d, per axis) a particle may stray outside its cell before re-binning.
 pub const SKIN: f64 = 0.05;
 
+/// Entries [`CellWindow::for_each_within`] sifts at a time (at most 256: indices are bytes).
+const SIFT_BLOCK: usize = 64;
+
 /// Marks a particle that is in no cell (drained).
 pub const NOWHERE: u32 = u32::MAX;
 
@@ -37,6 +40,17 @@ pub struct Entry {
     pub id: u32,
     /// Drift since binning (d), an upper bound per axis.
     pub drift: f32,
+}
+
+impl Entry {
+    /// Moves the entry to `p` (d), a step of largest component `step` (d), without re-binning;
+    /// returns whether its drift now exceeds the skin (it is due to be re-binned).
+    #[inline(always)]
+    pub fn advance(&mut self, p: [f64; 3], step: f64) -> bool {
+        self.position = p;
+        self.drift += step as f32;
+        self.drift > SKIN as f32
+    }
 }
 
 /// A particle found by a query: where it is stored and its squared distance (d^2).
@@ -245,10 +259,7 @@ impl CellList {
                 for cx in lo[0]..=hi[0] {
                     let cell = (cz * dims[1] + cy) * dims[0] + cx;
                     for e in &self.cells[cell] {
-                        let r2 = (e.position[0] - p[0]).powi(2)
-                            + (e.position[1] - p[1]).powi(2)
-                            + (e.position[2] - p[2]).powi(2);
-                        if r2 <= range2 {
+                        if distance2(e.position, p) <= range2 {
                             return Some(e.id);
                         }
                     }
@@ -282,22 +293,18 @@ fn image_shifts(y: f64, range: f64, period: f64) -> impl Iterator<Item = f64> {
         .filter(move |&shift| y + shift + range >= 0.0 && y + shift - range <= period)
 }
 
-/// The query of [`CellWindow::query`] over `cells`, the cells of layers `layers` (inclusive)
-/// whose first is cell `first` of the whole list, appending after the first `start` entries
-/// of `out`; returns the new count.
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn query_into(
+/// The cells a query about `p` (d) with `range` (d) must look in, within layers `layers`
+/// (inclusive), in the order every query visits them (z, then y, then x): `visit(cell)` sees
+/// each cell index of the whole list whose nearest point is within range (widened by what the
+/// skin allows).
+#[inline(always)]
+fn for_each_cell(
     grid: &Grid,
-    cells: &[Vec<Entry>],
-    first: usize,
     layers: [usize; 2],
     p: [f64; 3],
     range: f64,
-    out: &mut Vec<Found>,
-    start: usize,
-) -> usize {
-    let range2 = range * range;
+    mut visit: impl FnMut(usize),
+) {
     let reach = range + SKIN;
     let prune2 = (range + 3f64.sqrt() * SKIN).powi(2);
     let (lo, hi) = grid.cell_range(p, reach, layers);
@@ -318,7 +325,6 @@ fn query_into(
         };
         d * d
     };
-    let mut count = start;
     for cz in lo[2]..=hi[2] {
         let gz = gap(cz, p[2], 2);
         for cy in lo[1]..=hi[1] {
@@ -328,40 +334,64 @@ fn query_into(
             }
             let row = (cz * grid.dims[1] + cy) * grid.dims[0];
             for cx in lo[0]..=hi[0] {
-                if gy + gap(cx, p[0], 0) > prune2 {
-                    continue;
+                if gy + gap(cx, p[0], 0) <= prune2 {
+                    visit(row + cx);
                 }
-                let cell = row + cx;
-                let entries = &cells[cell - first];
-                if out.len() < count + entries.len() {
-                    out.resize(
-                        2 * (count + entries.len()),
-                        Found {
-                            cell: 0,
-                            index: 0,
-                            r2: 0.0,
-                        },
-                    );
-                }
-                // Branch-free compaction: about half the candidates are inside, so a
-                // branch on it would be mispredicted half the time.
-                let slots = &mut out[count..count + entries.len()];
-                let mut k = 0;
-                for (index, e) in entries.iter().enumerate() {
-                    let r2 = (e.position[0] - p[0]).powi(2)
-                        + (e.position[1] - p[1]).powi(2)
-                        + (e.position[2] - p[2]).powi(2);
-                    slots[k] = Found {
-                        cell: cell as u32,
-                        index: index as u32,
-                        r2,
-                    };
-                    k += (r2 <= range2) as usize;
-                }
-                count += k;
             }
         }
     }
+}
+
+/// Squared distance (d^2) between two points.
+#[inline(always)]
+fn distance2(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
+}
+
+/// The query of [`CellWindow::query`] over `cells`, the cells of layers `layers` (inclusive)
+/// whose first is cell `first` of the whole list, appending after the first `start` entries
+/// of `out`; returns the new count.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn query_into(
+    grid: &Grid,
+    cells: &[Vec<Entry>],
+    first: usize,
+    layers: [usize; 2],
+    p: [f64; 3],
+    range: f64,
+    out: &mut Vec<Found>,
+    start: usize,
+) -> usize {
+    let range2 = range * range;
+    let mut count = start;
+    for_each_cell(grid, layers, p, range, |cell| {
+        let entries = &cells[cell - first];
+        if out.len() < count + entries.len() {
+            out.resize(
+                2 * (count + entries.len()),
+                Found {
+                    cell: 0,
+                    index: 0,
+                    r2: 0.0,
+                },
+            );
+        }
+        // Branch-free compaction: about half the candidates are inside, so a
+        // branch on it would be mispredicted half the time.
+        let slots = &mut out[count..count + entries.len()];
+        let mut k = 0;
+        for (index, e) in entries.iter().enumerate() {
+            let r2 = distance2(e.position, p);
+            slots[k] = Found {
+                cell: cell as u32,
+                index: index as u32,
+                r2,
+            };
+            k += (r2 <= range2) as usize;
+        }
+        count += k;
+    });
     count
 }
 
@@ -419,16 +449,44 @@ impl CellWindow<'_> {
         self.cells[found.cell as usize - self.first][found.index as usize]
     }
 
-    /// Moves a found entry to `p` (d), a step of largest component `step` (d), without
-    /// re-binning; returns whether its drift now exceeds the skin (re-bin it with
-    /// [`CellWindow::rebin`] once the query's results are no longer needed, since re-binning
-    /// moves entries).
+    /// The entry a query found, to change in place (by [`Entry::advance`]: re-binning moves
+    /// entries).
     #[inline]
-    pub fn set_position(&mut self, found: &Found, p: [f64; 3], step: f64) -> bool {
-        let e = &mut self.cells[found.cell as usize - self.first][found.index as usize];
-        e.position = p;
-        e.drift += step as f32;
-        e.drift > SKIN as f32
+    pub fn entry_mut(&mut self, found: &Found) -> &mut Entry {
+        &mut self.cells[found.cell as usize - self.first][found.index as usize]
+    }
+
+    /// Calls `visit(entry, r2)` on every particle within `range` (d) of `p` in the window's
+    /// layers, with its squared distance (d^2), in the order [`CellWindow::query`] finds them:
+    /// a query and a pass over what it found in one. `visit` may move the entry (by
+    /// [`Entry::advance`]), not re-bin it: entries stay where they are until the visit is
+    /// done. Each cell's entries are sifted in blocks of [`SIFT_BLOCK`], branch-free (as the
+    /// query), before the visits.
+    #[inline]
+    pub fn for_each_within(
+        &mut self,
+        p: [f64; 3],
+        range: f64,
+        mut visit: impl FnMut(&mut Entry, f64),
+    ) {
+        let range2 = range * range;
+        let (grid, layers, first) = (self.grid, self.layers, self.first);
+        let mut index = [0u8; SIFT_BLOCK];
+        let mut dist2 = [0f64; SIFT_BLOCK];
+        for_each_cell(&grid, layers, p, range, |cell| {
+            for block in self.cells[cell - first].chunks_mut(SIFT_BLOCK) {
+                let mut k = 0;
+                for (i, e) in block.iter().enumerate() {
+                    let r2 = distance2(e.position, p);
+                    index[k] = i as u8;
+                    dist2[k] = r2;
+                    k += (r2 <= range2) as usize;
+                }
+                for j in 0..k {
+                    visit(&mut block[index[j] as usize], dist2[j]);
+                }
+            }
+        });
     }
 
     /// Moves particle `id` to the cell its stored position belongs to, drift reset. If that

@@ -10,7 +10,7 @@
 //! image's line of centres, with no front and back walls.
 
 use super::SpotState;
-use super::cells::{CellWindow, Found};
+use super::cells::{CellWindow, Entry, Found};
 use super::config::{Influence, Relaxation, SpotConfig, Timing, influence_range, wall_margin};
 use super::relax::{self, Relaxer};
 use super::state::{R_P, ShiftStats, Spot};
@@ -135,17 +135,17 @@ pub(super) struct Mover<'e, 'w> {
     pub work: &'w mut Worker,
 }
 
-impl Mover<'_, '_> {
+impl MoveEnv<'_> {
     /// The influence range (d).
     #[inline]
     fn range(&self) -> f64 {
-        influence_range(self.env.config)
+        influence_range(self.config)
     }
 
     /// A spot's weight for a particle at squared distance `r2` (d^2) from its centre.
-    #[inline]
+    #[inline(always)]
     fn weight(&self, r2: f64) -> f64 {
-        match self.env.config.influence {
+        match self.config.influence {
             Influence::Step => 1.0,
             Influence::Bump { cutoff } => {
                 let s = 1.0 - r2 / (cutoff * cutoff);
@@ -154,9 +154,166 @@ impl Mover<'_, '_> {
         }
     }
 
+    /// Confines a shifted centre to the box; returns it and whether it left through the
+    /// orifice (its centre crossed the floor over the opening).
+    #[inline(always)]
+    fn confine(&self, mut p: [f64; 3]) -> ([f64; 3], bool) {
+        let [w, t] = self.walls;
+        p[0] = p[0].clamp(R_P, w - R_P);
+        if t > 0.0 {
+            p[1] = p[1].clamp(R_P, t - R_P);
+        }
+        if p[2] < R_P {
+            // A lattice walk's particle moves by whole hops, so it stands exactly on its
+            // entry column.
+            let open = self.silo.orifice_contains(p[0], p[1])
+                || self
+                    .entry_columns
+                    .iter()
+                    .any(|c| c[0] == p[0] && c[1] == p[1]);
+            if p[2] < 0.0 && open {
+                return (p, true);
+            }
+            if !open {
+                p[2] = R_P;
+            }
+        }
+        (p, false)
+    }
+
+    /// Moves `entry` by `d` to `to` (d), confined; a particle that leaves through the orifice
+    /// or outgrows its cell is queued in `work` for [`Mover::settle_moved`].
+    #[inline(always)]
+    fn place(&self, work: &mut Worker, entry: &mut Entry, mut to: [f64; 3], d: [f64; 3]) {
+        // Across the seam of a periodic slab: back into the period, and into the cell there.
+        let mut wrapped = false;
+        if let Some(t) = self.period_y
+            && !(0.0..t).contains(&to[1])
+        {
+            to[1] = crate::silo::wrap(to[1], t);
+            wrapped = true;
+        }
+        let (to, leaves) = self.confine(to);
+        if leaves {
+            work.leaving.push(entry.id);
+        }
+        let step = d[0].abs().max(d[1].abs()).max(d[2].abs());
+        if entry.advance(to, step) || wrapped {
+            work.rebin.push(entry.id);
+        }
+    }
+}
+
+/// One spot shift's constants: each particle moves by `scale w d_s`.
+#[derive(Clone, Copy)]
+struct ShiftPlan {
+    /// `-alpha / sum w` (dimensionless).
+    scale: f64,
+    /// The spot's move (d).
+    d_s: [f64; 3],
+    /// Whether the influence is a step (every weight 1).
+    step: bool,
+    /// Whether the sink wants this shift's moves.
+    record: bool,
+    /// Whether moves are computed and not applied.
+    frozen: bool,
+}
+
+impl ShiftPlan {
+    /// Shifts `entry`, at squared distance `r2` (d^2) from the centre, adding its move to
+    /// `sum` (d) and offering it to `sink`; applied unless the model is frozen.
+    #[inline(always)]
+    fn shift_one(
+        &self,
+        env: &MoveEnv,
+        work: &mut Worker,
+        sink: &mut impl ShiftSink,
+        entry: &mut Entry,
+        r2: f64,
+        sum: &mut [f64; 3],
+    ) {
+        let w = if self.step { 1.0 } else { env.weight(r2) };
+        let s = self.scale * w;
+        let d = [s * self.d_s[0], s * self.d_s[1], s * self.d_s[2]];
+        for (total, part) in sum.iter_mut().zip(d) {
+            *total += part;
+        }
+        let from = entry.position;
+        let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
+        if self.record {
+            sink.record(entry.id, from, to);
+        }
+        if !self.frozen {
+            env.place(work, entry, to, d);
+        }
+    }
+}
+
+impl Mover<'_, '_> {
+    /// The influence range (d).
+    #[inline]
+    fn range(&self) -> f64 {
+        self.env.range()
+    }
+
+    /// The plan of a shift by `d_s` (d) about `centre` (d) whose weights sum to `total`.
+    fn plan(
+        &self,
+        centre: [f64; 3],
+        d_s: [f64; 3],
+        total: f64,
+        sink: &impl ShiftSink,
+    ) -> ShiftPlan {
+        let scale = -self.env.config.alpha / total;
+        // A shifted particle starts within the range of the centre's height and moves by at
+        // most |scale d_s,z| (w <= 1) or up to the floor's R_P (confinement): its midpoint
+        // lies within this of the centre's height (1 d to spare).
+        let reach = self.range() + (scale * d_s[2]).abs() + 1.0;
+        ShiftPlan {
+            scale,
+            d_s,
+            step: matches!(self.env.config.influence, Influence::Step),
+            record: sink.wants(centre[2] - reach, centre[2] + reach),
+            frozen: self.env.config.frozen,
+        }
+    }
+
     /// Shifts the particles around `centre` (d) by `-alpha w_i d_s / sum w` for a spot move
     /// `d_s` (d) into `sink`. Frozen: computed, not applied.
+    ///
+    /// With a constant occupancy and no images the query and the shift are one pass over the
+    /// cells ([`CellWindow::for_each_within`]); otherwise the query's finds are gathered first
+    /// (the weights must be summed before any particle moves, and in a periodic slab a
+    /// particle near two images takes both shares, each by its distance before the shift).
+    /// Both visit the particles in the query's order, so the sums and the sink's moves are
+    /// the same either way. (A read-only pass to sum the weights, then the fused pass, ran the
+    /// thesis headline case 1.5x slower than gathering.)
     pub fn shift_into(
+        &mut self,
+        centre: [f64; 3],
+        d_s: [f64; 3],
+        sink: &mut impl ShiftSink,
+    ) -> ShiftStats {
+        let total = match (self.env.config.constant_occupancy, self.env.period_y) {
+            (Some(n), None) => n,
+            _ => return self.shift_found_into(centre, d_s, sink),
+        };
+        let range = self.range();
+        let plan = self.plan(centre, d_s, total, sink);
+        let mut stats = ShiftStats::default();
+        let Self { env, cells, work } = self;
+        cells.for_each_within(centre, range, |entry, r2| {
+            stats.particles += 1;
+            plan.shift_one(env, work, sink, entry, r2, &mut stats.sum);
+        });
+        self.work.particle_updates += stats.particles as u64;
+        self.settle_moved();
+        stats
+    }
+
+    /// [`Self::shift_into`] by gathering the query's finds first (through every image of the
+    /// centre in a periodic slab), then shifting them.
+    fn shift_found_into(
         &mut self,
         centre: [f64; 3],
         d_s: [f64; 3],
@@ -178,63 +335,23 @@ impl Mover<'_, '_> {
             self.work.found = scratch;
             return stats;
         }
-        let config = self.env.config;
-        let step = matches!(config.influence, Influence::Step);
-        // Weights are cheap: computed again in the loop rather than stored.
-        let total = match config.constant_occupancy {
-            Some(n) => n,
-            None if step => count as f64,
-            None => found.iter().map(|f| self.weight(f.r2)).sum(),
+        let total = match (
+            self.env.config.constant_occupancy,
+            self.env.config.influence,
+        ) {
+            (Some(n), _) => n,
+            (None, Influence::Step) => count as f64,
+            (None, Influence::Bump { .. }) => found.iter().map(|f| self.env.weight(f.r2)).sum(),
         };
-        let scale = -config.alpha / total;
-        let frozen = config.frozen;
-        // A shifted particle starts within the range of the centre's height and moves by at
-        // most |scale d_s,z| (w <= 1) or up to the floor's R_P (confinement): its midpoint
-        // lies within this of the centre's height (1 d to spare).
-        let reach = self.range() + (scale * d_s[2]).abs() + 1.0;
-        let record = sink.wants(centre[2] - reach, centre[2] + reach);
-        for f in found.iter() {
-            let w = if step { 1.0 } else { self.weight(f.r2) };
-            let entry = self.cells.entry(f);
-            let from = entry.position;
-            let d = [scale * w * d_s[0], scale * w * d_s[1], scale * w * d_s[2]];
-            for (total, part) in stats.sum.iter_mut().zip(d) {
-                *total += part;
-            }
-            let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
-            if record {
-                sink.record(entry.id, from, to);
-            }
-            if !frozen {
-                self.place(f, entry.id, to, d);
-            }
+        let plan = self.plan(centre, d_s, total, sink);
+        for f in found {
+            let entry = self.cells.entry_mut(f);
+            plan.shift_one(&self.env, self.work, sink, entry, f.r2, &mut stats.sum);
         }
         self.work.particle_updates += count as u64;
         self.work.found = scratch;
         self.settle_moved();
         stats
-    }
-
-    /// Moves the found entry of particle `id` by `d` to `to` (d), confined; a particle that
-    /// leaves through the orifice or outgrows its cell is queued for [`Self::settle_moved`].
-    #[inline(always)]
-    fn place(&mut self, f: &Found, id: u32, mut to: [f64; 3], d: [f64; 3]) {
-        // Across the seam of a periodic slab: back into the period, and into the cell there.
-        let mut wrapped = false;
-        if let Some(t) = self.env.period_y
-            && !(0.0..t).contains(&to[1])
-        {
-            to[1] = crate::silo::wrap(to[1], t);
-            wrapped = true;
-        }
-        let (to, leaves) = self.confine(to);
-        if leaves {
-            self.work.leaving.push(id);
-        }
-        let step = d[0].abs().max(d[1].abs()).max(d[2].abs());
-        if self.cells.set_position(f, to, step) || wrapped {
-            self.work.rebin.push(id);
-        }
     }
 
     /// Re-bins and drains the particles [`Self::place`] queued: entries move only once a
@@ -316,9 +433,9 @@ impl Mover<'_, '_> {
             }
             let from = points[k];
             let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
-            let id = self.cells.entry(&found[k]).id;
-            sink.record(id, from, to);
-            self.place(&found[k], id, to, d);
+            let entry = self.cells.entry_mut(&found[k]);
+            sink.record(entry.id, from, to);
+            self.env.place(self.work, entry, to, d);
         }
         self.work.relaxations += 1;
         self.work.relaxed_particles += mobile as u64;
@@ -423,34 +540,6 @@ impl Mover<'_, '_> {
             }
         }
         spot.last_move = d_s;
-    }
-
-    /// Confines a shifted centre to the box; returns it and whether it left through the
-    /// orifice (its centre crossed the floor over the opening).
-    #[inline(always)]
-    fn confine(&self, mut p: [f64; 3]) -> ([f64; 3], bool) {
-        let [w, t] = self.env.walls;
-        p[0] = p[0].clamp(R_P, w - R_P);
-        if t > 0.0 {
-            p[1] = p[1].clamp(R_P, t - R_P);
-        }
-        if p[2] < R_P {
-            // A lattice walk's particle moves by whole hops, so it stands exactly on its
-            // entry column.
-            let open = self.env.silo.orifice_contains(p[0], p[1])
-                || self
-                    .env
-                    .entry_columns
-                    .iter()
-                    .any(|c| c[0] == p[0] && c[1] == p[1]);
-            if p[2] < 0.0 && open {
-                return (p, true);
-            }
-            if !open {
-                p[2] = R_P;
-            }
-        }
-        (p, false)
     }
 }
 
