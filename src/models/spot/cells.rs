@@ -19,20 +19,19 @@
 //! reaches the box: a particle within range of two images (a slab thinner than twice the
 //! range) is found once through each, with its distance to that image.
 
+use super::sift::{self, Path, Sifted, distance2};
 use std::sync::atomic::AtomicU64;
 use std::sync::atomic::Ordering::Relaxed;
 
 /// Largest distance (d, per axis) a particle may stray outside its cell before re-binning.
 pub const SKIN: f64 = 0.05;
 
-/// Entries [`CellWindow::for_each_within`] sifts at a time (at most 256: indices are bytes).
-const SIFT_BLOCK: usize = 64;
-
 /// Marks a particle that is in no cell (drained).
 pub const NOWHERE: u32 = u32::MAX;
 
 /// A particle as stored in its cell.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
 pub struct Entry {
     /// Position (d).
     pub position: [f64; 3],
@@ -342,12 +341,6 @@ fn for_each_cell(
     }
 }
 
-/// Squared distance (d^2) between two points.
-#[inline(always)]
-fn distance2(a: [f64; 3], b: [f64; 3]) -> f64 {
-    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
-}
-
 /// The query of [`CellWindow::query`] over `cells`, the cells of layers `layers` (inclusive)
 /// whose first is cell `first` of the whole list, appending after the first `start` entries
 /// of `out`; returns the new count.
@@ -364,6 +357,8 @@ fn query_into(
     start: usize,
 ) -> usize {
     let range2 = range * range;
+    let path = Path::detect();
+    let mut sifted = Sifted::default();
     let mut count = start;
     for_each_cell(grid, layers, p, range, |cell| {
         let entries = &cells[cell - first];
@@ -377,20 +372,20 @@ fn query_into(
                 },
             );
         }
-        // Branch-free compaction: about half the candidates are inside, so a
-        // branch on it would be mispredicted half the time.
-        let slots = &mut out[count..count + entries.len()];
-        let mut k = 0;
-        for (index, e) in entries.iter().enumerate() {
-            let r2 = distance2(e.position, p);
-            slots[k] = Found {
-                cell: cell as u32,
-                index: index as u32,
-                r2,
-            };
-            k += (r2 <= range2) as usize;
+        for (b, run) in entries.chunks(sift::BLOCK).enumerate() {
+            let hits = sift::sift(path, run, p, range2, &mut sifted);
+            for (slot, (&i, &r2)) in out[count..count + hits]
+                .iter_mut()
+                .zip(sifted.index.iter().zip(&sifted.dist2))
+            {
+                *slot = Found {
+                    cell: cell as u32,
+                    index: (b * sift::BLOCK) as u32 + u32::from(i),
+                    r2,
+                };
+            }
+            count += hits;
         }
-        count += k;
     });
     count
 }
@@ -460,8 +455,8 @@ impl CellWindow<'_> {
     /// layers, with its squared distance (d^2), in the order [`CellWindow::query`] finds them:
     /// a query and a pass over what it found in one. `visit` may move the entry (by
     /// [`Entry::advance`]), not re-bin it: entries stay where they are until the visit is
-    /// done. Each cell's entries are sifted in blocks of [`SIFT_BLOCK`], branch-free (as the
-    /// query), before the visits.
+    /// done. Each cell's entries are sifted ([`sift::sift`]) in runs of [`sift::BLOCK`] before
+    /// the visits.
     #[inline]
     pub fn for_each_within(
         &mut self,
@@ -471,19 +466,13 @@ impl CellWindow<'_> {
     ) {
         let range2 = range * range;
         let (grid, layers, first) = (self.grid, self.layers, self.first);
-        let mut index = [0u8; SIFT_BLOCK];
-        let mut dist2 = [0f64; SIFT_BLOCK];
+        let path = Path::detect();
+        let mut sifted = Sifted::default();
         for_each_cell(&grid, layers, p, range, |cell| {
-            for block in self.cells[cell - first].chunks_mut(SIFT_BLOCK) {
-                let mut k = 0;
-                for (i, e) in block.iter().enumerate() {
-                    let r2 = distance2(e.position, p);
-                    index[k] = i as u8;
-                    dist2[k] = r2;
-                    k += (r2 <= range2) as usize;
-                }
-                for j in 0..k {
-                    visit(&mut block[index[j] as usize], dist2[j]);
+            for run in self.cells[cell - first].chunks_mut(sift::BLOCK) {
+                let hits = sift::sift(path, run, p, range2, &mut sifted);
+                for k in 0..hits {
+                    visit(&mut run[sifted.index[k] as usize], sifted.dist2[k]);
                 }
             }
         });

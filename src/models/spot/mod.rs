@@ -47,6 +47,7 @@ mod model;
 pub mod relax;
 pub mod settings;
 mod shift;
+mod sift;
 mod state;
 mod step;
 mod stripes;

@@ -286,8 +286,9 @@ impl Mover<'_, '_> {
     /// (the weights must be summed before any particle moves, and in a periodic slab a
     /// particle near two images takes both shares, each by its distance before the shift).
     /// Both visit the particles in the query's order, so the sums and the sink's moves are
-    /// the same either way. (A read-only pass to sum the weights, then the fused pass, ran the
-    /// thesis headline case 1.5x slower than gathering.)
+    /// the same either way. (A read-only pass to count the particles, then the fused pass, ran
+    /// the thesis headline case with exact occupancy 1.2-1.5x slower than gathering, scalar or
+    /// AVX2.)
     pub fn shift_into(
         &mut self,
         centre: [f64; 3],
