@@ -221,9 +221,9 @@ struct ShiftPlan {
 
 impl ShiftPlan {
     /// Shifts `entry`, at squared distance `r2` (d^2) from the centre, adding its move to
-    /// `sum` (d) and offering it to `sink`; applied unless the model is frozen.
+    /// `sum` (d) if `SUM` and offering it to `sink`; applied unless the model is frozen.
     #[inline(always)]
-    fn shift_one(
+    fn shift_one<const SUM: bool>(
         &self,
         env: &MoveEnv,
         work: &mut Worker,
@@ -235,8 +235,10 @@ impl ShiftPlan {
         let w = if self.step { 1.0 } else { env.weight(r2) };
         let s = self.scale * w;
         let d = [s * self.d_s[0], s * self.d_s[1], s * self.d_s[2]];
-        for (total, part) in sum.iter_mut().zip(d) {
-            *total += part;
+        if SUM {
+            for (total, part) in sum.iter_mut().zip(d) {
+                *total += part;
+            }
         }
         let from = entry.position;
         let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
@@ -295,9 +297,20 @@ impl Mover<'_, '_> {
         d_s: [f64; 3],
         sink: &mut impl ShiftSink,
     ) -> ShiftStats {
+        self.shift::<true>(centre, d_s, sink)
+    }
+
+    /// [`Self::shift_into`], summing the shifts into the stats only if `SUM` (three chains of
+    /// dependent additions a particle, which the hot path does not read).
+    fn shift<const SUM: bool>(
+        &mut self,
+        centre: [f64; 3],
+        d_s: [f64; 3],
+        sink: &mut impl ShiftSink,
+    ) -> ShiftStats {
         let total = match (self.env.config.constant_occupancy, self.env.period_y) {
             (Some(n), None) => n,
-            _ => return self.shift_found_into(centre, d_s, sink),
+            _ => return self.shift_found::<SUM>(centre, d_s, sink),
         };
         let range = self.range();
         let plan = self.plan(centre, d_s, total, sink);
@@ -305,16 +318,16 @@ impl Mover<'_, '_> {
         let Self { env, cells, work } = self;
         cells.for_each_within(centre, range, |entry, r2| {
             stats.particles += 1;
-            plan.shift_one(env, work, sink, entry, r2, &mut stats.sum);
+            plan.shift_one::<SUM>(env, work, sink, entry, r2, &mut stats.sum);
         });
         self.work.particle_updates += stats.particles as u64;
         self.settle_moved();
         stats
     }
 
-    /// [`Self::shift_into`] by gathering the query's finds first (through every image of the
+    /// [`Self::shift`] by gathering the query's finds first (through every image of the
     /// centre in a periodic slab), then shifting them.
-    fn shift_found_into(
+    fn shift_found<const SUM: bool>(
         &mut self,
         centre: [f64; 3],
         d_s: [f64; 3],
@@ -347,7 +360,7 @@ impl Mover<'_, '_> {
         let plan = self.plan(centre, d_s, total, sink);
         for f in found {
             let entry = self.cells.entry_mut(f);
-            plan.shift_one(&self.env, self.work, sink, entry, f.r2, &mut stats.sum);
+            plan.shift_one::<SUM>(&self.env, self.work, sink, entry, f.r2, &mut stats.sum);
         }
         self.work.particle_updates += count as u64;
         self.work.found = scratch;
@@ -455,7 +468,7 @@ impl Mover<'_, '_> {
         rng: &mut SimRng,
         sink: &mut impl ShiftSink,
     ) {
-        self.shift_into(centre, d_s, sink);
+        self.shift::<false>(centre, d_s, sink);
         if d_s == [0.0; 3] {
             // Nothing moved (a late shift's first step): nothing to relax.
             return;
