@@ -133,6 +133,12 @@ pub struct MoveFilter {
     /// On the other steps only the moves whose midpoint height `(from.z + to.z) * 0.5` (d)
     /// lies in one of these closed intervals `[lo, hi]` (d) are read.
     pub bands: Vec<[f64; 2]>,
+    /// On steps `n` with `(n - 1) % p == 0` for some `p` here, each particle's moves are
+    /// read summed ([`View::totals`], the velocity map's particle-steps). A model that sums
+    /// them as it moves (the spot model) need not keep the moves themselves; any other gives
+    /// every move of those steps ([`MoveFilter::all_on_step`] counts them) and the probe sums
+    /// them.
+    pub totals: Vec<u64>,
 }
 
 impl Default for MoveFilter {
@@ -148,6 +154,7 @@ impl MoveFilter {
         Self {
             every: vec![1],
             bands: Vec::new(),
+            totals: Vec::new(),
         }
     }
 
@@ -156,6 +163,7 @@ impl MoveFilter {
         Self {
             every: Vec::new(),
             bands: Vec::new(),
+            totals: Vec::new(),
         }
     }
 
@@ -164,6 +172,7 @@ impl MoveFilter {
         Self {
             every: vec![every.max(1)],
             bands: Vec::new(),
+            totals: Vec::new(),
         }
     }
 
@@ -181,6 +190,16 @@ impl MoveFilter {
         Self {
             every: Vec::new(),
             bands,
+            totals: Vec::new(),
+        }
+    }
+
+    /// The particle-steps (each particle's moves summed, [`View::totals`]) of the first step
+    /// and every `every`-th after it (0 counts as 1).
+    pub fn totals_every(every: u64) -> Self {
+        Self {
+            totals: vec![every.max(1)],
+            ..Self::none()
         }
     }
 
@@ -190,25 +209,42 @@ impl MoveFilter {
         Self {
             every: self.every.clone(),
             bands: self.bands.iter().map(|b| [b[0] - by, b[1] + by]).collect(),
+            totals: self.totals.clone(),
         }
     }
 
     /// What either filter reads.
     pub fn union(&mut self, other: &MoveFilter) {
-        for &p in &other.every {
-            if !self.every.contains(&p) {
-                self.every.push(p);
+        for (mine, theirs) in [
+            (&mut self.every, &other.every),
+            (&mut self.totals, &other.totals),
+        ] {
+            for &p in theirs {
+                if !mine.contains(&p) {
+                    mine.push(p);
+                }
             }
         }
         self.bands.extend_from_slice(&other.bands);
     }
 
-    /// Whether every move of step `n` (counted from 1) is read.
+    /// Whether every move of step `n` (counted from 1) is read, by a probe or (summed) by
+    /// one reading particle-steps: what a model that does not sum moves must keep.
     #[inline]
     pub fn all_on_step(&self, n: u64) -> bool {
-        self.every
-            .iter()
-            .any(|&p| n.saturating_sub(1).is_multiple_of(p.max(1)))
+        self.moves_on_step(n) || self.totals_on_step(n)
+    }
+
+    /// Whether a probe reads every move of step `n` (counted from 1) itself.
+    #[inline]
+    pub fn moves_on_step(&self, n: u64) -> bool {
+        on_step(&self.every, n)
+    }
+
+    /// Whether a probe reads the particle-steps ([`View::totals`]) of step `n` (from 1).
+    #[inline]
+    pub fn totals_on_step(&self, n: u64) -> bool {
+        on_step(&self.totals, n)
     }
 
     /// Whether some band holds height `z` (d).
@@ -221,6 +257,75 @@ impl MoveFilter {
     #[inline]
     pub fn meets(&self, lo: f64, hi: f64) -> bool {
         self.bands.iter().any(|b| b[0] <= hi && lo <= b[1])
+    }
+}
+
+/// Whether step `n` (counted from 1) is one of every `p`-th from the first, for some period
+/// `p` of `periods` (0 counts as 1).
+#[inline]
+fn on_step(periods: &[u64], n: u64) -> bool {
+    periods
+        .iter()
+        .any(|&p| n.saturating_sub(1).is_multiple_of(p.max(1)))
+}
+
+/// One particle's moves of one step summed: where its first move began and its summed
+/// displacement across x and down (d).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepTotal {
+    /// The step (counted from 1) these sums belong to; 0 in an entry never written.
+    pub step: u64,
+    /// Where the particle's first move of the step began (d).
+    pub from: Point3<f64>,
+    /// Sum of its moves' `to.x - from.x` (d).
+    pub dx: f64,
+    /// Sum of its moves' `from.z - to.z` (d): the drop, positive down.
+    pub drop: f64,
+}
+
+/// Per particle id, its moves of one step summed, in move order (so that they are the sums a
+/// probe would make of the step's moves, bit for bit): what the velocity map reads.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StepTotals {
+    /// The step (counted from 1) being summed.
+    pub step: u64,
+    /// By particle id; an entry is this step's only if its `step` is.
+    pub by_id: Vec<StepTotal>,
+}
+
+impl StepTotals {
+    /// Starts summing step `step` (from 1) of `count` particle ids.
+    pub fn begin(&mut self, step: u64, count: usize) {
+        self.step = step;
+        if self.by_id.len() < count {
+            self.by_id.resize(count, StepTotal::default());
+        }
+    }
+
+    /// Adds the move of particle `id` from `from` to `to` (d).
+    #[inline]
+    pub fn add(&mut self, id: u32, from: &Point3<f64>, to: &Point3<f64>) {
+        let id = id as usize;
+        if id >= self.by_id.len() {
+            self.by_id.resize(id + 1, StepTotal::default());
+        }
+        let e = &mut self.by_id[id];
+        if e.step != self.step {
+            *e = StepTotal {
+                step: self.step,
+                from: *from,
+                dx: 0.0,
+                drop: 0.0,
+            };
+        }
+        e.dx += to.x - from.x;
+        e.drop += from.z - to.z;
+    }
+
+    /// Particle `id`'s sums, if it moved in the step being summed.
+    #[inline]
+    pub fn get(&self, id: usize) -> Option<&StepTotal> {
+        self.by_id.get(id).filter(|e| e.step == self.step)
     }
 }
 
@@ -345,6 +450,9 @@ pub struct View<'a> {
     pub tracers: &'a [Tracer],
     /// This step's particle displacements (empty unless velocity was requested).
     pub moves: &'a [Move],
+    /// This step's particle-steps, from a model that sums moves itself
+    /// ([`MoveFilter::totals`]); `None` elsewhere (a probe then sums [`View::moves`]).
+    pub totals: Option<&'a StepTotals>,
     /// The particles, for particle models.
     pub particles: Option<&'a dyn ParticleSet>,
     /// Time one step lasts in the steady field's time unit (the CKM: the time its drain per
@@ -369,6 +477,7 @@ impl<'a> View<'a> {
             field: None,
             tracers: &[],
             moves,
+            totals: None,
             particles: Some(particles),
             step_duration: 1.0,
             move_cell: [0.0; 2],

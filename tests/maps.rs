@@ -357,3 +357,76 @@ velocity_map = { cell = 2.0, min_samples = 200 }
     assert!(ckm.value.is_nan() && ckm.note.contains("not predicted"));
     assert!(c.charts.iter().any(|(f, _)| f == "map_std_v_x.svg"));
 }
+
+/// The spot model sums each particle's moves of a sampled step as it moves
+/// ([`siloflow::model::View::totals`]) so that it need not keep them; the map it gives is the
+/// map the probe makes from the moves themselves, bit for bit: serially and on the striped
+/// schedule (whose tasks' moves are summed in stripe order as they are taken back), with
+/// relaxation (whose moves count too) and near the walls and floor. Seen failing with every
+/// seventh particle's moves left out of the sums. Not a guard on the order of a task's moves:
+/// summing them in reverse went unseen, since a particle's moves within one task are mostly
+/// two (a shift and the relaxation after it), whose sum is the same in either order.
+#[test]
+fn the_spot_models_summed_moves_give_the_map_its_moves_give() {
+    use siloflow::model::{MoveFilter, Needs, Request};
+    for schedule in ["serial", "stripes"] {
+        let text = format!(
+            r#"version = 1
+seed = 3
+[silo]
+width = 14.0
+thickness = 8.0
+height = 36.0
+orifice = {{ type = "slot", width = 5.0 }}
+[[model]]
+preset = "spot-rycroft-2010-relaxed"
+dz = 0.5
+schedule = "{schedule}"
+[run]
+drained = 100.0
+"#
+        );
+        let scene = Scene::parse(&text, "totals.toml", "totals").unwrap();
+        let mut model = driver::build_model(&scene.models[0]);
+        let mut moves = MoveFilter::every(1);
+        moves.union(&MoveFilter::totals_every(1));
+        let request = Request {
+            needs: Needs::VELOCITY | Needs::MAP | Needs::TEMPERATURE,
+            moves,
+            ..Request::default()
+        };
+        let mut rng = siloflow::rng::stream(3, 0, 0);
+        model.setup(&scene.silo, &request, &mut rng).unwrap();
+        let grid = MapGrid::new(&scene.silo, 1.0, None);
+        let mut summed = VelocityMap::new(&scene.silo, grid, 1);
+        let mut replayed = VelocityMap::new(&scene.silo, grid, 1);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let view = model.view();
+            summed.start(&view);
+            replayed.start(&view);
+            // Spots rise 30 d: the striped schedule has several stripes a colour.
+            for _ in 0..60 {
+                model.step(&mut rng).unwrap();
+                let view = model.view();
+                assert!(
+                    view.totals.is_some(),
+                    "{schedule}: the model summed nothing"
+                );
+                assert!(!view.moves.is_empty());
+                summed.observe(&view);
+                replayed.observe(&View {
+                    totals: None,
+                    ..view
+                });
+            }
+        });
+        let view = model.view();
+        let (a, b) = (summed.finish(&view), replayed.finish(&view));
+        assert!(a.rows.iter().any(|r| r[3] != "0"), "{schedule}: no samples");
+        assert_eq!(a.rows, b.rows, "{schedule}: the summed map differs");
+    }
+}

@@ -21,7 +21,7 @@
 //! towards larger x.
 
 use super::{GAUSS3, Probe, Table};
-use crate::model::{MoveFilter, Needs, Request, SteadyField, View};
+use crate::model::{MoveFilter, Needs, Request, SteadyField, StepTotals, View};
 use crate::silo::{Orifice, Silo};
 use nalgebra::Point3;
 
@@ -147,16 +147,6 @@ impl Moments {
     }
 }
 
-/// One particle's sampled step: the step it belongs to, the cell its first move began in,
-/// and its summed displacement `(d_x, -d_z)` (d). One record, so a move touches one line.
-#[derive(Debug, Clone, Copy, Default)]
-struct StepMove {
-    stamp: u64,
-    cell: u32,
-    dx: f64,
-    drop: f64,
-}
-
 /// The velocity map of one model's run.
 pub struct VelocityMap {
     grid: MapGrid,
@@ -168,8 +158,9 @@ pub struct VelocityMap {
     cells: Vec<Moments>,
     /// Per particle id: its returns count when last seen; a change voids its next sample.
     returns_at: Vec<u32>,
-    /// Per particle id: its moves of the sampled step, valid where `stamp` equals `steps`.
-    moved: Vec<StepMove>,
+    /// The sampled step's particle-steps, summed here from the moves when the model does not
+    /// sum them itself ([`View::totals`]).
+    moved: StepTotals,
     steps: u64,
 }
 
@@ -183,7 +174,7 @@ impl VelocityMap {
             temperature: true,
             cells: vec![Moments::default(); grid.len()],
             returns_at: Vec::new(),
-            moved: Vec::new(),
+            moved: StepTotals::default(),
             steps: 0,
         }
     }
@@ -193,7 +184,6 @@ impl VelocityMap {
     fn grow(&mut self, count: usize) {
         if self.returns_at.len() < count {
             self.returns_at.resize(count, NONE);
-            self.moved.resize(count, StepMove::default());
         }
     }
 
@@ -260,8 +250,8 @@ impl Probe for VelocityMap {
             heights: Vec::new(),
             tracer_seeds: Vec::new(),
             tracer_every: u64::MAX,
-            // Only the sampled steps' moves are read.
-            moves: MoveFilter::every(self.every),
+            // Only the sampled steps' particle-steps are read.
+            moves: MoveFilter::totals_every(self.every),
             top_of_interest: self.silo.height(),
         }
     }
@@ -284,20 +274,17 @@ impl Probe for VelocityMap {
             return;
         }
         self.grow(set.count());
-        let (steps, grid) = (self.steps, &self.grid);
-        for m in view.moves {
-            let e = &mut self.moved[m.id as usize];
-            if e.stamp != steps {
-                *e = StepMove {
-                    stamp: steps,
-                    cell: grid.cell(&m.from).map_or(NONE, |c| c as u32),
-                    dx: 0.0,
-                    drop: 0.0,
-                };
+        let totals = match view.totals {
+            Some(totals) => totals,
+            None => {
+                self.moved.begin(self.steps, set.count());
+                for m in view.moves {
+                    self.moved.add(m.id, &m.from, &m.to);
+                }
+                &self.moved
             }
-            e.dx += m.to.x - m.from.x;
-            e.drop += m.from.z - m.to.z;
-        }
+        };
+        let grid = &self.grid;
         for id in 0..set.count() {
             let returns = set.returns(id);
             let same = returns == self.returns_at[id];
@@ -305,11 +292,9 @@ impl Probe for VelocityMap {
             let Some(now) = set.position(id).filter(|_| same) else {
                 continue;
             };
-            let e = &self.moved[id];
-            let (cell, dx, drop) = if e.stamp == steps {
-                (e.cell, e.dx, e.drop)
-            } else {
-                (grid.cell(&now).map_or(NONE, |c| c as u32), 0.0, 0.0)
+            let (cell, dx, drop) = match totals.get(id) {
+                Some(e) => (grid.cell(&e.from).map_or(NONE, |c| c as u32), e.dx, e.drop),
+                None => (grid.cell(&now).map_or(NONE, |c| c as u32), 0.0, 0.0),
             };
             if cell != NONE {
                 self.cells[cell as usize].add(dx, drop);

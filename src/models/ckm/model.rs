@@ -163,6 +163,7 @@ impl Model for CkmModel {
             field: self.field.as_deref(),
             tracers: &self.tracers,
             moves: &[],
+            totals: None,
             particles: None,
             step_duration: self.config.drain_per_step / self.drain_rate,
             move_cell: [0.0; 2],

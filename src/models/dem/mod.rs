@@ -482,6 +482,7 @@ impl Model for DemModel {
             field: None,
             tracers: &self.tracers,
             moves: &self.moves,
+            totals: None,
             particles: Some(&self.particles),
             step_duration: 1.0,
             move_cell: [0.0; 2],

@@ -6,8 +6,8 @@ use super::shift::{ShiftSink, SplitSink};
 use super::state::SpotState;
 use crate::error::{Error, Result};
 use crate::model::{
-    Model, Move, MoveFilter, Needs, ParticleSet, Request, StepInfo, StopReason, Tracer, View,
-    WorkCounters,
+    Model, Move, MoveFilter, Needs, ParticleSet, Request, StepInfo, StepTotals, StopReason, Tracer,
+    View, WorkCounters,
 };
 use crate::rng::SimRng;
 use crate::silo::Silo;
@@ -21,6 +21,10 @@ pub struct SpotModel {
     tracer_ids: Vec<u32>,
     tracers: Vec<Tracer>,
     moves: Vec<Move>,
+    /// This step's particle-steps, valid when `totals_now`.
+    totals: StepTotals,
+    /// Whether this step's moves were summed into `totals` (the probes read them).
+    totals_now: bool,
     /// Which moves the probes read (the others are not recorded).
     filter: MoveFilter,
     /// Step at which a particle last drained, and the count then (jam detection).
@@ -43,6 +47,8 @@ impl SpotModel {
             tracer_ids: Vec::new(),
             tracers: Vec::new(),
             moves: Vec::new(),
+            totals: StepTotals::default(),
+            totals_now: false,
             filter: MoveFilter::all(),
             last_drain_step: 0,
             drained_at_last_check: 0,
@@ -127,13 +133,19 @@ impl Model for SpotModel {
             message: "step called before setup".into(),
         })?;
         self.moves.clear();
+        self.totals_now = false;
         if self.needs.contains(Needs::VELOCITY) {
             // The driver observes after every step, so this is the probes' step number.
-            let all = self.filter.all_on_step(state.steps + 1);
+            let n = state.steps + 1;
+            self.totals_now = self.filter.totals_on_step(n);
+            if self.totals_now {
+                self.totals.begin(n, state.count());
+            }
             let mut recorder = Recorder {
                 moves: std::mem::take(&mut self.moves),
                 filter: &self.filter,
-                all,
+                all: self.filter.moves_on_step(n),
+                totals: self.totals_now.then_some(&mut self.totals),
             };
             state.step_into(rng, &mut recorder);
             self.moves = recorder.moves;
@@ -192,6 +204,7 @@ impl Model for SpotModel {
             field: None,
             tracers: &self.tracers,
             moves: &self.moves,
+            totals: self.totals_now.then_some(&self.totals),
             particles: self.state.as_ref().map(|s| s as &dyn ParticleSet),
             step_duration: 1.0,
             move_cell: self.move_cell,
@@ -257,28 +270,32 @@ impl Model for SpotModel {
 
 /// The model's sink: records the moves the probes' [`MoveFilter`] asks for, as [`Move`]s
 /// (every move on the steps it reads all of, elsewhere those with midpoints in its bands).
+/// The spot model's sink: the moves the probes read, and on a particle-step step each
+/// particle's moves summed.
 struct Recorder<'a> {
     moves: Vec<Move>,
     filter: &'a MoveFilter,
     /// Every move of this step is read.
     all: bool,
+    /// Where this step's moves are summed, if its particle-steps are read.
+    totals: Option<&'a mut StepTotals>,
 }
 
 impl ShiftSink for Recorder<'_> {
     #[inline]
     fn wants(&self, lo: f64, hi: f64) -> bool {
-        self.all || self.filter.meets(lo, hi)
+        self.all || self.totals.is_some() || self.filter.meets(lo, hi)
     }
 
     #[inline]
     fn record(&mut self, id: u32, from: [f64; 3], to: [f64; 3]) {
+        let (from, to) = (Point3::from(from), Point3::from(to));
+        if let Some(totals) = self.totals.as_deref_mut() {
+            totals.add(id, &from, &to);
+        }
         // The midpoint as the probes compute it (nalgebra::center).
-        if self.all || self.filter.in_bands((from[2] + to[2]) * 0.5) {
-            self.moves.push(Move {
-                id,
-                from: Point3::from(from),
-                to: Point3::from(to),
-            });
+        if self.all || self.filter.in_bands((from.z + to.z) * 0.5) {
+            self.moves.push(Move { id, from, to });
         }
     }
 }
@@ -286,15 +303,29 @@ impl ShiftSink for Recorder<'_> {
 impl<'a> SplitSink for Recorder<'a> {
     type Part = Recorder<'a>;
 
+    /// A part keeps every move a particle-step needs, to be summed in order as it is taken
+    /// back (so the sums are those of the serial order of moves, on any number of threads).
     fn part(&self) -> Self {
         Recorder {
             moves: Vec::new(),
             filter: self.filter,
-            all: self.all,
+            all: self.all || self.totals.is_some(),
+            totals: None,
         }
     }
 
-    fn absorb(&mut self, mut part: Self) {
-        self.moves.append(&mut part.moves);
+    fn absorb(&mut self, part: Self) {
+        if self.totals.is_none() {
+            let mut moves = part.moves;
+            self.moves.append(&mut moves);
+            return;
+        }
+        for m in part.moves {
+            self.record(
+                m.id,
+                [m.from.x, m.from.y, m.from.z],
+                [m.to.x, m.to.y, m.to.z],
+            );
+        }
     }
 }

@@ -601,6 +601,7 @@ impl Model for VoidModel {
             field: None,
             tracers: &self.tracers,
             moves: &self.moves,
+            totals: None,
             particles: self.state.as_ref().map(|s| s as &dyn ParticleSet),
             step_duration: 1.0,
             move_cell: self.move_cell,
