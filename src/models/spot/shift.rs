@@ -91,6 +91,36 @@ pub(super) struct MoveEnv<'a> {
     pub period_y: Option<f64>,
     /// The lattice walk's entry columns outside the opening (see `SpotState`).
     pub entry_columns: &'a [[f64; 2]],
+    /// Where a particle's centre may be across x and through y (d): `R_P` from the walls
+    /// (y unbounded without front and back walls).
+    bounds: [[f64; 2]; 2],
+}
+
+impl<'a> MoveEnv<'a> {
+    /// The environment of a state's moves: `walls` its width and thickness (d; thickness 0
+    /// without front and back walls).
+    pub fn new(
+        config: &'a SpotConfig,
+        silo: &'a Silo,
+        walls: [f64; 2],
+        period_y: Option<f64>,
+        entry_columns: &'a [[f64; 2]],
+    ) -> Self {
+        let [w, t] = walls;
+        let y = if t > 0.0 {
+            [R_P, t - R_P]
+        } else {
+            [f64::NEG_INFINITY, f64::INFINITY]
+        };
+        Self {
+            config,
+            silo,
+            walls,
+            period_y,
+            entry_columns,
+            bounds: [[R_P, w - R_P], y],
+        }
+    }
 }
 
 /// A spot move's scratch space and what it leaves to be settled: one per thread, reused
@@ -158,11 +188,11 @@ impl MoveEnv<'_> {
     /// orifice (its centre crossed the floor over the opening).
     #[inline(always)]
     fn confine(&self, mut p: [f64; 3]) -> ([f64; 3], bool) {
-        let [w, t] = self.walls;
-        p[0] = p[0].clamp(R_P, w - R_P);
-        if t > 0.0 {
-            p[1] = p[1].clamp(R_P, t - R_P);
-        }
+        // max and min rather than clamp: the same for every finite position, without
+        // clamp's check of its bounds on every particle.
+        let [x, y] = self.bounds;
+        p[0] = p[0].max(x[0]).min(x[1]);
+        p[1] = p[1].max(y[0]).min(y[1]);
         if p[2] < R_P {
             // A lattice walk's particle moves by whole hops, so it stands exactly on its
             // entry column.
@@ -576,13 +606,13 @@ impl SpotState {
     /// A mover over every cell, with the serial schedule's worker.
     pub(super) fn mover(&mut self) -> Mover<'_, '_> {
         Mover {
-            env: MoveEnv {
-                config: &self.config,
-                silo: &self.silo,
-                walls: self.walls,
-                period_y: self.period_y,
-                entry_columns: &self.entry_columns,
-            },
+            env: MoveEnv::new(
+                &self.config,
+                &self.silo,
+                self.walls,
+                self.period_y,
+                &self.entry_columns,
+            ),
             cells: self.cells.window(),
             work: &mut self.worker,
         }

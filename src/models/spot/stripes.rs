@@ -187,13 +187,13 @@ impl SpotState {
                 self.workers.resize_with(groups.len(), Worker::default);
             }
             let runs: Vec<[usize; 2]> = groups.iter().map(|(run, _)| *run).collect();
-            let env = MoveEnv {
-                config: &self.config,
-                silo: &self.silo,
-                walls: self.walls,
-                period_y: self.period_y,
-                entry_columns: &self.entry_columns,
-            };
+            let env = MoveEnv::new(
+                &self.config,
+                &self.silo,
+                self.walls,
+                self.period_y,
+                &self.entry_columns,
+            );
             let windows = self
                 .cells
                 .windows(&runs)
