@@ -319,8 +319,8 @@ impl Mover<'_, '_> {
     /// particle near two images takes both shares, each by its distance before the shift).
     /// Both visit the particles in the query's order, so the sums and the sink's moves are
     /// the same either way. (A read-only pass to count the particles, then the fused pass, ran
-    /// the thesis headline case with exact occupancy 1.2-1.5x slower than gathering, scalar or
-    /// AVX2.)
+    /// the thesis headline case with exact occupancy 1.5x slower than gathering with a scalar
+    /// count, 1.07x slower with an AVX2 one.)
     pub fn shift_into(
         &mut self,
         centre: [f64; 3],
