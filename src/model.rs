@@ -135,9 +135,9 @@ pub struct MoveFilter {
     pub bands: Vec<[f64; 2]>,
     /// On steps `n` with `(n - 1) % p == 0` for some `p` here, each particle's moves are
     /// read summed ([`View::totals`], the velocity map's particle-steps). A model that sums
-    /// them as it moves (the spot model) need not keep the moves themselves; any other gives
-    /// every move of those steps ([`MoveFilter::all_on_step`] counts them) and the probe sums
-    /// them.
+    /// them as it moves (the spot model) need not keep the moves themselves; any other must
+    /// give every move of those steps (the void model and the DEM give every move of every
+    /// step) and the probe sums them.
     pub totals: Vec<u64>,
 }
 
@@ -226,13 +226,6 @@ impl MoveFilter {
             }
         }
         self.bands.extend_from_slice(&other.bands);
-    }
-
-    /// Whether every move of step `n` (counted from 1) is read, by a probe or (summed) by
-    /// one reading particle-steps: what a model that does not sum moves must keep.
-    #[inline]
-    pub fn all_on_step(&self, n: u64) -> bool {
-        self.moves_on_step(n) || self.totals_on_step(n)
     }
 
     /// Whether a probe reads every move of step `n` (counted from 1) itself.

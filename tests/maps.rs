@@ -359,16 +359,19 @@ velocity_map = { cell = 2.0, min_samples = 200 }
 }
 
 /// The spot model sums each particle's moves of a sampled step as it moves
-/// ([`siloflow::model::View::totals`]) so that it need not keep them; the map it gives is the
-/// map the probe makes from the moves themselves, bit for bit: serially and on the striped
-/// schedule (whose tasks' moves are summed in stripe order as they are taken back), with
-/// relaxation (whose moves count too) and near the walls and floor. Seen failing with every
-/// seventh particle's moves left out of the sums. Not a guard on the order of a task's moves:
-/// summing them in reverse went unseen, since a particle's moves within one task are mostly
-/// two (a shift and the relaxation after it), whose sum is the same in either order.
+/// ([`siloflow::model::View::totals`]) and records only the profile's band moves, so that it
+/// need not keep every move of the step; the map and the profiles it then gives are those of
+/// the same run recording every move, bit for bit: serially and on the striped schedule
+/// (whose tasks' moves are summed in stripe order as they are taken back), with relaxation
+/// (whose moves count too), near the walls and floor, and on the map's sampled steps (every
+/// second) and the others. Seen failing with every seventh particle's moves left out of the
+/// sums, and with the band moves of the sampled steps left unrecorded. Not a guard on the order of a task's moves: summing them in reverse went unseen,
+/// since a particle's moves within one task are mostly two (a shift and the relaxation after
+/// it), whose sum is the same in either order.
 #[test]
 fn the_spot_models_summed_moves_give_the_map_its_moves_give() {
     use siloflow::model::{MoveFilter, Needs, Request};
+    use siloflow::probe::profile::VelocityProfile;
     for schedule in ["serial", "stripes"] {
         let text = format!(
             r#"version = 1
@@ -387,46 +390,70 @@ drained = 100.0
 "#
         );
         let scene = Scene::parse(&text, "totals.toml", "totals").unwrap();
-        let mut model = driver::build_model(&scene.models[0]);
-        let mut moves = MoveFilter::every(1);
-        moves.union(&MoveFilter::totals_every(1));
-        let request = Request {
-            needs: Needs::VELOCITY | Needs::MAP | Needs::TEMPERATURE,
-            moves,
-            ..Request::default()
+        let silo = &scene.silo;
+        let probes = || -> Vec<Box<dyn Probe>> {
+            let grid = MapGrid::new(silo, 1.0, None);
+            vec![
+                Box::new(VelocityMap::new(silo, grid, 2)),
+                Box::new(VelocityProfile::new(
+                    vec![4.0, 10.0, 20.0],
+                    silo.width(),
+                    silo.thickness(),
+                    1.0,
+                )),
+            ]
         };
-        let mut rng = siloflow::rng::stream(3, 0, 0);
-        model.setup(&scene.silo, &request, &mut rng).unwrap();
-        let grid = MapGrid::new(&scene.silo, 1.0, None);
-        let mut summed = VelocityMap::new(&scene.silo, grid, 1);
-        let mut replayed = VelocityMap::new(&scene.silo, grid, 1);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        // As the driver asks: the union of the probes' filters (the map's particle-steps,
+        // the profile's bands); against it, every move of every step.
+        let mut asked = MoveFilter::none();
+        for p in probes() {
+            asked.union(&p.request().moves);
+        }
+        let run = |moves: MoveFilter| {
+            let mut model = driver::build_model(&scene.models[0]);
+            let request = Request {
+                needs: Needs::VELOCITY | Needs::MAP | Needs::TEMPERATURE,
+                moves,
+                ..Request::default()
+            };
+            let mut rng = siloflow::rng::stream(3, 0, 0);
+            model.setup(silo, &request, &mut rng).unwrap();
+            let mut probes = probes();
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(2)
+                .build()
+                .unwrap();
+            let mut summed_steps = 0;
+            pool.install(|| {
+                for p in probes.iter_mut() {
+                    p.start(&model.view());
+                }
+                // Spots rise 30 d: the striped schedule has several stripes a colour.
+                for _ in 0..60 {
+                    model.step(&mut rng).unwrap();
+                    let view = model.view();
+                    summed_steps += view.totals.is_some() as usize;
+                    for p in probes.iter_mut() {
+                        p.observe(&view);
+                    }
+                }
+            });
             let view = model.view();
-            summed.start(&view);
-            replayed.start(&view);
-            // Spots rise 30 d: the striped schedule has several stripes a colour.
-            for _ in 0..60 {
-                model.step(&mut rng).unwrap();
-                let view = model.view();
-                assert!(
-                    view.totals.is_some(),
-                    "{schedule}: the model summed nothing"
-                );
-                assert!(!view.moves.is_empty());
-                summed.observe(&view);
-                replayed.observe(&View {
-                    totals: None,
-                    ..view
-                });
-            }
-        });
-        let view = model.view();
-        let (a, b) = (summed.finish(&view), replayed.finish(&view));
-        assert!(a.rows.iter().any(|r| r[3] != "0"), "{schedule}: no samples");
-        assert_eq!(a.rows, b.rows, "{schedule}: the summed map differs");
+            let tables: Vec<_> = probes.iter_mut().map(|p| p.finish(&view).rows).collect();
+            (tables, summed_steps)
+        };
+        let (summed, steps) = run(asked);
+        let (recorded, none) = run(MoveFilter::all());
+        assert_eq!(
+            (steps, none),
+            (30, 0),
+            "{schedule}: steps summed by the model"
+        );
+        assert!(
+            summed[0].iter().any(|r| r[3] != "0"),
+            "{schedule}: no samples"
+        );
+        assert_eq!(summed[0], recorded[0], "{schedule}: the map differs");
+        assert_eq!(summed[1], recorded[1], "{schedule}: the profiles differ");
     }
 }

@@ -275,7 +275,11 @@ impl Probe for VelocityMap {
         }
         self.grow(set.count());
         let totals = match view.totals {
-            Some(totals) => totals,
+            Some(totals) => {
+                // The driver observes after every step, so the model's step is this probe's.
+                debug_assert_eq!(totals.step, self.steps, "particle-steps of another step");
+                totals
+            }
             None => {
                 self.moved.begin(self.steps, set.count());
                 for m in view.moves {

@@ -455,8 +455,8 @@ impl CellWindow<'_> {
     /// layers, with its squared distance (d^2), in the order [`CellWindow::query`] finds them:
     /// a query and a pass over what it found in one. `visit` may move the entry (by
     /// [`Entry::advance`]), not re-bin it: entries stay where they are until the visit is
-    /// done. Each cell's entries are sifted ([`sift::sift`]) in runs of [`sift::BLOCK`] before
-    /// the visits.
+    /// done. Each cell's entries are sifted ([`sift::sift`]) in runs of [`sift::BLOCK`], each
+    /// run just before its visits (a visit changes only its own entry).
     #[inline]
     pub fn for_each_within(
         &mut self,

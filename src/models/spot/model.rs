@@ -87,6 +87,9 @@ impl Model for SpotModel {
         let top =
             (velocity_only && request.top_of_interest > 0.0).then_some(request.top_of_interest);
         let state = SpotState::new(self.config.clone(), silo, top, rng).map_err(Error::Invalid)?;
+        // A new run's steps count from 1 again: no sums of an earlier run may pass for its.
+        self.totals = StepTotals::default();
+        self.totals_now = false;
         self.tracer_ids = request
             .tracer_seeds
             .iter()
@@ -269,9 +272,8 @@ impl Model for SpotModel {
 }
 
 /// The model's sink: records the moves the probes' [`MoveFilter`] asks for, as [`Move`]s
-/// (every move on the steps it reads all of, elsewhere those with midpoints in its bands).
-/// The spot model's sink: the moves the probes read, and on a particle-step step each
-/// particle's moves summed.
+/// (every move on the steps it reads all of, elsewhere those with midpoints in its bands),
+/// and on the steps whose particle-steps are read sums each particle's moves.
 struct Recorder<'a> {
     moves: Vec<Move>,
     filter: &'a MoveFilter,

@@ -42,13 +42,11 @@ pub fn distance2(a: [f64; 3], b: [f64; 3]) -> f64 {
     (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
 }
 
-/// Which CPU path [`sift`] takes, fixed once per query.
+/// Which CPU path [`sift`] takes, fixed once per query. Only [`Path::detect`] can choose
+/// AVX2 (the field is private), so safe code cannot send a CPU without it down that path.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Path {
-    /// One entry at a time.
-    Scalar,
-    /// Four at a time in AVX2 registers (only where the CPU has AVX2).
-    Avx2,
+pub struct Path {
+    avx2: bool,
 }
 
 impl Path {
@@ -57,9 +55,14 @@ impl Path {
     pub fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
-            return Path::Avx2;
+            return Path { avx2: true };
         }
-        Path::Scalar
+        Path::scalar()
+    }
+
+    /// One entry at a time, on any CPU.
+    pub fn scalar() -> Self {
+        Path { avx2: false }
     }
 }
 
@@ -69,8 +72,8 @@ impl Path {
 pub fn sift(path: Path, run: &[Entry], p: [f64; 3], range2: f64, out: &mut Sifted) -> usize {
     debug_assert!(run.len() <= BLOCK);
     #[cfg(target_arch = "x86_64")]
-    if path == Path::Avx2 {
-        // SAFETY: `Path::Avx2` is only made where the CPU has AVX2 (`Path::detect`).
+    if path.avx2 {
+        // SAFETY: only `Path::detect` sets `avx2`, where the CPU has AVX2.
         return unsafe { avx2::sift(run, p, range2, out) };
     }
     let _ = path;
@@ -233,13 +236,14 @@ mod tests {
                 .filter(|&(_, r2)| r2 <= 9.0)
                 .map(|(i, r2)| (i, r2.to_bits()))
                 .collect();
-            assert_eq!(hits(Path::Scalar, &run, p, 9.0), expected, "{n} entries");
+            assert_eq!(hits(Path::scalar(), &run, p, 9.0), expected, "{n} entries");
         }
     }
 
     #[test]
     fn simd_and_scalar_sifts_agree_bit_for_bit() {
-        if Path::detect() == Path::Scalar {
+        let simd = Path::detect();
+        if simd == Path::scalar() {
             eprintln!("no AVX2 on this CPU: only the scalar path runs here");
             return;
         }
@@ -254,8 +258,8 @@ mod tests {
                 run[1].position = [p[0] + range2.sqrt(), p[1], p[2]];
             }
             assert_eq!(
-                hits(Path::Avx2, &run, p, range2),
-                hits(Path::Scalar, &run, p, range2),
+                hits(simd, &run, p, range2),
+                hits(Path::scalar(), &run, p, range2),
                 "trial {trial}: {n} entries"
             );
         }
