@@ -3,51 +3,14 @@
 //! the thesis's headline case (40,000 particles, 2D mode) once the spots fill the silo.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use rand::RngExt;
-use siloflow::models::spot::{Packing, RelaxConfig, Relaxation, SpotConfig, SpotState};
-use siloflow::models::void::lattice::LatticeKind;
+use siloflow::bench::rycroft::{self, RycroftCase};
+use siloflow::models::spot::SpotState;
+use siloflow::rng;
 use siloflow::scene::{ModelConfig, Scene};
-use siloflow::{Orifice, Silo, rng};
 use std::hint::black_box;
 
-/// 4096 spot centres in the bulk of a silo `width` x 8 x `height` d, with discrete-walk moves.
-fn bulk_moves(width: f64, height: f64, rng: &mut rng::SimRng) -> Vec<([f64; 3], [f64; 3])> {
-    (0..4096)
-        .map(|_| {
-            let c = [
-                5.0 + (width - 10.0) * rng.random::<f64>(),
-                4.0,
-                10.0 + (height - 20.0) * rng.random::<f64>(),
-            ];
-            let s = |r: &mut rng::SimRng| if r.random::<bool>() { 0.676 } else { -0.676 };
-            (c, [s(rng), s(rng), 0.1])
-        })
-        .collect()
-}
-
-fn slot_silo(width: f64, height: f64) -> Silo {
-    Silo::new(
-        width,
-        Some(8.0),
-        height,
-        Orifice::Slot {
-            center_x: width / 2.0,
-            half_width: 4.0,
-        },
-    )
-    .unwrap()
-}
-
 fn rycroft_spot_move(c: &mut Criterion) {
-    let silo = slot_silo(50.0, 60.0);
-    let config = SpotConfig::rycroft_2010(
-        "rycroft",
-        Packing::Lattice(LatticeKind::Fcc001),
-        RelaxConfig::OFF,
-    );
-    let mut state = SpotState::new(config, &silo, None, &mut rng::stream(0, 0, 0)).unwrap();
-    let mut rng = rng::stream(1, 0, 0);
-    let moves = bulk_moves(50.0, 60.0, &mut rng);
+    let RycroftCase { mut state, moves } = rycroft::move_case();
     let per_spot = |state: &mut SpotState| -> f64 {
         let inside: usize = moves
             .iter()
@@ -63,7 +26,7 @@ fn rycroft_spot_move(c: &mut Criterion) {
     group.bench_function("rycroft-2010", |b| {
         b.iter(|| {
             let (c, d) = moves[k % moves.len()];
-            black_box(state.shift(c, signed(d, k, moves.len()), |_, _, _| {}));
+            black_box(state.shift(c, rycroft::signed(d, k, moves.len()), |_, _, _| {}));
             k += 1;
         })
     });
@@ -74,29 +37,10 @@ fn rycroft_spot_move(c: &mut Criterion) {
     );
 }
 
-/// Move `d` of the `k`-th call over a list of `n` moves, reversed on every other pass through
-/// the list, so that each centre moves back and forth and the packing keeps its density over
-/// millions of calls. (Alternating by the parity of `k` over a list of even length moved every
-/// centre the same way on every pass, and the packing drifted from 104 to 54 particles per
-/// spot over 4 M moves.)
-fn signed(d: [f64; 3], k: usize, n: usize) -> [f64; 3] {
-    let sign = if (k / n).is_multiple_of(2) { 1.0 } else { -1.0 };
-    d.map(|v| sign * v)
-}
-
 /// One relaxation after a spot move (Rycroft et al. 2006; their C++ took 115 us) in a random
 /// packing, and the move with its relaxation, to set beside the move alone.
 fn rycroft_relaxation(c: &mut Criterion) {
-    let (width, height) = (30.0, 40.0);
-    let silo = slot_silo(width, height);
-    let relax = RelaxConfig {
-        when: Relaxation::Every,
-        push: 0.8,
-    };
-    let config = SpotConfig::rycroft_2010("rycroft", Packing::Random, relax);
-    let mut state = SpotState::new(config, &silo, None, &mut rng::stream(0, 0, 0)).unwrap();
-    let mut rng = rng::stream(1, 0, 0);
-    let moves = bulk_moves(width, height, &mut rng);
+    let RycroftCase { mut state, moves } = rycroft::relaxation_case();
     eprintln!("random packing: {} particles", state.origins.len());
     let mut group = c.benchmark_group("relaxation");
     group.throughput(Throughput::Elements(1));
@@ -104,7 +48,7 @@ fn rycroft_relaxation(c: &mut Criterion) {
     group.bench_function("rycroft-2010-move-and-relax", |b| {
         b.iter(|| {
             let (c, d) = moves[k % moves.len()];
-            state.shift(c, signed(d, k, moves.len()), |_, _, _| {});
+            state.shift(c, rycroft::signed(d, k, moves.len()), |_, _, _| {});
             state.relax(c, |_, _, _| {});
             k += 1;
         })

@@ -10,46 +10,10 @@
 //! default). Written by a helper for issue 19 (item 3); brought over on its own.
 
 use cpu_time::ThreadTime;
-use rand::RngExt;
-use siloflow::models::spot::{Packing, RelaxConfig, Relaxation, SpotConfig, SpotState};
-use siloflow::models::void::lattice::LatticeKind;
+use siloflow::bench::rycroft::{self, RycroftCase};
+use siloflow::models::spot::SpotState;
+use siloflow::rng;
 use siloflow::scene::{ModelConfig, Scene};
-use siloflow::{Orifice, Silo, rng};
-
-/// 4096 spot centres in the bulk of a silo `width` x 8 x `height` d, with discrete-walk
-/// moves (as benches/spot.rs).
-fn bulk_moves(width: f64, height: f64, rng: &mut rng::SimRng) -> Vec<([f64; 3], [f64; 3])> {
-    (0..4096)
-        .map(|_| {
-            let c = [
-                5.0 + (width - 10.0) * rng.random::<f64>(),
-                4.0,
-                10.0 + (height - 20.0) * rng.random::<f64>(),
-            ];
-            let s = |r: &mut rng::SimRng| if r.random::<bool>() { 0.676 } else { -0.676 };
-            (c, [s(rng), s(rng), 0.1])
-        })
-        .collect()
-}
-
-fn slot_silo(width: f64, height: f64) -> Silo {
-    Silo::new(
-        width,
-        Some(8.0),
-        height,
-        Orifice::Slot {
-            center_x: width / 2.0,
-            half_width: 4.0,
-        },
-    )
-    .unwrap()
-}
-
-/// Move `d` of call `k` over `n` moves, reversed on every other pass (constant density).
-fn signed(d: [f64; 3], k: usize, n: usize) -> [f64; 3] {
-    let sign = if (k / n).is_multiple_of(2) { 1.0 } else { -1.0 };
-    d.map(|v| sign * v)
-}
 
 /// FNV-1a over every particle's position bits (absent: a marker).
 fn checksum(state: &SpotState) -> u64 {
@@ -75,22 +39,14 @@ fn main() {
     for case in cases {
         match case {
             "move" => {
-                let config = SpotConfig::rycroft_2010(
-                    "rycroft",
-                    Packing::Lattice(LatticeKind::Fcc001),
-                    RelaxConfig::OFF,
-                );
-                let silo = slot_silo(50.0, 60.0);
-                let mut state =
-                    SpotState::new(config, &silo, None, &mut rng::stream(0, 0, 0)).unwrap();
-                let moves = bulk_moves(50.0, 60.0, &mut rng::stream(1, 0, 0));
+                let RycroftCase { mut state, moves } = rycroft::move_case();
                 let calls = 1_000_000;
                 let t = ThreadTime::now();
                 let mut particles = 0;
                 for k in 0..calls {
                     let (c, d) = moves[k % moves.len()];
                     particles += state
-                        .shift(c, signed(d, k, moves.len()), |_, _, _| {})
+                        .shift(c, rycroft::signed(d, k, moves.len()), |_, _, _| {})
                         .particles;
                 }
                 let s = t.elapsed().as_secs_f64();
@@ -102,15 +58,7 @@ fn main() {
                 );
             }
             "relax" => {
-                let relax = RelaxConfig {
-                    when: Relaxation::Every,
-                    push: 0.8,
-                };
-                let config = SpotConfig::rycroft_2010("rycroft", Packing::Random, relax);
-                let silo = slot_silo(30.0, 40.0);
-                let mut state =
-                    SpotState::new(config, &silo, None, &mut rng::stream(0, 0, 0)).unwrap();
-                let moves = bulk_moves(30.0, 40.0, &mut rng::stream(1, 0, 0));
+                let RycroftCase { mut state, moves } = rycroft::relaxation_case();
                 let calls = 40_000;
                 let t = ThreadTime::now();
                 for k in 0..calls {

@@ -381,30 +381,23 @@ use rand::RngExt;
 use siloflow::models::ckm::exact::Source1d;
 use siloflow::models::spot::walk::{Calibration, Walk, WalkKind};
 use siloflow::models::spot::{
-    Influence, Packing, RelaxConfig, Relaxation, Schedule, SpotConfig, SpotState, SpotWalk, Timing,
-    WallRule,
+    Influence, Packing, RelaxConfig, Relaxation, SpotConfig, SpotState, SpotWalk,
 };
 use statrs::distribution::StudentsT;
 
 fn spot_config(radius: f64, alpha: f64, walk: Walk, influence: Influence) -> SpotConfig {
+    // Rycroft's spot with the radius, alpha, walk and influence under test.
     SpotConfig {
-        name: "spot".into(),
         field_path: "model[0]".into(),
-        packing: Packing::Lattice(LatticeKind::Fcc001),
         radius,
         alpha,
-        kappa: 1,
         walk: SpotWalk::Free(walk),
         influence,
-        constant_occupancy: None,
-        timing: Timing::Midpoint,
-        walls: WallRule::Truncate { buffer: 1.0 },
-        regime: Regime::Steady,
-        frozen: false,
-        planar: false,
-        relax: RelaxConfig::OFF,
-        retire_early: true,
-        schedule: Schedule::Serial,
+        ..SpotConfig::rycroft_2010(
+            "spot",
+            Packing::Lattice(LatticeKind::Fcc001),
+            RelaxConfig::OFF,
+        )
     }
 }
 

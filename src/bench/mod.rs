@@ -22,6 +22,7 @@
 
 mod ckm;
 mod ladder;
+pub mod rycroft;
 mod skipping;
 mod spot;
 mod void;
