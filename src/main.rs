@@ -213,8 +213,9 @@ fn main() -> ExitCode {
 }
 
 /// The threads `compare` runs on: `--threads` (at least 1) or one per core, at most one per
-/// job unless a model uses more than one in a run (`ModelSettings::threaded`), and no more than the memory limit holds jobs of the largest footprint at once. Says
-/// on standard error when it uses fewer than asked.
+/// job unless a model uses more than one in a run (`ModelSettings::threaded`), and no more
+/// than the memory limit holds jobs of the largest footprint at once. Says on standard error
+/// when it uses fewer than asked.
 /// `jobs` is the number of jobs to run (the scene's, or its shard's, named by `whose`).
 fn compare_threads(
     scene: &Scene,
