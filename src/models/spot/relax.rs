@@ -13,9 +13,11 @@
 //! cells `cx - 1 ..= cx + 1` of one row are one contiguous run: each particle's neighbours are
 //! 9 runs of a sorted array rather than 27 scattered cells.
 
+use super::sift::{self, Path};
 use crate::rng::SimRng;
 use crate::silo::Silo;
 use rand::RngExt;
+use std::ops::Range;
 
 /// Particle diameter (d): the overlap cutoff and the grid's cell size.
 const D: f64 = 1.0;
@@ -64,13 +66,18 @@ impl Relaxer {
         let mut hi = points[0];
         for p in points {
             for a in 0..3 {
-                lo[a] = lo[a].min(p[a]);
-                hi[a] = hi[a].max(p[a]);
+                // Comparisons rather than f64::min and max: positions are never NaN.
+                lo[a] = if p[a] < lo[a] { p[a] } else { lo[a] };
+                hi[a] = if p[a] > hi[a] { p[a] } else { hi[a] };
             }
         }
-        let dims = [0, 1, 2].map(|a| ((hi[a] - lo[a]) / D) as usize + 1);
-        let coord = |p: &[f64; 3], a: usize| (((p[a] - lo[a]) / D) as usize).min(dims[a] - 1);
+        // The grid has an empty layer of cells all round, so that every point's 27 cells
+        // exist and its 9 runs lie at the same offsets from its cell.
+        let dims = [0, 1, 2].map(|a| ((hi[a] - lo[a]) / D) as usize + 3);
+        let coord = |p: &[f64; 3], a: usize| (((p[a] - lo[a]) / D) as usize).min(dims[a] - 3) + 1;
         let cells = dims[0] * dims[1] * dims[2];
+        let (row, layer) = (dims[0], dims[0] * dims[1]);
+        let runs_at: [usize; 9] = std::array::from_fn(|k| (k / 3) * layer + (k % 3) * row);
         self.start.clear();
         self.start.resize(cells + 1, 0);
         self.cell_of.clear();
@@ -85,7 +92,7 @@ impl Relaxer {
         let n = points.len();
         for v in [&mut self.xs, &mut self.ys, &mut self.zs, &mut self.share] {
             v.clear();
-            v.resize(n, 0.0);
+            v.resize(n + sift::PAD, 0.0);
         }
         // Counting sort: `fill` walks each cell's slots from its start.
         self.fill.clear();
@@ -99,41 +106,22 @@ impl Relaxer {
             self.zs[k] = p[2];
             self.share[k] = if i < mobile { 0.5 } else { 1.0 };
         }
-        if self.hits.len() < n {
-            self.hits.resize(n, 0);
+        if self.hits.len() < n + sift::PAD {
+            self.hits.resize(n + sift::PAD, 0);
         }
+        let path = Path::detect();
         for (i, p) in points[..mobile].iter().enumerate() {
-            let c = self.cell_of[i] as usize;
-            let cx = c % dims[0];
-            let cy = (c / dims[0]) % dims[1];
-            let cz = c / (dims[0] * dims[1]);
-            let (x0, x1) = (cx.saturating_sub(1), (cx + 1).min(dims[0] - 1));
-            // First the overlapping partners, by branch-free compaction: in a relaxed packing
-            // about a quarter of the candidates are contacts overlapping by a hair (each pass
-            // leaves a fifth of an overlap), too many and too random for a branch on the
-            // overlap to be predicted (measured: 50 us a relaxation with that branch).
-            let mut count = 0;
-            for z in cz.saturating_sub(1)..=(cz + 1).min(dims[2] - 1) {
-                for y in cy.saturating_sub(1)..=(cy + 1).min(dims[1] - 1) {
-                    let row = (z * dims[1] + y) * dims[0];
-                    let run = self.start[row + x0] as usize..self.start[row + x1 + 1] as usize;
-                    let first = run.start;
-                    let (xs, ys, zs) =
-                        (&self.xs[run.clone()], &self.ys[run.clone()], &self.zs[run]);
-                    let hits = &mut self.hits[count..count + xs.len()];
-                    let mut k_hit = 0;
-                    for k in 0..xs.len() {
-                        let dx = p[0] - xs[k];
-                        let dy = p[1] - ys[k];
-                        let dz = p[2] - zs[k];
-                        let r2 = dx * dx + dy * dy + dz * dz;
-                        hits[k_hit] = (first + k) as u32;
-                        // r2 == 0 is the point itself (or an exact duplicate: no line of centres).
-                        k_hit += (r2 < D * D && r2 > 0.0) as usize;
-                    }
-                    count += k_hit;
-                }
-            }
+            // The runs of cells x - 1 ..= x + 1 in the rows y - 1 ..= y + 1 of the layers
+            // z - 1 ..= z + 1 about the point's cell, in the sorted order.
+            let first = self.cell_of[i] as usize - layer - row - 1;
+            let runs: [Range<usize>; 9] = std::array::from_fn(|k| {
+                let c = first + runs_at[k];
+                self.start[c] as usize..self.start[c + 3] as usize
+            });
+            // First the overlapping partners (`sift::overlaps`), then their pushes: a branch
+            // on the overlap inside the candidate loop measured 50 us a relaxation.
+            let xyz = [&self.xs[..], &self.ys[..], &self.zs[..]];
+            let count = sift::overlaps(path, xyz, &runs, *p, &mut self.hits);
             let mut m = wall(*p);
             let mut largest = self.largest_overlap;
             for &j in &self.hits[..count] {

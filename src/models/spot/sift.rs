@@ -1,13 +1,17 @@
-//! The candidate test of the spot model's hot loop: which entries of a run of a cell lie
-//! within range of a point, with their indices and squared distances, in order.
+//! The candidate tests of the spot model's hot loops: which entries of a run of a cell lie
+//! within range of a point, with their indices and squared distances, in order ([`sift`], the
+//! shift's and the queries'); and which points of a relaxation pass's sorted grid overlap a
+//! particle ([`overlaps`]).
 //!
-//! An AVX2 version is chosen at run time (x86-64 with AVX2: four entries at a time, transposed
-//! in registers from the cells' array of structures, the hits compressed by a lookup table),
-//! a scalar one everywhere else. Both compute every distance with the same operations in the
-//! same order, `((x - px)^2 + (y - py)^2) + (z - pz)^2` with no fused multiply-add, so they
-//! agree bit for bit (`simd_and_scalar_sifts_agree_bit_for_bit`). The layout stays an array
-//! of structures: the relaxation and the shift read whole entries, and the structure-of-arrays
-//! cells tried on the `spot-speed` branch made the relaxation slower (BENCHMARKS.md).
+//! An AVX2 version of each is chosen at run time (x86-64 with AVX2: four entries at a time,
+//! for [`sift`] transposed in registers from the cells' array of structures; the hits
+//! compressed by a lookup table), a scalar one everywhere else. Both compute every distance
+//! with the same operations in the same order, `((x - px)^2 + (y - py)^2) + (z - pz)^2` with
+//! no fused multiply-add, so they agree bit for bit (`simd_and_scalar_sifts_agree_bit_for_bit`,
+//! `the_overlap_test_finds_exactly_the_points_within_one_diameter_in_order`). The cells stay an
+//! array of structures: the relaxation and the shift read whole entries, and the
+//! structure-of-arrays cells tried on the `spot-speed` branch made the relaxation slower
+//! (BENCHMARKS.md). The relaxation's own grid is a structure of arrays.
 
 use super::cells::Entry;
 
@@ -101,9 +105,63 @@ fn sift_scalar(
     count
 }
 
+/// Points read past the end of a run by [`overlaps`]' AVX2 path (never used): the coordinate
+/// arrays must extend this far beyond every run, and the hit buffer this far beyond its hits.
+pub const PAD: usize = 8;
+
+/// The overlap test of a relaxation pass: writes to `hits` the indices of the points in
+/// `runs` of the coordinate arrays `xyz` (d) at squared distance `0 < r2 < 1` (d^2) from `p`
+/// (d), run by run and in order, and returns how many there are. `xyz`'s arrays must reach
+/// [`PAD`] past every run's end and `hits` must hold [`PAD`] more than all the runs' points;
+/// the AVX2 path reads and writes there, and what it leaves past the returned count is junk.
+#[inline(always)]
+pub fn overlaps(
+    path: Path,
+    xyz: [&[f64]; 3],
+    runs: &[std::ops::Range<usize>],
+    p: [f64; 3],
+    hits: &mut [u32],
+) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if path.avx2 {
+        // SAFETY: only `Path::detect` sets `avx2`, where the CPU has AVX2.
+        return unsafe { avx2::overlaps(xyz, runs, p, hits) };
+    }
+    let _ = path;
+    let mut count = 0;
+    for run in runs {
+        count = overlaps_scalar(xyz, run.clone(), p, hits, count);
+    }
+    count
+}
+
+/// The scalar [`overlaps`] of one run, writing after the first `count` hits; returns the new
+/// count. Branch-free, as about a quarter of a relaxed packing's candidates are contacts
+/// overlapping by a hair (each pass leaves a fifth of an overlap), too many and too random
+/// for a branch on the overlap to be predicted.
+#[inline(always)]
+fn overlaps_scalar(
+    [xs, ys, zs]: [&[f64]; 3],
+    run: std::ops::Range<usize>,
+    p: [f64; 3],
+    hits: &mut [u32],
+    mut count: usize,
+) -> usize {
+    for k in run {
+        let dx = p[0] - xs[k];
+        let dy = p[1] - ys[k];
+        let dz = p[2] - zs[k];
+        let r2 = dx * dx + dy * dy + dz * dz;
+        hits[count] = k as u32;
+        // r2 == 0 is the point itself (or an exact duplicate: no line of centres).
+        count += (r2 < 1.0 && r2 > 0.0) as usize;
+    }
+    count
+}
+
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{BLOCK, Entry, Sifted, sift_scalar};
+    use super::{BLOCK, Entry, PAD, Sifted, sift_scalar};
     use std::arch::x86_64::*;
 
     /// For each 4-bit mask of hits: the 32-bit lanes that move the hits' f64 distances to the
@@ -143,6 +201,96 @@ mod avx2 {
         }
         table
     };
+
+    /// For each 4-bit mask of hits: their lane numbers as four u32s, in order.
+    const LANES32: [[u32; 4]; 16] = {
+        let mut table = [[0u32; 4]; 16];
+        let mut mask = 0;
+        while mask < 16 {
+            let (mut lane, mut k) = (0, 0);
+            while lane < 4 {
+                if mask & (1 << lane) != 0 {
+                    table[mask][k] = lane as u32;
+                    k += 1;
+                }
+                lane += 1;
+            }
+            mask += 1;
+        }
+        table
+    };
+
+    /// [`super::overlaps`] eight points of a run at a time, as two groups of four (the lanes
+    /// past a run's end masked off): a run of the relaxation's grid (three cells of 1 d) holds
+    /// about three points and rarely more than eight, so the loop over a run almost always
+    /// runs once and its branch is predicted, and the runs' tests overlap in the pipeline.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn overlaps(
+        [xs, ys, zs]: [&[f64]; 3],
+        runs: &[std::ops::Range<usize>],
+        p: [f64; 3],
+        hits: &mut [u32],
+    ) -> usize {
+        let points: usize = runs.iter().map(|r| r.len()).sum();
+        let end = runs.iter().map(|r| r.end).max().unwrap_or(0);
+        assert!(end + PAD <= xs.len().min(ys.len()).min(zs.len()));
+        assert!(points + PAD <= hits.len());
+        let (px, py, pz) = (
+            _mm256_set1_pd(p[0]),
+            _mm256_set1_pd(p[1]),
+            _mm256_set1_pd(p[2]),
+        );
+        let (one, zero) = (_mm256_set1_pd(1.0), _mm256_setzero_pd());
+        // The lanes of a group of four that lie inside a run with this many points left.
+        const INSIDE: [usize; 5] = [0, 0b1, 0b11, 0b111, 0b1111];
+        let mut count = 0;
+        let mut test = |at: usize, left: usize| {
+            // SAFETY: `at` is at most 4 past a run's start below 8 past it, or, past that,
+            // below its end, so `at + 4 <= end + PAD`, within every array (asserted).
+            let (x, y, z) = unsafe {
+                (
+                    _mm256_loadu_pd(xs.as_ptr().add(at)),
+                    _mm256_loadu_pd(ys.as_ptr().add(at)),
+                    _mm256_loadu_pd(zs.as_ptr().add(at)),
+                )
+            };
+            let dx = _mm256_sub_pd(px, x);
+            let dy = _mm256_sub_pd(py, y);
+            let dz = _mm256_sub_pd(pz, z);
+            let r2 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                _mm256_mul_pd(dz, dz),
+            );
+            let hit = _mm256_and_pd(
+                _mm256_cmp_pd::<_CMP_LT_OQ>(r2, one),
+                _mm256_cmp_pd::<_CMP_GT_OQ>(r2, zero),
+            );
+            let mask = _mm256_movemask_pd(hit) as usize & INSIDE[left.min(4)];
+            // SAFETY: the `count` hits so far are distinct points of the runs tested, so the
+            // four u32s written at `count` end by `points + PAD` at most, within `hits`.
+            unsafe {
+                let lanes = _mm_loadu_si128(LANES32[mask].as_ptr().cast());
+                let index = _mm_add_epi32(lanes, _mm_set1_epi32(at as i32));
+                _mm_storeu_si128(hits.as_mut_ptr().add(count).cast(), index);
+            }
+            count += mask.count_ones() as usize;
+        };
+        for run in runs {
+            let len = run.len();
+            let mut k = 0;
+            loop {
+                test(run.start + k, len.saturating_sub(k));
+                k += 4;
+                if k >= len {
+                    break;
+                }
+            }
+        }
+        count
+    }
 
     /// [`super::sift`] four entries at a time.
     ///
@@ -262,6 +410,57 @@ mod tests {
                 hits(Path::scalar(), &run, p, range2),
                 "trial {trial}: {n} entries"
             );
+        }
+    }
+
+    /// Coordinate arrays of `n` points (with the padding) and disjoint ascending runs over
+    /// them of 0 to 19 points, for the overlap test.
+    fn grid_case(n: usize, rng: &mut SimRng) -> ([Vec<f64>; 3], Vec<std::ops::Range<usize>>) {
+        let xyz = [0, 1, 2].map(|_| {
+            (0..n + PAD)
+                .map(|_| rng.random_range(-1.5..1.5))
+                .collect::<Vec<f64>>()
+        });
+        let mut runs = Vec::new();
+        let mut at = 0;
+        while runs.len() < 9 {
+            let start = (at + rng.random_range(0..4)).min(n);
+            let end = (start + rng.random_range(0..20)).min(n);
+            runs.push(start..end);
+            at = end;
+        }
+        (xyz, runs)
+    }
+
+    #[test]
+    fn the_overlap_test_finds_exactly_the_points_within_one_diameter_in_order() {
+        let mut rng = SimRng::seed_from_u64(3);
+        let paths = [Path::scalar(), Path::detect()];
+        for trial in 0..3000 {
+            let n = 1 + trial % 90;
+            let (mut xyz, runs) = grid_case(n, &mut rng);
+            let p = [0, 1, 2].map(|_| rng.random_range(-1.0..1.0));
+            // The point itself (r2 = 0, never a partner) and one exactly 1 d away (r2 = 1,
+            // not overlapping) among the candidates.
+            for (a, v) in xyz.iter_mut().enumerate() {
+                v[0] = p[a];
+                v[n / 2] = p[a] + if a == 0 { 1.0 } else { 0.0 };
+            }
+            let expected: Vec<u32> = runs
+                .iter()
+                .flat_map(|r| r.clone())
+                .filter(|&k| {
+                    let r2 = distance2([xyz[0][k], xyz[1][k], xyz[2][k]], p);
+                    r2 > 0.0 && r2 < 1.0
+                })
+                .map(|k| k as u32)
+                .collect();
+            let xyz = [&xyz[0][..], &xyz[1][..], &xyz[2][..]];
+            for path in paths {
+                let mut hits = vec![0; n + PAD];
+                let count = overlaps(path, xyz, &runs, p, &mut hits);
+                assert_eq!(&hits[..count], &expected[..], "trial {trial}, {path:?}");
+            }
         }
     }
 }
