@@ -132,16 +132,7 @@ pub fn run_jobs(
     indices: &[usize],
 ) -> Result<Vec<JobOutcome>> {
     let jobs = job_list(scene);
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let threads = if threads == 0 { cores } else { threads };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.max(1))
-        .build()
-        .map_err(|e| Error::Model {
-            model: "compare".into(),
-            message: e.to_string(),
-        })?;
-    pool.install(|| {
+    pool(threads)?.install(|| {
         indices
             .par_iter()
             .map(|&i| {
@@ -150,6 +141,19 @@ pub fn run_jobs(
             })
             .collect::<Result<Vec<_>>>()
     })
+}
+
+/// A pool of `threads` threads (0: one per core) for the comparison's jobs and scores.
+pub fn pool(threads: usize) -> Result<rayon::ThreadPool> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = if threads == 0 { cores } else { threads };
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()
+        .map_err(|e| Error::Model {
+            model: "compare".into(),
+            message: e.to_string(),
+        })
 }
 
 /// Interface k lies between layers k and k + 1, at z = (k + 1) layer, as in

@@ -199,7 +199,8 @@ pub fn compare(
     // Bad reference data is refused before hours of jobs, not after.
     let data = reference_data(scene)?;
     let outcomes = jobs::run_all(scene, seed, threads, progress.into(), scores::needs(scene))?;
-    Ok(from_outcomes(scene, outcomes, data.as_ref()))
+    // The scores' own parallel parts (the b fits) on the same number of threads.
+    Ok(jobs::pool(threads)?.install(|| from_outcomes(scene, outcomes, data.as_ref())))
 }
 
 /// The scene's reference data (`compare.reference_data`), loaded and checked to be used;

@@ -18,6 +18,7 @@ use crate::model::Needs;
 use crate::models::ckm::ExactField;
 use crate::probe::profile::VelocityProfile;
 use crate::scene::Scene;
+use rayon::prelude::*;
 
 /// The b-fit family.
 pub struct BFit;
@@ -244,12 +245,19 @@ fn method(o: &Outcomes) -> (&'static str, &'static str) {
     }
 }
 
-/// Per replica of model `m`: b overall and per height of `heights` (d).
-fn per_replica(o: &Outcomes, m: usize, heights: &[f64]) -> Vec<(f64, Vec<f64>)> {
-    o.of(m)
-        .iter()
-        .map(|j| fit_profiles(o, &j.profiles, heights))
-        .collect()
+/// One replica's fitted b (d): overall, and at each b_fit height.
+pub type ReplicaFit = (f64, Vec<f64>);
+
+/// Per replica of model `m`: b overall and per b_fit height (d), fitted on first use, the
+/// replicas in parallel (on rayon's current pool: `compare`'s threads).
+fn per_replica<'o>(o: &'o Outcomes, m: usize) -> &'o [ReplicaFit] {
+    o.b_fits[m].get_or_init(|| {
+        let heights = heights(o);
+        o.of(m)
+            .par_iter()
+            .map(|j| fit_profiles(o, &j.profiles, &heights))
+            .collect()
+    })
 }
 
 /// b (d) of profiles that are not a model's (reference data on the models' bins) over the
@@ -264,7 +272,7 @@ pub fn overall(o: &Outcomes, m: usize) -> f64 {
     if heights.len() < 2 {
         return f64::NAN;
     }
-    let values: Vec<f64> = per_replica(o, m, &heights).iter().map(|p| p.0).collect();
+    let values: Vec<f64> = per_replica(o, m).iter().map(|p| p.0).collect();
     mean_ci(&values).0
 }
 
@@ -288,7 +296,7 @@ impl ScoreFamily for BFit {
         } = window(o);
         let (overall_note, height_note) = method(o);
         for (m, name) in o.names.iter().enumerate() {
-            let per_replica = per_replica(o, m, &heights);
+            let per_replica = per_replica(o, m);
             let all: Vec<f64> = per_replica.iter().map(|p| p.0).collect();
             out.push(
                 name,

@@ -141,6 +141,9 @@ pub struct Outcomes<'a> {
     pub reference: Option<usize>,
     /// Profile heights (d).
     pub heights: Vec<f64>,
+    /// Each model's replicas' fitted b (d), overall and per b_fit height: fitted once, when
+    /// first asked for (the b_fit and diffusion families both read it).
+    pub(super) b_fits: Vec<std::sync::OnceLock<Vec<b_fit::ReplicaFit>>>,
 }
 
 impl<'a> Outcomes<'a> {
@@ -173,6 +176,9 @@ impl<'a> Outcomes<'a> {
             names,
             reference,
             heights: jobs::heights(scene).0,
+            b_fits: (0..scene.models.len())
+                .map(|_| Default::default())
+                .collect(),
         }
     }
 
