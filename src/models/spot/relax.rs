@@ -17,6 +17,7 @@ use super::sift::{self, Path};
 use crate::rng::SimRng;
 use crate::silo::Silo;
 use rand::RngExt;
+use rayon::prelude::*;
 use std::ops::Range;
 
 /// Particle diameter (d): the overlap cutoff and the grid's cell size.
@@ -39,6 +40,8 @@ pub struct Relaxer {
     share: Vec<f64>,
     /// Sorted indices of one point's overlapping partners (scratch; only the first few valid).
     hits: Vec<u32>,
+    /// The same scratch for each chunk of a pass run in parallel.
+    chunk_hits: Vec<Vec<u32>>,
     /// Largest overlap (d) a mobile point had in the last pass, before it.
     pub largest_overlap: f64,
 }
@@ -54,7 +57,7 @@ impl Relaxer {
         points: &[[f64; 3]],
         mobile: usize,
         push: f64,
-        wall: impl Fn([f64; 3]) -> [f64; 3],
+        wall: impl Fn([f64; 3]) -> [f64; 3] + Sync,
         moves: &mut Vec<[f64; 3]>,
     ) {
         moves.clear();
@@ -106,37 +109,51 @@ impl Relaxer {
             self.zs[k] = p[2];
             self.share[k] = if i < mobile { 0.5 } else { 1.0 };
         }
-        if self.hits.len() < n + sift::PAD {
-            self.hits.resize(n + sift::PAD, 0);
-        }
-        let path = Path::detect();
-        for (i, p) in points[..mobile].iter().enumerate() {
-            // The runs of cells x - 1 ..= x + 1 in the rows y - 1 ..= y + 1 of the layers
-            // z - 1 ..= z + 1 about the point's cell, in the sorted order.
-            let first = self.cell_of[i] as usize - layer - row - 1;
-            let runs: [Range<usize>; 9] = std::array::from_fn(|k| {
-                let c = first + runs_at[k];
-                self.start[c] as usize..self.start[c + 3] as usize
-            });
-            // First the overlapping partners (`sift::overlaps`), then their pushes: a branch
-            // on the overlap inside the candidate loop measured 50 us a relaxation.
-            let xyz = [&self.xs[..], &self.ys[..], &self.zs[..]];
-            let count = sift::overlaps(path, xyz, &runs, *p, &mut self.hits);
-            let mut m = wall(*p);
-            let mut largest = self.largest_overlap;
-            for &j in &self.hits[..count] {
-                let j = j as usize;
-                let (dx, dy, dz) = (p[0] - self.xs[j], p[1] - self.ys[j], p[2] - self.zs[j]);
-                let r = (dx * dx + dy * dy + dz * dz).sqrt();
-                let f = push * self.share[j] * (D - r) / r;
-                largest = largest.max(D - r);
-                m[0] += f * dx;
-                m[1] += f * dy;
-                m[2] += f * dz;
+        let grid = SortedGrid {
+            xyz: [&self.xs, &self.ys, &self.zs],
+            share: &self.share,
+            start: &self.start,
+            runs_at,
+            back: layer + row + 1,
+            path: Path::detect(),
+            push,
+        };
+        let cell_of = &self.cell_of;
+        let one = |i: usize, p: &[f64; 3], hits: &mut Vec<u32>| {
+            grid.relax_point(*p, cell_of[i] as usize, &wall, hits)
+        };
+        moves.resize(mobile, [0.0; 3]);
+        let mobile_points = &points[..mobile];
+        self.largest_overlap = if mobile >= PARALLEL_FROM && rayon::current_num_threads() > 1 {
+            // A whole packing's pass (the random fill): its points in chunks on the threads,
+            // each with its own scratch. Each point's move is computed as serially and the
+            // largest overlap is a maximum, so the result is the same on any number of threads.
+            let chunks = mobile.div_ceil(PARALLEL_CHUNK);
+            self.chunk_hits.resize_with(chunks, Vec::new);
+            moves
+                .par_chunks_mut(PARALLEL_CHUNK)
+                .zip(mobile_points.par_chunks(PARALLEL_CHUNK))
+                .zip(self.chunk_hits.par_iter_mut())
+                .enumerate()
+                .map(|(c, ((out, chunk), hits))| {
+                    let mut largest = 0.0f64;
+                    for (k, (m, p)) in out.iter_mut().zip(chunk).enumerate() {
+                        let (moved, overlap) = one(c * PARALLEL_CHUNK + k, p, hits);
+                        *m = moved;
+                        largest = largest.max(overlap);
+                    }
+                    largest
+                })
+                .reduce(|| 0.0, f64::max)
+        } else {
+            let mut largest = 0.0f64;
+            for (i, (m, p)) in moves.iter_mut().zip(mobile_points).enumerate() {
+                let (moved, overlap) = one(i, p, &mut self.hits);
+                *m = moved;
+                largest = largest.max(overlap);
             }
-            self.largest_overlap = largest;
-            moves.push(m);
-        }
+            largest
+        };
     }
 
     /// [`Relaxer::pass`] in a box periodic in y with `period` (d, at least 2 d, so a pair
@@ -245,6 +262,70 @@ impl Relaxer {
             self.largest_overlap = largest;
             moves.push(m);
         }
+    }
+}
+
+/// Passes with at least this many mobile points (a whole packing's, in the random fill) run
+/// on rayon's threads, in chunks of [`PARALLEL_CHUNK`] points; a relaxation after a spot move
+/// (about 220 mobile points) stays on its own thread.
+const PARALLEL_FROM: usize = 4096;
+const PARALLEL_CHUNK: usize = 1024;
+
+/// A pass's points sorted by cell, what each mobile point's move is computed from.
+struct SortedGrid<'a> {
+    /// Sorted coordinates (d), padded by [`sift::PAD`].
+    xyz: [&'a [f64]; 3],
+    /// Push share of each sorted point (1/2 mobile, 1 fixed).
+    share: &'a [f64],
+    /// First sorted index of each cell.
+    start: &'a [u32],
+    /// A point's 9 runs start at the cells x - 1 of the rows y - 1 ..= y + 1 of the layers
+    /// z - 1 ..= z + 1 about its own, in the sorted order: `back` cells before its own (the
+    /// first of them), then `runs_at` after that one.
+    back: usize,
+    runs_at: [usize; 9],
+    path: Path,
+    /// Push fraction (dimensionless).
+    push: f64,
+}
+
+impl SortedGrid<'_> {
+    /// The move (d) of a mobile point at `p` (d) in cell `cell`, and its largest overlap (d):
+    /// the walls' push `wall(p)` and its partners' pushes, added in the sorted order. `hits`
+    /// is scratch, grown to the points' count and [`sift::PAD`] as needed.
+    #[inline]
+    fn relax_point(
+        &self,
+        p: [f64; 3],
+        cell: usize,
+        wall: &impl Fn([f64; 3]) -> [f64; 3],
+        hits: &mut Vec<u32>,
+    ) -> ([f64; 3], f64) {
+        let runs: [Range<usize>; 9] = std::array::from_fn(|k| {
+            let c = cell - self.back + self.runs_at[k];
+            self.start[c] as usize..self.start[c + 3] as usize
+        });
+        let points = self.xyz[0].len() - sift::PAD;
+        if hits.len() < points + sift::PAD {
+            hits.resize(points + sift::PAD, 0);
+        }
+        // First the overlapping partners (`sift::overlaps`), then their pushes: a branch on
+        // the overlap inside the candidate loop measured 50 us a relaxation.
+        let count = sift::overlaps(self.path, self.xyz, &runs, p, hits);
+        let [xs, ys, zs] = self.xyz;
+        let mut m = wall(p);
+        let mut largest = 0.0f64;
+        for &j in &hits[..count] {
+            let j = j as usize;
+            let (dx, dy, dz) = (p[0] - xs[j], p[1] - ys[j], p[2] - zs[j]);
+            let r = (dx * dx + dy * dy + dz * dz).sqrt();
+            let f = self.push * self.share[j] * (D - r) / r;
+            largest = largest.max(D - r);
+            m[0] += f * dx;
+            m[1] += f * dy;
+            m[2] += f * dz;
+        }
+        (m, largest)
     }
 }
 
@@ -515,6 +596,35 @@ mod tests {
                 assert!((m[a] - want[a]).abs() < 1e-12, "{i}: {m:?} vs {want:?}");
             }
         }
+    }
+
+    #[test]
+    fn a_whole_packing_pass_is_the_same_on_any_number_of_threads() {
+        // 6,000 points in a 16 d box, about 1.5 per d^3 (many overlaps), all mobile: the pass
+        // runs in chunks on the threads when there are several.
+        let mut rng = rng::stream(11, 0, 0);
+        let points: Vec<[f64; 3]> = (0..6000)
+            .map(|_| [0, 1, 2].map(|_| 16.0 * rng.random::<f64>()))
+            .collect();
+        let wall = |p: [f64; 3]| wall_push(p, 16.0, 16.0, 0.8, |_, _| false);
+        let on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut relaxer = Relaxer::default();
+                let mut moves = Vec::new();
+                relaxer.pass(&points, points.len(), 0.8, wall, &mut moves);
+                let bits: Vec<[u64; 3]> = moves.iter().map(|m| m.map(f64::to_bits)).collect();
+                (bits, relaxer.largest_overlap.to_bits())
+            })
+        };
+        // One thread takes the serial loop, more the chunked one.
+        let serial = on(1);
+        assert!(f64::from_bits(serial.1) > 0.1, "the points overlap");
+        assert_eq!(serial, on(2));
+        assert_eq!(serial, on(3));
     }
 
     #[test]
