@@ -478,6 +478,44 @@ impl CellWindow<'_> {
         });
     }
 
+    /// Appends to `out` every particle within `range` (d) of `p` in the window's layers, as
+    /// the entry to change and its squared distance (d^2), in the order
+    /// [`CellWindow::query`] finds them: the query of a shift that must count (or weigh) its
+    /// particles before it moves any, holding the entries themselves rather than their
+    /// places (no second look-up through the cell list, no copy of the sift's hits into
+    /// [`Found`]s). `cells` is scratch.
+    pub fn gather_within<'s>(
+        &'s mut self,
+        p: [f64; 3],
+        range: f64,
+        cells: &mut Vec<usize>,
+        out: &mut Vec<(&'s mut Entry, f64)>,
+    ) {
+        let range2 = range * range;
+        let path = Path::detect();
+        cells.clear();
+        for_each_cell(&self.grid, self.layers, p, range, |cell| cells.push(cell));
+        // The cells come in increasing order: walk the list once, taking each visited cell's
+        // entries out of it as disjoint borrows.
+        let mut lists = self.cells.iter_mut();
+        let mut next = self.first;
+        let mut sifted = Sifted::default();
+        for &cell in cells.iter() {
+            let list = lists.nth(cell - next).expect("a cell of the window");
+            next = cell + 1;
+            for run in list.chunks_mut(sift::BLOCK) {
+                let hits = sift::sift(path, run, p, range2, &mut sifted);
+                let mut entries = run.iter_mut();
+                let mut at = 0;
+                for (&i, &r2) in sifted.index[..hits].iter().zip(&sifted.dist2) {
+                    let i = usize::from(i);
+                    out.push((entries.nth(i - at).expect("a hit of the run"), r2));
+                    at = i + 1;
+                }
+            }
+        }
+    }
+
     /// Moves particle `id` to the cell its stored position belongs to, drift reset. If that
     /// cell lies outside the window the particle is taken out and its position returned, for
     /// the caller to insert once the window is gone.

@@ -139,6 +139,11 @@ pub(super) struct Worker {
     relax_moves: Vec<[f64; 3]>,
     /// Scratch of a shift: the particles within the spot's range.
     found: Vec<Found>,
+    /// Scratch of a gathered shift: the cells it visits.
+    gather_cells: Vec<usize>,
+    /// The most particles a gathered shift has held (its next list's capacity: the list
+    /// borrows the cells, so it cannot be kept between shifts).
+    gathered_most: usize,
     /// Particles a shift moved out of their cells, to re-bin once the query is done.
     rebin: Vec<u32>,
     /// Particles a shift moved out through the orifice, to drain once the query is done.
@@ -172,6 +177,32 @@ impl MoveEnv<'_> {
         influence_range(self.config)
     }
 
+    /// The plan of a shift by `d_s` (d) about `centre` (d) whose weights sum to `total`.
+    fn plan(
+        &self,
+        centre: [f64; 3],
+        d_s: [f64; 3],
+        total: f64,
+        sink: &impl ShiftSink,
+    ) -> ShiftPlan {
+        let scale = -self.config.alpha / total;
+        // A shifted particle starts within the range of the centre's height and moves by at
+        // most |scale d_s,z| (w <= 1) or up to the floor's R_P (confinement): its midpoint
+        // lies within this of the centre's height (1 d to spare).
+        let reach = self.range() + (scale * d_s[2]).abs() + 1.0;
+        // A step's weight is 1: `scale * 1.0` is `scale`, so these are the bits each
+        // particle's move would have.
+        let d = [scale * d_s[0], scale * d_s[1], scale * d_s[2]];
+        ShiftPlan {
+            scale,
+            d_s,
+            step: matches!(self.config.influence, Influence::Step),
+            step_move: (d, largest_component(d)),
+            record: sink.wants(centre[2] - reach, centre[2] + reach),
+            frozen: self.config.frozen,
+        }
+    }
+
     /// A spot's weight for a particle at squared distance `r2` (d^2) from its centre.
     #[inline(always)]
     fn weight(&self, r2: f64) -> f64 {
@@ -188,11 +219,16 @@ impl MoveEnv<'_> {
     /// orifice (its centre crossed the floor over the opening).
     #[inline(always)]
     fn confine(&self, mut p: [f64; 3]) -> ([f64; 3], bool) {
-        // max and min rather than clamp: the same for every finite position, without
-        // clamp's check of its bounds on every particle.
         let [x, y] = self.bounds;
-        p[0] = p[0].max(x[0]).min(x[1]);
-        p[1] = p[1].max(y[0]).min(y[1]);
+        let within = |v: f64, [lo, hi]: [f64; 2]| {
+            // Comparisons rather than f64::max and min (which also test for NaN, never a
+            // position): the same for every finite position, and no check of the bounds on
+            // every particle as clamp makes.
+            let v = if v < lo { lo } else { v };
+            if v > hi { hi } else { v }
+        };
+        p[0] = within(p[0], x);
+        p[1] = within(p[1], y);
         if p[2] < R_P {
             // A lattice walk's particle moves by whole hops, so it stands exactly on its
             // entry column.
@@ -211,10 +247,11 @@ impl MoveEnv<'_> {
         (p, false)
     }
 
-    /// Moves `entry` by `d` to `to` (d), confined; a particle that leaves through the orifice
-    /// or outgrows its cell is queued in `work` for [`Mover::settle_moved`].
+    /// Moves `entry` to `to` (d), confined, by a move whose largest component is `step` (d,
+    /// [`largest_component`]); a particle that leaves through the orifice or outgrows its
+    /// cell is queued in `work` for [`Mover::settle_moved`].
     #[inline(always)]
-    fn place(&self, work: &mut Worker, entry: &mut Entry, mut to: [f64; 3], d: [f64; 3]) {
+    fn place(&self, work: &mut Worker, entry: &mut Entry, mut to: [f64; 3], step: f64) {
         // Across the seam of a periodic slab: back into the period, and into the cell there.
         let mut wrapped = false;
         if let Some(t) = self.period_y
@@ -227,11 +264,16 @@ impl MoveEnv<'_> {
         if leaves {
             work.leaving.push(entry.id);
         }
-        let step = d[0].abs().max(d[1].abs()).max(d[2].abs());
         if entry.advance(to, step) || wrapped {
             work.rebin.push(entry.id);
         }
     }
+}
+
+/// The largest component of a move `d` (d), in magnitude: what a particle's drift grows by.
+#[inline(always)]
+fn largest_component(d: [f64; 3]) -> f64 {
+    d[0].abs().max(d[1].abs()).max(d[2].abs())
 }
 
 /// One spot shift's constants: each particle moves by `scale w d_s`.
@@ -243,6 +285,9 @@ struct ShiftPlan {
     d_s: [f64; 3],
     /// Whether the influence is a step (every weight 1).
     step: bool,
+    /// With a step influence, every particle's move `scale d_s` (d) and its largest
+    /// component (d), computed once.
+    step_move: ([f64; 3], f64),
     /// Whether the sink wants this shift's moves.
     record: bool,
     /// Whether moves are computed and not applied.
@@ -262,9 +307,13 @@ impl ShiftPlan {
         r2: f64,
         sum: &mut [f64; 3],
     ) {
-        let w = if self.step { 1.0 } else { env.weight(r2) };
-        let s = self.scale * w;
-        let d = [s * self.d_s[0], s * self.d_s[1], s * self.d_s[2]];
+        let (d, step) = if self.step {
+            self.step_move
+        } else {
+            let s = self.scale * env.weight(r2);
+            let d = [s * self.d_s[0], s * self.d_s[1], s * self.d_s[2]];
+            (d, largest_component(d))
+        };
         if SUM {
             for (total, part) in sum.iter_mut().zip(d) {
                 *total += part;
@@ -276,7 +325,7 @@ impl ShiftPlan {
             sink.record(entry.id, from, to);
         }
         if !self.frozen {
-            env.place(work, entry, to, d);
+            env.place(work, entry, to, step);
         }
     }
 }
@@ -288,37 +337,16 @@ impl Mover<'_, '_> {
         self.env.range()
     }
 
-    /// The plan of a shift by `d_s` (d) about `centre` (d) whose weights sum to `total`.
-    fn plan(
-        &self,
-        centre: [f64; 3],
-        d_s: [f64; 3],
-        total: f64,
-        sink: &impl ShiftSink,
-    ) -> ShiftPlan {
-        let scale = -self.env.config.alpha / total;
-        // A shifted particle starts within the range of the centre's height and moves by at
-        // most |scale d_s,z| (w <= 1) or up to the floor's R_P (confinement): its midpoint
-        // lies within this of the centre's height (1 d to spare).
-        let reach = self.range() + (scale * d_s[2]).abs() + 1.0;
-        ShiftPlan {
-            scale,
-            d_s,
-            step: matches!(self.env.config.influence, Influence::Step),
-            record: sink.wants(centre[2] - reach, centre[2] + reach),
-            frozen: self.env.config.frozen,
-        }
-    }
-
     /// Shifts the particles around `centre` (d) by `-alpha w_i d_s / sum w` for a spot move
     /// `d_s` (d) into `sink`. Frozen: computed, not applied.
     ///
     /// With a constant occupancy and no images the query and the shift are one pass over the
     /// cells ([`CellWindow::for_each_within`]); otherwise the query's finds are gathered first
-    /// (the weights must be summed before any particle moves, and in a periodic slab a
-    /// particle near two images takes both shares, each by its distance before the shift).
-    /// Both visit the particles in the query's order, so the sums and the sink's moves are
-    /// the same either way. (A read-only pass to count the particles, then the fused pass, ran
+    /// (the weights must be summed before any particle moves): as the entries themselves
+    /// without images ([`CellWindow::gather_within`]), as their places with them (a particle
+    /// near two images takes both shares, each by its distance before the shift). All visit
+    /// the particles in the query's order, so the sums and the sink's moves are the same
+    /// every way. (A read-only pass to count the particles, then the fused pass, ran
     /// the thesis headline case with exact occupancy 1.5x slower than gathering with a scalar
     /// count, 1.07x slower with an AVX2 one.)
     pub fn shift_into(
@@ -340,10 +368,11 @@ impl Mover<'_, '_> {
     ) -> ShiftStats {
         let total = match (self.env.config.constant_occupancy, self.env.period_y) {
             (Some(n), None) => n,
+            (None, None) => return self.shift_gathered::<SUM>(centre, d_s, sink),
             _ => return self.shift_found::<SUM>(centre, d_s, sink),
         };
         let range = self.range();
-        let plan = self.plan(centre, d_s, total, sink);
+        let plan = self.env.plan(centre, d_s, total, sink);
         let mut stats = ShiftStats::default();
         let Self { env, cells, work } = self;
         cells.for_each_within(centre, range, |entry, r2| {
@@ -351,6 +380,42 @@ impl Mover<'_, '_> {
             plan.shift_one::<SUM>(env, work, sink, entry, r2, &mut stats.sum);
         });
         self.work.particle_updates += stats.particles as u64;
+        self.settle_moved();
+        stats
+    }
+
+    /// [`Self::shift`] with an exact occupancy and no images: the entries in range gathered
+    /// ([`CellWindow::gather_within`]), counted or weighed, then shifted.
+    fn shift_gathered<const SUM: bool>(
+        &mut self,
+        centre: [f64; 3],
+        d_s: [f64; 3],
+        sink: &mut impl ShiftSink,
+    ) -> ShiftStats {
+        let range = self.range();
+        let Self { env, cells, work } = self;
+        let mut scratch = std::mem::take(&mut work.gather_cells);
+        let mut gathered = Vec::with_capacity(work.gathered_most);
+        cells.gather_within(centre, range, &mut scratch, &mut gathered);
+        work.gather_cells = scratch;
+        let count = gathered.len();
+        work.gathered_most = work.gathered_most.max(count);
+        let mut stats = ShiftStats {
+            particles: count,
+            ..ShiftStats::default()
+        };
+        if count == 0 {
+            return stats;
+        }
+        let total = match env.config.influence {
+            Influence::Step => count as f64,
+            Influence::Bump { .. } => gathered.iter().map(|&(_, r2)| env.weight(r2)).sum(),
+        };
+        let plan = env.plan(centre, d_s, total, sink);
+        for (entry, r2) in gathered {
+            plan.shift_one::<SUM>(env, work, sink, entry, r2, &mut stats.sum);
+        }
+        work.particle_updates += count as u64;
         self.settle_moved();
         stats
     }
@@ -387,7 +452,7 @@ impl Mover<'_, '_> {
             (None, Influence::Step) => count as f64,
             (None, Influence::Bump { .. }) => found.iter().map(|f| self.env.weight(f.r2)).sum(),
         };
-        let plan = self.plan(centre, d_s, total, sink);
+        let plan = self.env.plan(centre, d_s, total, sink);
         for f in found {
             let entry = self.cells.entry_mut(f);
             plan.shift_one::<SUM>(&self.env, self.work, sink, entry, f.r2, &mut stats.sum);
@@ -479,7 +544,7 @@ impl Mover<'_, '_> {
             let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
             let entry = self.cells.entry_mut(&found[k]);
             sink.record(entry.id, from, to);
-            self.env.place(self.work, entry, to, d);
+            self.env.place(self.work, entry, to, largest_component(d));
         }
         self.work.relaxations += 1;
         self.work.relaxed_particles += mobile as u64;
