@@ -266,8 +266,6 @@ fn on_step(periods: &[u64], n: u64) -> bool {
 /// displacement across x and down (d).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StepTotal {
-    /// The step (counted from 1) these sums belong to; 0 in an entry never written.
-    pub step: u64,
     /// Where the particle's first move of the step began (d).
     pub from: Point3<f64>,
     /// Sum of its moves' `to.x - from.x` (d).
@@ -278,47 +276,72 @@ pub struct StepTotal {
 
 /// Per particle id, its moves of one step summed, in move order (so that they are the sums a
 /// probe would make of the step's moves, bit for bit): what the velocity map reads.
+///
+/// Kept as three arrays by id: each move reads its particle's step stamp (4 bytes an id, so
+/// the stamps of a whole packing stay in cache) and adds to its two sums; only its first move
+/// of the step writes where it began. (One 48-byte entry per id had a move wait on memory for
+/// a sixth of the spot model's time on a sampled step.)
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StepTotals {
     /// The step (counted from 1) being summed.
-    pub step: u64,
-    /// By particle id; an entry is this step's only if its `step` is.
-    pub by_id: Vec<StepTotal>,
+    step: u64,
+    /// By particle id, the step its sums belong to (0: never written); compared as the low
+    /// 32 bits of the step (a particle idle for 2^32 steps would be mistaken, never seen).
+    stamp: Vec<u32>,
+    /// By particle id, its sums `[dx, drop]` (d).
+    sums: Vec<[f64; 2]>,
+    /// By particle id, where its first move of the step began (d).
+    from: Vec<Point3<f64>>,
 }
 
 impl StepTotals {
     /// Starts summing step `step` (from 1) of `count` particle ids.
     pub fn begin(&mut self, step: u64, count: usize) {
         self.step = step;
-        if self.by_id.len() < count {
-            self.by_id.resize(count, StepTotal::default());
+        if self.stamp.len() < count {
+            self.grow(count);
         }
+    }
+
+    /// Room for `count` ids, the new ones never written.
+    fn grow(&mut self, count: usize) {
+        self.stamp.resize(count, 0);
+        self.sums.resize(count, [0.0; 2]);
+        self.from.resize(count, Point3::origin());
+    }
+
+    /// The step being summed.
+    pub fn step(&self) -> u64 {
+        self.step
     }
 
     /// Adds the move of particle `id` from `from` to `to` (d).
     #[inline]
     pub fn add(&mut self, id: u32, from: &Point3<f64>, to: &Point3<f64>) {
         let id = id as usize;
-        if id >= self.by_id.len() {
-            self.by_id.resize(id + 1, StepTotal::default());
+        if id >= self.stamp.len() {
+            self.grow(id + 1);
         }
-        let e = &mut self.by_id[id];
-        if e.step != self.step {
-            *e = StepTotal {
-                step: self.step,
-                from: *from,
-                dx: 0.0,
-                drop: 0.0,
-            };
+        let stamp = self.step as u32;
+        let sums = &mut self.sums[id];
+        if self.stamp[id] != stamp {
+            self.stamp[id] = stamp;
+            self.from[id] = *from;
+            *sums = [0.0; 2];
         }
-        e.dx += to.x - from.x;
-        e.drop += from.z - to.z;
+        sums[0] += to.x - from.x;
+        sums[1] += from.z - to.z;
     }
 
     /// Particle `id`'s sums, if it moved in the step being summed.
     #[inline]
-    pub fn get(&self, id: usize) -> Option<&StepTotal> {
-        self.by_id.get(id).filter(|e| e.step == self.step)
+    pub fn get(&self, id: usize) -> Option<StepTotal> {
+        let stamp = *self.stamp.get(id)?;
+        (stamp == self.step as u32).then(|| StepTotal {
+            from: self.from[id],
+            dx: self.sums[id][0],
+            drop: self.sums[id][1],
+        })
     }
 }
 

@@ -277,7 +277,7 @@ impl Probe for VelocityMap {
         let totals = match view.totals {
             Some(totals) => {
                 // The driver observes after every step, so the model's step is this probe's.
-                debug_assert_eq!(totals.step, self.steps, "particle-steps of another step");
+                debug_assert_eq!(totals.step(), self.steps, "particle-steps of another step");
                 totals
             }
             None => {

@@ -149,6 +149,7 @@ impl Model for SpotModel {
                 filter: &self.filter,
                 all: self.filter.moves_on_step(n),
                 totals: self.totals_now.then_some(&mut self.totals),
+                meets_bands: true,
             };
             state.step_into(rng, &mut recorder);
             self.moves = recorder.moves;
@@ -281,12 +282,18 @@ struct Recorder<'a> {
     all: bool,
     /// Where this step's moves are summed, if its particle-steps are read.
     totals: Option<&'a mut StepTotals>,
+    /// Whether the shift (or relaxation) being recorded can reach a band, as `wants` last
+    /// said; true where no bound was asked for.
+    meets_bands: bool,
 }
 
 impl ShiftSink for Recorder<'_> {
     #[inline]
-    fn wants(&self, lo: f64, hi: f64) -> bool {
-        self.all || self.totals.is_some() || self.filter.meets(lo, hi)
+    fn wants(&mut self, lo: f64, hi: f64) -> bool {
+        // The shift's moves need testing against the bands only if its reach meets one (on
+        // a step whose particle-steps are summed, every shift is wanted).
+        self.meets_bands = self.filter.meets(lo, hi);
+        self.all || self.totals.is_some() || self.meets_bands
     }
 
     #[inline]
@@ -296,7 +303,7 @@ impl ShiftSink for Recorder<'_> {
             totals.add(id, &from, &to);
         }
         // The midpoint as the probes compute it (nalgebra::center).
-        if self.all || self.filter.in_bands((from.z + to.z) * 0.5) {
+        if self.all || (self.meets_bands && self.filter.in_bands((from.z + to.z) * 0.5)) {
             self.moves.push(Move { id, from, to });
         }
     }
@@ -313,6 +320,7 @@ impl<'a> SplitSink for Recorder<'a> {
             filter: self.filter,
             all: self.all || self.totals.is_some(),
             totals: None,
+            meets_bands: true,
         }
     }
 
@@ -322,6 +330,8 @@ impl<'a> SplitSink for Recorder<'a> {
             self.moves.append(&mut moves);
             return;
         }
+        // The part's moves, each tested against the bands as it is taken back.
+        self.meets_bands = true;
         for m in part.moves {
             self.record(
                 m.id,

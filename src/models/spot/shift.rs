@@ -26,12 +26,14 @@ use rand::RngExt;
 /// heights of its moves' midpoints). [`EveryMove`] makes a sink of an `FnMut(id, from, to)`.
 pub trait ShiftSink {
     /// Whether moves whose midpoints `(from.z + to.z) * 0.5` lie in `lo..=hi` (d) may be
-    /// wanted; `false` lets the shift skip [`ShiftSink::record`] for all of them.
+    /// wanted; `false` lets the shift skip [`ShiftSink::record`] for all of them. Asked once
+    /// before each shift's moves are offered (a sink may keep what it learns for them).
     #[inline(always)]
-    fn wants(&self, _lo: f64, _hi: f64) -> bool {
+    fn wants(&mut self, _lo: f64, _hi: f64) -> bool {
         true
     }
-    /// Particle `id` moved from `from` to `to` (d).
+    /// Particle `id` moved from `from` to `to` (d): a move whose midpoint lies within the
+    /// heights last asked about by [`ShiftSink::wants`].
     fn record(&mut self, id: u32, from: [f64; 3], to: [f64; 3]);
 }
 
@@ -183,7 +185,7 @@ impl MoveEnv<'_> {
         centre: [f64; 3],
         d_s: [f64; 3],
         total: f64,
-        sink: &impl ShiftSink,
+        sink: &mut impl ShiftSink,
     ) -> ShiftPlan {
         let scale = -self.config.alpha / total;
         // A shifted particle starts within the range of the centre's height and moves by at
@@ -488,9 +490,10 @@ impl Mover<'_, '_> {
     }
 
     /// Relaxes the packing around `centre` (d), Rycroft et al. 2006 (see
-    /// [`SpotState::relax`]), into `sink` (which filters each move itself: no bound on the
-    /// heights is asked for).
+    /// [`SpotState::relax`]), into `sink` (which filters each move itself: its moves are
+    /// offered under no bound on their heights).
     pub fn relax_into(&mut self, centre: [f64; 3], sink: &mut impl ShiftSink) {
+        sink.wants(f64::NEG_INFINITY, f64::INFINITY);
         let config = self.env.config;
         let mobile_range = relax_mobile_range(config);
         let mut found = std::mem::take(&mut self.work.relax_found);
@@ -739,5 +742,61 @@ impl SpotState {
     pub fn relax(&mut self, centre: [f64; 3], on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
         self.mover().relax_into(centre, &mut EveryMove(on_shift));
         self.absorb_own();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::spot::{Packing, RelaxConfig};
+    use crate::models::void::lattice::LatticeKind;
+    use crate::silo::Orifice;
+
+    /// A sink that checks each move it is offered against the bounds it was last asked about.
+    #[derive(Default)]
+    struct Bounded {
+        asked: Option<(f64, f64)>,
+        offered: usize,
+    }
+
+    impl ShiftSink for Bounded {
+        fn wants(&mut self, lo: f64, hi: f64) -> bool {
+            self.asked = Some((lo, hi));
+            true
+        }
+        fn record(&mut self, _id: u32, from: [f64; 3], to: [f64; 3]) {
+            let (lo, hi) = self.asked.expect("asked before any move is offered");
+            let mid = (from[2] + to[2]) * 0.5;
+            assert!(lo <= mid && mid <= hi, "{mid} outside {lo}..={hi}");
+            self.offered += 1;
+        }
+    }
+
+    #[test]
+    fn every_move_offered_lies_within_the_bounds_last_asked_for() {
+        let relax = RelaxConfig {
+            when: Relaxation::Every,
+            push: 0.8,
+        };
+        let config =
+            SpotConfig::rycroft_2010("bounds", Packing::Lattice(LatticeKind::Fcc001), relax);
+        let slot = Orifice::Slot {
+            center_x: 10.0,
+            half_width: 3.0,
+        };
+        let silo = Silo::new(20.0, Some(8.0), 20.0, slot).unwrap();
+        let rng = &mut crate::rng::stream(5, 0, 0);
+        let mut state = SpotState::new(config, &silo, None, rng).unwrap();
+        let mut sink = Bounded::default();
+        for k in 0..200 {
+            let centre = [5.0 + 0.05 * k as f64, 4.0, 3.0 + 0.07 * k as f64];
+            let mut mover = state.mover();
+            mover.move_particles(centre, [0.3, -0.2, 0.1], rng, &mut sink);
+            // A relaxation's moves are offered under no bound (its mobile particles may end a
+            // hair beyond the shift's bound).
+            assert_eq!(sink.asked, Some((f64::NEG_INFINITY, f64::INFINITY)));
+            state.absorb_own();
+        }
+        assert!(sink.offered > 200 * 50, "{} moves offered", sink.offered);
     }
 }
