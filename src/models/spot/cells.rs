@@ -516,6 +516,30 @@ impl CellWindow<'_> {
         }
     }
 
+    /// Appends to `out` the entries at `places` (distinct, in increasing order of cell and
+    /// index within it, as a sorted and deduplicated query leaves them), each with its
+    /// squared distance.
+    pub fn entries_at<'s>(&'s mut self, places: &[Found], out: &mut Vec<(&'s mut Entry, f64)>) {
+        let mut lists = self.cells.iter_mut();
+        let mut next_cell = self.first;
+        let mut entries = [].iter_mut();
+        let mut next_index = 0;
+        for f in places {
+            let (cell, index) = (f.cell as usize, f.index as usize);
+            if cell >= next_cell {
+                let list = lists.nth(cell - next_cell).expect("a cell of the window");
+                next_cell = cell + 1;
+                entries = list.iter_mut();
+                next_index = 0;
+            }
+            let entry = entries
+                .nth(index - next_index)
+                .expect("distinct places in order");
+            next_index = index + 1;
+            out.push((entry, f.r2));
+        }
+    }
+
     /// Moves particle `id` to the cell its stored position belongs to, drift reset. If that
     /// cell lies outside the window the particle is taken out and its position returned, for
     /// the caller to insert once the window is gone.

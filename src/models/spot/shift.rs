@@ -133,7 +133,8 @@ impl<'a> MoveEnv<'a> {
 pub(super) struct Worker {
     /// The relaxation pass and its local grid.
     relaxer: Relaxer,
-    /// Scratch of a relaxation: the particles found around the move, mobile ones first.
+    /// Scratch of a relaxation in a periodic slab: the places of the particle-image pairs
+    /// found around the move.
     relax_found: Vec<Found>,
     /// Scratch of a relaxation: their positions (d).
     relax_points: Vec<[f64; 3]>,
@@ -146,6 +147,8 @@ pub(super) struct Worker {
     /// The most particles a gathered shift has held (its next list's capacity: the list
     /// borrows the cells, so it cannot be kept between shifts).
     gathered_most: usize,
+    /// The same for a relaxation's neighbourhood.
+    relaxed_most: usize,
     /// Particles a shift moved out of their cells, to re-bin once the query is done.
     rebin: Vec<u32>,
     /// Particles a shift moved out through the orifice, to drain once the query is done.
@@ -496,64 +499,68 @@ impl Mover<'_, '_> {
         sink.wants(f64::NEG_INFINITY, f64::INFINITY);
         let config = self.env.config;
         let mobile_range = relax_mobile_range(config);
-        let mut found = std::mem::take(&mut self.work.relax_found);
-        let count = match self.env.period_y {
-            Some(t) => self
-                .cells
-                .query_images(centre, mobile_range + 1.0, t, &mut found),
-            None => self.cells.query(centre, mobile_range + 1.0, &mut found),
-        };
-        found.truncate(count);
-        if self.env.period_y.is_some() {
-            // Each particle once, at its distance to the nearest image of the centre.
-            found.sort_unstable_by(|a, b| {
-                (a.cell, a.index, a.r2)
-                    .partial_cmp(&(b.cell, b.index, b.r2))
-                    .expect("finite distances")
-            });
-            found.dedup_by(|later, first| (later.cell, later.index) == (first.cell, first.index));
+        let Self { env, cells, work } = self;
+        // The particles found, as the entries themselves and their squared distances (d^2).
+        let mut found = Vec::with_capacity(work.relaxed_most);
+        match env.period_y {
+            Some(t) => {
+                let mut places = std::mem::take(&mut work.relax_found);
+                let count = cells.query_images(centre, mobile_range + 1.0, t, &mut places);
+                places.truncate(count);
+                // Each particle once, at its distance to the nearest image of the centre.
+                places.sort_unstable_by(|a, b| {
+                    (a.cell, a.index, a.r2)
+                        .partial_cmp(&(b.cell, b.index, b.r2))
+                        .expect("finite distances")
+                });
+                places.dedup_by(|later, first| {
+                    (later.cell, later.index) == (first.cell, first.index)
+                });
+                cells.entries_at(&places, &mut found);
+                work.relax_found = places;
+            }
+            None => {
+                let mut scratch = std::mem::take(&mut work.gather_cells);
+                cells.gather_within(centre, mobile_range + 1.0, &mut scratch, &mut found);
+                work.gather_cells = scratch;
+            }
         }
+        work.relaxed_most = work.relaxed_most.max(found.len());
         // Mobile particles first: the pass moves the first `mobile` points.
         let mut mobile = 0;
         for k in 0..found.len() {
-            if found[k].r2 <= mobile_range * mobile_range {
+            if found[k].1 <= mobile_range * mobile_range {
                 found.swap(k, mobile);
                 mobile += 1;
             }
         }
-        let mut points = std::mem::take(&mut self.work.relax_points);
+        let mut points = std::mem::take(&mut work.relax_points);
         points.clear();
-        points.extend(found.iter().map(|f| self.cells.entry(f).position));
-        let [w, t] = self.env.walls;
+        points.extend(found.iter().map(|(entry, _)| entry.position));
+        let [w, t] = env.walls;
         let push = config.relax.push;
-        let silo = self.env.silo;
-        let mut moves = std::mem::take(&mut self.work.relax_moves);
+        let silo = env.silo;
+        let mut moves = std::mem::take(&mut work.relax_moves);
         let wall = |p| relax::wall_push(p, w, t, push, |x, y| silo.orifice_contains(x, y));
-        match self.env.period_y {
-            Some(period) => self
-                .work
+        match env.period_y {
+            Some(period) => work
                 .relaxer
                 .pass_periodic_y(&points, mobile, push, period, wall, &mut moves),
-            None => self
-                .work
-                .relaxer
-                .pass(&points, mobile, push, wall, &mut moves),
+            None => work.relaxer.pass(&points, mobile, push, wall, &mut moves),
         }
-        for (k, &d) in moves.iter().enumerate() {
+        for ((entry, _), (&d, &from)) in found.iter_mut().zip(moves.iter().zip(&points)) {
             if d == [0.0; 3] {
                 continue;
             }
-            let from = points[k];
             let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
-            let entry = self.cells.entry_mut(&found[k]);
             sink.record(entry.id, from, to);
-            self.env.place(self.work, entry, to, largest_component(d));
+            env.place(work, entry, to, largest_component(d));
         }
-        self.work.relaxations += 1;
-        self.work.relaxed_particles += mobile as u64;
-        self.work.relax_found = found;
-        self.work.relax_points = points;
-        self.work.relax_moves = moves;
+        work.relaxations += 1;
+        work.relaxed_particles += mobile as u64;
+        work.relax_points = points;
+        work.relax_moves = moves;
+        drop(found);
         self.settle_moved();
     }
 
