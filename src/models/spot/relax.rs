@@ -81,33 +81,42 @@ impl Relaxer {
         let cells = dims[0] * dims[1] * dims[2];
         let (row, layer) = (dims[0], dims[0] * dims[1]);
         let runs_at: [usize; 9] = std::array::from_fn(|k| (k / 3) * layer + (k % 3) * row);
+        let n = points.len();
         self.start.clear();
         self.start.resize(cells + 1, 0);
         self.cell_of.clear();
-        for p in points {
+        self.cell_of.resize(n, 0);
+        // Local slices, so that the loops keep the arrays' addresses in registers.
+        let start = &mut self.start[..];
+        for (cell_of, p) in self.cell_of.iter_mut().zip(points) {
             let cell = (coord(p, 2) * dims[1] + coord(p, 1)) * dims[0] + coord(p, 0);
-            self.cell_of.push(cell as u32);
-            self.start[cell + 1] += 1;
+            *cell_of = cell as u32;
+            start[cell + 1] += 1;
         }
         for c in 0..cells {
-            self.start[c + 1] += self.start[c];
+            start[c + 1] += start[c];
         }
-        let n = points.len();
         for v in [&mut self.xs, &mut self.ys, &mut self.zs, &mut self.share] {
             v.clear();
             v.resize(n + sift::PAD, 0.0);
         }
         // Counting sort: `fill` walks each cell's slots from its start.
         self.fill.clear();
-        self.fill.extend_from_slice(&self.start[..cells]);
-        for (i, p) in points.iter().enumerate() {
-            let c = self.cell_of[i] as usize;
-            let k = self.fill[c] as usize;
-            self.fill[c] += 1;
-            self.xs[k] = p[0];
-            self.ys[k] = p[1];
-            self.zs[k] = p[2];
-            self.share[k] = if i < mobile { 0.5 } else { 1.0 };
+        self.fill.extend_from_slice(&start[..cells]);
+        let (fill, xs, ys, zs) = (
+            &mut self.fill[..],
+            &mut self.xs[..],
+            &mut self.ys[..],
+            &mut self.zs[..],
+        );
+        let share = &mut self.share[..];
+        for (i, (p, &c)) in points.iter().zip(&self.cell_of).enumerate() {
+            let k = fill[c as usize] as usize;
+            fill[c as usize] += 1;
+            xs[k] = p[0];
+            ys[k] = p[1];
+            zs[k] = p[2];
+            share[k] = if i < mobile { 0.5 } else { 1.0 };
         }
         let grid = SortedGrid {
             xyz: [&self.xs, &self.ys, &self.zs],
