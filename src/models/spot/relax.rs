@@ -260,7 +260,8 @@ impl Relaxer {
                         if r2 < D * D && r2 > 0.0 {
                             let r = r2.sqrt();
                             let f = push * self.share[j] * (D - r) / r;
-                            largest = largest.max(D - r);
+                            // A comparison rather than f64::max (no NaN here): one instruction on the chain.
+                            largest = if D - r > largest { D - r } else { largest };
                             m[0] += f * dx;
                             m[1] += f * dy;
                             m[2] += f * dz;
@@ -329,7 +330,8 @@ impl SortedGrid<'_> {
             let (dx, dy, dz) = (p[0] - xs[j], p[1] - ys[j], p[2] - zs[j]);
             let r = (dx * dx + dy * dy + dz * dz).sqrt();
             let f = self.push * self.share[j] * (D - r) / r;
-            largest = largest.max(D - r);
+            // A comparison rather than f64::max (no NaN here): one instruction on the chain.
+            largest = if D - r > largest { D - r } else { largest };
             m[0] += f * dx;
             m[1] += f * dy;
             m[2] += f * dz;
