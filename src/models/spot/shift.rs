@@ -526,13 +526,14 @@ impl Mover<'_, '_> {
             }
         }
         work.relaxed_most = work.relaxed_most.max(found.len());
-        // Mobile particles first: the pass moves the first `mobile` points.
+        // Mobile particles first: the pass moves the first `mobile` points. Each mobile one
+        // swaps with the first fixed one; the swap is made every time, with itself for a
+        // fixed one, as about half are mobile and a branch on it is unpredictable.
         let mut mobile = 0;
         for k in 0..found.len() {
-            if found[k].1 <= mobile_range * mobile_range {
-                found.swap(k, mobile);
-                mobile += 1;
-            }
+            let is_mobile = found[k].1 <= mobile_range * mobile_range;
+            found.swap(k, if is_mobile { mobile } else { k });
+            mobile += usize::from(is_mobile);
         }
         let mut points = std::mem::take(&mut work.relax_points);
         points.clear();
