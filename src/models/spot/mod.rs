@@ -45,9 +45,11 @@ mod config;
 mod estimate;
 mod model;
 pub mod relax;
+mod relaxing;
 pub mod settings;
 mod shift;
 mod sift;
+mod sink;
 mod state;
 mod step;
 mod stripes;
@@ -57,5 +59,5 @@ pub use config::{
     Influence, Packing, RelaxConfig, Relaxation, Schedule, SpotConfig, SpotWalk, Timing, WallRule,
 };
 pub use model::SpotModel;
-pub use shift::{EveryMove, ShiftSink, SplitSink};
+pub use sink::{EveryMove, ShiftSink, SplitSink};
 pub use state::{ShiftStats, Spot, SpotState};

@@ -2,7 +2,7 @@
 //! detection, the view the probes see, work counters and the manifest's description).
 
 use super::config::{Relaxation, SpotConfig, SpotWalk};
-use super::shift::{ShiftSink, SplitSink};
+use super::sink::{ShiftSink, SplitSink};
 use super::state::SpotState;
 use crate::error::{Error, Result};
 use crate::model::{

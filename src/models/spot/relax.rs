@@ -128,40 +128,37 @@ impl Relaxer {
             push,
         };
         let cell_of = &self.cell_of;
-        let one = |i: usize, p: &[f64; 3], hits: &mut Vec<u32>| {
-            grid.relax_point(*p, cell_of[i] as usize, &wall, hits)
-        };
-        moves.resize(mobile, [0.0; 3]);
-        let mobile_points = &points[..mobile];
-        self.largest_overlap = if mobile >= PARALLEL_FROM && rayon::current_num_threads() > 1 {
-            // A whole packing's pass (the random fill): its points in chunks on the threads,
-            // each with its own scratch. Each point's move is computed as serially and the
-            // largest overlap is a maximum, so the result is the same on any number of threads.
-            let chunks = mobile.div_ceil(PARALLEL_CHUNK);
-            self.chunk_hits.resize_with(chunks, Vec::new);
-            moves
-                .par_chunks_mut(PARALLEL_CHUNK)
-                .zip(mobile_points.par_chunks(PARALLEL_CHUNK))
-                .zip(self.chunk_hits.par_iter_mut())
-                .enumerate()
-                .map(|(c, ((out, chunk), hits))| {
-                    let mut largest = 0.0f64;
-                    for (k, (m, p)) in out.iter_mut().zip(chunk).enumerate() {
-                        let (moved, overlap) = one(c * PARALLEL_CHUNK + k, p, hits);
-                        *m = moved;
-                        largest = largest.max(overlap);
-                    }
-                    largest
-                })
-                .reduce(|| 0.0, f64::max)
-        } else {
+        // The moves of the mobile points from `first` on into `out`, with `hits` as scratch;
+        // returns their largest overlap.
+        let relax_run = |first: usize, out: &mut [[f64; 3]], hits: &mut Vec<u32>| {
+            if hits.len() < n + sift::PAD {
+                hits.resize(n + sift::PAD, 0);
+            }
             let mut largest = 0.0f64;
-            for (i, (m, p)) in moves.iter_mut().zip(mobile_points).enumerate() {
-                let (moved, overlap) = one(i, p, &mut self.hits);
+            for (k, m) in out.iter_mut().enumerate() {
+                let i = first + k;
+                let (moved, overlap) =
+                    grid.relax_point(points[i], cell_of[i] as usize, &wall, hits);
                 *m = moved;
                 largest = largest.max(overlap);
             }
             largest
+        };
+        moves.resize(mobile, [0.0; 3]);
+        self.largest_overlap = if mobile >= PARALLEL_FROM && rayon::current_num_threads() > 1 {
+            // A whole packing's pass (the random fill): its points in chunks on the threads,
+            // each with its own scratch. Each point's move is computed as serially and the
+            // largest overlap is a maximum, so the result is the same on any number of threads.
+            self.chunk_hits
+                .resize_with(mobile.div_ceil(PARALLEL_CHUNK), Vec::new);
+            moves
+                .par_chunks_mut(PARALLEL_CHUNK)
+                .zip(self.chunk_hits.par_iter_mut())
+                .enumerate()
+                .map(|(c, (out, hits))| relax_run(c * PARALLEL_CHUNK, out, hits))
+                .reduce(|| 0.0, f64::max)
+        } else {
+            relax_run(0, moves, &mut self.hits)
         };
     }
 
@@ -302,23 +299,19 @@ struct SortedGrid<'a> {
 impl SortedGrid<'_> {
     /// The move (d) of a mobile point at `p` (d) in cell `cell`, and its largest overlap (d):
     /// the walls' push `wall(p)` and its partners' pushes, added in the sorted order. `hits`
-    /// is scratch, grown to the points' count and [`sift::PAD`] as needed.
+    /// is scratch, at least as long as the points and [`sift::PAD`].
     #[inline]
     fn relax_point(
         &self,
         p: [f64; 3],
         cell: usize,
         wall: &impl Fn([f64; 3]) -> [f64; 3],
-        hits: &mut Vec<u32>,
+        hits: &mut [u32],
     ) -> ([f64; 3], f64) {
         let runs: [Range<usize>; 9] = std::array::from_fn(|k| {
             let c = cell - self.back + self.runs_at[k];
             self.start[c] as usize..self.start[c + 3] as usize
         });
-        let points = self.xyz[0].len() - sift::PAD;
-        if hits.len() < points + sift::PAD {
-            hits.resize(points + sift::PAD, 0);
-        }
         // First the overlapping partners (`sift::overlaps`), then their pushes: a branch on
         // the overlap inside the candidate loop measured 50 us a relaxation.
         let count = sift::overlaps(self.path, self.xyz, &runs, p, hits);

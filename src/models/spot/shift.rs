@@ -1,86 +1,21 @@
-//! The particle shift of a spot move and the relaxation after it: the hot loop of the spot
-//! model.
+//! The particle shift of a spot move, the hot loop of the spot model, on a [`Mover`] (the
+//! move's read-only environment, the cells it may change, a worker's scratch), and a free
+//! spot's step with its timing. The relaxation after a move is in [`super::relaxing`].
 //!
 //! In a slab periodic in y the shift sums over the spot's images (the module docs of
 //! [`super`] say why): the query finds every (particle, image) pair in range, a particle
 //! near two images takes both shares, and the normalisation counts every pair. Shifted
-//! particles wrap back into `0 <= y < T` (and are re-binned when they do). The relaxation
-//! finds its neighbourhood through the images too, keeps each particle once (mobile if any
-//! image of the centre has it in the mobile range) and pushes pairs apart along the nearest
-//! image's line of centres, with no front and back walls.
+//! particles wrap back into `0 <= y < T` (and are re-binned when they do).
 
-use super::SpotState;
 use super::cells::{CellWindow, Entry, Found};
 use super::config::{Influence, Relaxation, SpotConfig, Timing, influence_range, wall_margin};
-use super::relax::{self, Relaxer};
+use super::relax::Relaxer;
+use super::sink::ShiftSink;
 use super::state::{R_P, ShiftStats, Spot};
 use super::walk::Walk;
-use crate::models::void::Regime;
 use crate::rng::SimRng;
 use crate::silo::Silo;
 use rand::RngExt;
-
-/// What sees the particle moves of a spot step: each move is offered to
-/// [`ShiftSink::record`], except those of a spot shift whose every move a sink has said it
-/// does not want ([`ShiftSink::wants`], asked once per shift with a sound bound on the
-/// heights of its moves' midpoints). [`EveryMove`] makes a sink of an `FnMut(id, from, to)`.
-pub trait ShiftSink {
-    /// Whether moves whose midpoints `(from.z + to.z) * 0.5` lie in `lo..=hi` (d) may be
-    /// wanted; `false` lets the shift skip [`ShiftSink::record`] for all of them. Asked once
-    /// before each shift's moves are offered (a sink may keep what it learns for them).
-    #[inline(always)]
-    fn wants(&mut self, _lo: f64, _hi: f64) -> bool {
-        true
-    }
-    /// Particle `id` moved from `from` to `to` (d): a move whose midpoint lies within the
-    /// heights last asked about by [`ShiftSink::wants`].
-    fn record(&mut self, id: u32, from: [f64; 3], to: [f64; 3]);
-}
-
-/// A sink that wants every move and hands it to the closure `(id, from, to)`.
-pub struct EveryMove<F>(pub F);
-
-impl<F: FnMut(u32, [f64; 3], [f64; 3])> ShiftSink for EveryMove<F> {
-    #[inline(always)]
-    fn record(&mut self, id: u32, from: [f64; 3], to: [f64; 3]) {
-        (self.0)(id, from, to)
-    }
-}
-
-/// A sink whose moves can be gathered in parts, one per task of a striped step
-/// (`SpotState::step_striped`), and taken back in a fixed order, so that what it sees does not
-/// depend on the number of threads.
-pub trait SplitSink: ShiftSink {
-    /// A sink for one task's moves.
-    type Part: ShiftSink + Send;
-    /// An empty part that wants what this sink wants.
-    fn part(&self) -> Self::Part;
-    /// Takes in a part's moves, after those taken before.
-    fn absorb(&mut self, part: Self::Part);
-}
-
-/// The moves `(id, from, to)` (d) of one task, kept in order.
-#[derive(Debug, Default)]
-pub struct MoveList(pub Vec<(u32, [f64; 3], [f64; 3])>);
-
-impl ShiftSink for MoveList {
-    #[inline(always)]
-    fn record(&mut self, id: u32, from: [f64; 3], to: [f64; 3]) {
-        self.0.push((id, from, to));
-    }
-}
-
-impl<F: FnMut(u32, [f64; 3], [f64; 3])> SplitSink for EveryMove<F> {
-    type Part = MoveList;
-    fn part(&self) -> MoveList {
-        MoveList::default()
-    }
-    fn absorb(&mut self, part: MoveList) {
-        for (id, from, to) in part.0 {
-            (self.0)(id, from, to);
-        }
-    }
-}
 
 /// What a spot move reads and never writes: the configuration and the silo's geometry.
 #[derive(Clone, Copy)]
@@ -132,23 +67,23 @@ impl<'a> MoveEnv<'a> {
 #[derive(Debug, Clone, Default)]
 pub(super) struct Worker {
     /// The relaxation pass and its local grid.
-    relaxer: Relaxer,
+    pub(super) relaxer: Relaxer,
     /// Scratch of a relaxation in a periodic slab: the places of the particle-image pairs
     /// found around the move.
-    relax_found: Vec<Found>,
+    pub(super) relax_found: Vec<Found>,
     /// Scratch of a relaxation: their positions (d).
-    relax_points: Vec<[f64; 3]>,
+    pub(super) relax_points: Vec<[f64; 3]>,
     /// Scratch of a relaxation: the moves (d) the pass gives them.
-    relax_moves: Vec<[f64; 3]>,
+    pub(super) relax_moves: Vec<[f64; 3]>,
     /// Scratch of a shift: the particles within the spot's range.
     found: Vec<Found>,
     /// Scratch of a gathered shift: the cells it visits.
-    gather_cells: Vec<usize>,
+    pub(super) gather_cells: Vec<usize>,
     /// The most particles a gathered shift has held (its next list's capacity: the list
     /// borrows the cells, so it cannot be kept between shifts).
     gathered_most: usize,
     /// The same for a relaxation's neighbourhood.
-    relaxed_most: usize,
+    pub(super) relaxed_most: usize,
     /// Particles a shift moved out of their cells, to re-bin once the query is done.
     rebin: Vec<u32>,
     /// Particles a shift moved out through the orifice, to drain once the query is done.
@@ -208,6 +143,17 @@ impl MoveEnv<'_> {
         }
     }
 
+    /// The sum of the weights of a shift's particles at squared distances `r2s` (d^2): the
+    /// constant occupancy if one is set, else their count (a step) or their weights summed
+    /// in order (a bump).
+    fn occupancy(&self, r2s: impl ExactSizeIterator<Item = f64>) -> f64 {
+        match (self.config.constant_occupancy, self.config.influence) {
+            (Some(n), _) => n,
+            (None, Influence::Step) => r2s.len() as f64,
+            (None, Influence::Bump { .. }) => r2s.map(|r2| self.weight(r2)).sum(),
+        }
+    }
+
     /// A spot's weight for a particle at squared distance `r2` (d^2) from its centre.
     #[inline(always)]
     fn weight(&self, r2: f64) -> f64 {
@@ -256,7 +202,7 @@ impl MoveEnv<'_> {
     /// [`largest_component`]); a particle that leaves through the orifice or outgrows its
     /// cell is queued in `work` for [`Mover::settle_moved`].
     #[inline(always)]
-    fn place(&self, work: &mut Worker, entry: &mut Entry, mut to: [f64; 3], step: f64) {
+    pub(super) fn place(&self, work: &mut Worker, entry: &mut Entry, mut to: [f64; 3], step: f64) {
         // Across the seam of a periodic slab: back into the period, and into the cell there.
         let mut wrapped = false;
         if let Some(t) = self.period_y
@@ -277,7 +223,7 @@ impl MoveEnv<'_> {
 
 /// The largest component of a move `d` (d), in magnitude: what a particle's drift grows by.
 #[inline(always)]
-fn largest_component(d: [f64; 3]) -> f64 {
+pub(super) fn largest_component(d: [f64; 3]) -> f64 {
     d[0].abs().max(d[1].abs()).max(d[2].abs())
 }
 
@@ -412,10 +358,7 @@ impl Mover<'_, '_> {
         if count == 0 {
             return stats;
         }
-        let total = match env.config.influence {
-            Influence::Step => count as f64,
-            Influence::Bump { .. } => gathered.iter().map(|&(_, r2)| env.weight(r2)).sum(),
-        };
+        let total = env.occupancy(gathered.iter().map(|&(_, r2)| r2));
         let plan = env.plan(centre, d_s, total, sink);
         for (entry, r2) in gathered {
             plan.shift_one::<SUM>(env, work, sink, entry, r2, &mut stats.sum);
@@ -449,14 +392,7 @@ impl Mover<'_, '_> {
             self.work.found = scratch;
             return stats;
         }
-        let total = match (
-            self.env.config.constant_occupancy,
-            self.env.config.influence,
-        ) {
-            (Some(n), _) => n,
-            (None, Influence::Step) => count as f64,
-            (None, Influence::Bump { .. }) => found.iter().map(|f| self.env.weight(f.r2)).sum(),
-        };
+        let total = self.env.occupancy(found.iter().map(|f| f.r2));
         let plan = self.env.plan(centre, d_s, total, sink);
         for f in found {
             let entry = self.cells.entry_mut(f);
@@ -470,7 +406,7 @@ impl Mover<'_, '_> {
 
     /// Re-bins and drains the particles [`Self::place`] queued: entries move only once a
     /// query's slots are no longer needed.
-    fn settle_moved(&mut self) {
+    pub(super) fn settle_moved(&mut self) {
         let rebin = std::mem::take(&mut self.work.rebin);
         for &id in &rebin {
             if let Some(p) = self.cells.rebin(id) {
@@ -490,79 +426,6 @@ impl Mover<'_, '_> {
         }
         self.work.leaving = leaving;
         self.work.leaving.clear();
-    }
-
-    /// Relaxes the packing around `centre` (d), Rycroft et al. 2006 (see
-    /// [`SpotState::relax`]), into `sink` (which filters each move itself: its moves are
-    /// offered under no bound on their heights).
-    pub fn relax_into(&mut self, centre: [f64; 3], sink: &mut impl ShiftSink) {
-        sink.wants(f64::NEG_INFINITY, f64::INFINITY);
-        let config = self.env.config;
-        let mobile_range = relax_mobile_range(config);
-        let Self { env, cells, work } = self;
-        // The particles found, as the entries themselves and their squared distances (d^2).
-        let mut found = Vec::with_capacity(work.relaxed_most);
-        match env.period_y {
-            Some(t) => {
-                let mut places = std::mem::take(&mut work.relax_found);
-                let count = cells.query_images(centre, mobile_range + 1.0, t, &mut places);
-                places.truncate(count);
-                // Each particle once, at its distance to the nearest image of the centre.
-                places.sort_unstable_by(|a, b| {
-                    (a.cell, a.index, a.r2)
-                        .partial_cmp(&(b.cell, b.index, b.r2))
-                        .expect("finite distances")
-                });
-                places.dedup_by(|later, first| {
-                    (later.cell, later.index) == (first.cell, first.index)
-                });
-                cells.entries_at(&places, &mut found);
-                work.relax_found = places;
-            }
-            None => {
-                let mut scratch = std::mem::take(&mut work.gather_cells);
-                cells.gather_within(centre, mobile_range + 1.0, &mut scratch, &mut found);
-                work.gather_cells = scratch;
-            }
-        }
-        work.relaxed_most = work.relaxed_most.max(found.len());
-        // Mobile particles first: the pass moves the first `mobile` points. Each mobile one
-        // swaps with the first fixed one; the swap is made every time, with itself for a
-        // fixed one, as about half are mobile and a branch on it is unpredictable.
-        let mut mobile = 0;
-        for k in 0..found.len() {
-            let is_mobile = found[k].1 <= mobile_range * mobile_range;
-            found.swap(k, if is_mobile { mobile } else { k });
-            mobile += usize::from(is_mobile);
-        }
-        let mut points = std::mem::take(&mut work.relax_points);
-        points.clear();
-        points.extend(found.iter().map(|(entry, _)| entry.position));
-        let [w, t] = env.walls;
-        let push = config.relax.push;
-        let silo = env.silo;
-        let mut moves = std::mem::take(&mut work.relax_moves);
-        let wall = |p| relax::wall_push(p, w, t, push, |x, y| silo.orifice_contains(x, y));
-        match env.period_y {
-            Some(period) => work
-                .relaxer
-                .pass_periodic_y(&points, mobile, push, period, wall, &mut moves),
-            None => work.relaxer.pass(&points, mobile, push, wall, &mut moves),
-        }
-        for ((entry, _), (&d, &from)) in found.iter_mut().zip(moves.iter().zip(&points)) {
-            if d == [0.0; 3] {
-                continue;
-            }
-            let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
-            sink.record(entry.id, from, to);
-            env.place(work, entry, to, largest_component(d));
-        }
-        work.relaxations += 1;
-        work.relaxed_particles += mobile as u64;
-        work.relax_points = points;
-        work.relax_moves = moves;
-        drop(found);
-        self.settle_moved();
     }
 
     /// Shifts the particles for a spot move `d_s` (d) about `centre` (d), then relaxes the
@@ -663,100 +526,10 @@ impl Mover<'_, '_> {
     }
 }
 
-/// The relaxation's mobile range (d): everything a move shifted (r_s, or the bump's cutoff)
-/// plus one diameter; the fixed shell reaches 1 d beyond it.
-pub(super) fn relax_mobile_range(config: &SpotConfig) -> f64 {
-    let shifted = match config.influence {
-        Influence::Step => config.radius,
-        Influence::Bump { cutoff } => cutoff,
-    };
-    shifted + 1.0
-}
-
-impl SpotState {
-    /// The influence range (d).
-    pub fn range(&self) -> f64 {
-        influence_range(&self.config)
-    }
-
-    /// A mover over every cell, with the serial schedule's worker.
-    pub(super) fn mover(&mut self) -> Mover<'_, '_> {
-        Mover {
-            env: MoveEnv::new(
-                &self.config,
-                &self.silo,
-                self.walls,
-                self.period_y,
-                &self.entry_columns,
-            ),
-            cells: self.cells.window(),
-            work: &mut self.worker,
-        }
-    }
-
-    /// Takes in what a worker's moves left: its counters, the particles it drained (queued to
-    /// return in the steady regime, in the order they drained) and those it spilled out of
-    /// its window (inserted now).
-    pub(super) fn absorb(&mut self, work: &mut Worker) {
-        for (id, p) in work.spilled.drain(..) {
-            self.spill_count += 1;
-            self.cells.insert(id, p);
-        }
-        self.drained += work.drained.len() as u64;
-        if self.config.regime == Regime::Steady {
-            self.waiting.extend(work.drained.iter().copied());
-        }
-        work.drained.clear();
-        self.spot_moves += std::mem::take(&mut work.spot_moves);
-        self.particle_updates += std::mem::take(&mut work.particle_updates);
-        self.relaxations += std::mem::take(&mut work.relaxations);
-        self.relaxed_particles += std::mem::take(&mut work.relaxed_particles);
-    }
-
-    /// [`SpotState::absorb`] of the serial schedule's own worker.
-    pub(super) fn absorb_own(&mut self) {
-        let mut work = std::mem::take(&mut self.worker);
-        self.absorb(&mut work);
-        self.worker = work;
-    }
-
-    /// Shifts the particles around `centre` (d) by `-alpha w_i d_s / sum w` for a spot move
-    /// `d_s` (d); `on_shift(id, from, to)` sees every shift. Frozen: computed, not applied.
-    pub fn shift(
-        &mut self,
-        centre: [f64; 3],
-        d_s: [f64; 3],
-        on_shift: impl FnMut(u32, [f64; 3], [f64; 3]),
-    ) -> ShiftStats {
-        self.shift_into(centre, d_s, &mut EveryMove(on_shift))
-    }
-
-    /// [`Self::shift`] into a sink.
-    pub fn shift_into(
-        &mut self,
-        centre: [f64; 3],
-        d_s: [f64; 3],
-        sink: &mut impl ShiftSink,
-    ) -> ShiftStats {
-        let stats = self.mover().shift_into(centre, d_s, sink);
-        self.absorb_own();
-        stats
-    }
-
-    /// Relaxes the packing around `centre` (d), Rycroft et al. 2006: the particles within
-    /// `r_s + d` are mobile, those in the next 1 d shell fixed; one Jacobi pass pushes every
-    /// overlapping pair apart by `push` times its overlap (half each between mobile particles)
-    /// and particles off the walls. `on_shift(id, from, to)` sees every move.
-    pub fn relax(&mut self, centre: [f64; 3], on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
-        self.mover().relax_into(centre, &mut EveryMove(on_shift));
-        self.absorb_own();
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::models::spot::{Packing, RelaxConfig};
+    use crate::models::spot::{Packing, RelaxConfig, SpotState};
     use crate::models::void::lattice::LatticeKind;
     use crate::silo::Orifice;
 

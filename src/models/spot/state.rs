@@ -6,9 +6,11 @@ use super::config::{
     Packing, Relaxation, SpotConfig, SpotWalk, Timing, WallRule, influence_range, wall_margin,
 };
 use super::relax;
-use super::shift::Worker;
+use super::shift::{MoveEnv, Mover, Worker};
+use super::sink::{EveryMove, ShiftSink};
 use crate::error::InvalidField;
 use crate::model::ParticleSet;
+use crate::models::void::Regime;
 use crate::models::void::lattice::Lattice;
 use crate::rng::SimRng;
 use crate::silo::{Orifice, Silo};
@@ -379,5 +381,85 @@ impl ParticleSet for SpotState {
     }
     fn returns(&self, id: usize) -> u32 {
         self.returns[id]
+    }
+}
+
+impl SpotState {
+    /// The influence range (d).
+    pub fn range(&self) -> f64 {
+        influence_range(&self.config)
+    }
+
+    /// A mover over every cell, with the serial schedule's worker.
+    pub(super) fn mover(&mut self) -> Mover<'_, '_> {
+        Mover {
+            env: MoveEnv::new(
+                &self.config,
+                &self.silo,
+                self.walls,
+                self.period_y,
+                &self.entry_columns,
+            ),
+            cells: self.cells.window(),
+            work: &mut self.worker,
+        }
+    }
+
+    /// Takes in what a worker's moves left: its counters, the particles it drained (queued to
+    /// return in the steady regime, in the order they drained) and those it spilled out of
+    /// its window (inserted now).
+    pub(super) fn absorb(&mut self, work: &mut Worker) {
+        for (id, p) in work.spilled.drain(..) {
+            self.spill_count += 1;
+            self.cells.insert(id, p);
+        }
+        self.drained += work.drained.len() as u64;
+        if self.config.regime == Regime::Steady {
+            self.waiting.extend(work.drained.iter().copied());
+        }
+        work.drained.clear();
+        self.spot_moves += std::mem::take(&mut work.spot_moves);
+        self.particle_updates += std::mem::take(&mut work.particle_updates);
+        self.relaxations += std::mem::take(&mut work.relaxations);
+        self.relaxed_particles += std::mem::take(&mut work.relaxed_particles);
+    }
+
+    /// [`SpotState::absorb`] of the serial schedule's own worker.
+    pub(super) fn absorb_own(&mut self) {
+        let mut work = std::mem::take(&mut self.worker);
+        self.absorb(&mut work);
+        self.worker = work;
+    }
+
+    /// Shifts the particles around `centre` (d) by `-alpha w_i d_s / sum w` for a spot move
+    /// `d_s` (d); `on_shift(id, from, to)` sees every shift. Frozen: computed, not applied.
+    pub fn shift(
+        &mut self,
+        centre: [f64; 3],
+        d_s: [f64; 3],
+        on_shift: impl FnMut(u32, [f64; 3], [f64; 3]),
+    ) -> ShiftStats {
+        self.shift_into(centre, d_s, &mut EveryMove(on_shift))
+    }
+
+    /// [`Self::shift`] into a sink.
+    pub fn shift_into(
+        &mut self,
+        centre: [f64; 3],
+        d_s: [f64; 3],
+        sink: &mut impl ShiftSink,
+    ) -> ShiftStats {
+        let stats = self.mover().shift_into(centre, d_s, sink);
+        self.absorb_own();
+        stats
+    }
+
+    /// Relaxes the packing around `centre` (d), Rycroft et al. 2006: the particles within
+    /// `r_s + d` are mobile, those in the next 1 d shell fixed; one Jacobi pass pushes every
+    /// overlapping pair apart by `push` times its overlap (half each between mobile particles)
+    /// and particles off the walls. `on_shift(id, from, to)` sees every move.
+    pub fn relax(&mut self, centre: [f64; 3], on_shift: impl FnMut(u32, [f64; 3], [f64; 3])) {
+        self.mover().relax_into(centre, &mut EveryMove(on_shift));
+        self.absorb_own();
     }
 }

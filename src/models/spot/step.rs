@@ -3,7 +3,7 @@
 //! on top.
 
 use super::config::{Schedule, SpotWalk, wall_margin};
-use super::shift::{EveryMove, ShiftSink, SplitSink};
+use super::sink::{EveryMove, ShiftSink, SplitSink};
 use super::state::{R_P, Spot, SpotState};
 use crate::models::void::lattice::pick_entry;
 use crate::rng::SimRng;

@@ -33,7 +33,9 @@
 use super::SpotState;
 use super::cells::{CellList, SKIN};
 use super::config::{Relaxation, SpotConfig, influence_range};
-use super::shift::{MoveEnv, Mover, SplitSink, Worker, relax_mobile_range};
+use super::relaxing::relax_mobile_range;
+use super::shift::{MoveEnv, Mover, Worker};
+use super::sink::SplitSink;
 use super::state::Spot;
 use super::walk::Walk;
 use crate::rng::SimRng;

@@ -259,6 +259,106 @@ pub fn pick_entry(candidates: &[usize], weights: &[f64], rng: &mut SimRng) -> Op
     candidates.last().copied()
 }
 
+/// The sites of `kind` in `silo` (d), layer by layer for `layers` layers, with the index of
+/// each layer's first site (and one past the last): centres at least `d/2` from the walls
+/// and floor; with `period_y` (d), one period in y, half open.
+fn sites(
+    kind: LatticeKind,
+    silo: &Silo,
+    period_y: Option<f64>,
+    layers: usize,
+) -> (Vec<[f64; 3]>, Vec<u32>) {
+    let (w, t) = (silo.width(), silo.thickness().unwrap_or(1.0));
+    let inside = |x: f64, y: f64| {
+        let inside_y = match period_y {
+            // One period, half open: the site at y = T is the image of the one at 0.
+            Some(t) => y >= -EPS && y < t - EPS,
+            None => !kind.is_3d() || (y >= 0.5 - EPS && y <= t - 0.5 + EPS),
+        };
+        x >= 0.5 - EPS && x <= w - 0.5 + EPS && inside_y
+    };
+    let mid_plane = silo.thickness().map_or(0.0, |t| t / 2.0);
+    let dz = kind.layer_spacing();
+    let (sx, sy) = kind.generator_spacing();
+    let (ni, nj) = (
+        (w / sx).ceil() as i64 + 2,
+        if kind.is_3d() {
+            (t / sy).ceil() as i64 + 2
+        } else {
+            0
+        },
+    );
+    let mut positions = Vec::new();
+    let mut layer_start = vec![0u32];
+    for k in 0..layers {
+        let z = 0.5 + k as f64 * dz;
+        for j in -2..=nj {
+            for i in -2..=ni {
+                let (x, y) = kind.site(k, i, j);
+                // Shift so the first column sits at x = 1/2 (and y = 1/2).
+                let (x, y) = (x + 0.5, if kind.is_3d() { y + 0.5 } else { mid_plane });
+                if inside(x, y) {
+                    // A periodic row within EPS below 0 is the row at 0.
+                    let y = if period_y.is_some() { y.max(0.0) } else { y };
+                    positions.push([x, y, z]);
+                }
+            }
+            if !kind.is_3d() {
+                break;
+            }
+        }
+        layer_start.push(positions.len() as u32);
+    }
+    (positions, layer_start)
+}
+
+/// The up-edges `(site, site above)` of the sites `positions` (d) in layers `layer_start`,
+/// sorted: pairs 1 d apart in consecutive layers (across the seam when periodic with
+/// `period_y`, d), found by a hash of the layer above on a unit grid.
+fn up_edges(positions: &[[f64; 3]], layer_start: &[u32], period_y: Option<f64>) -> Vec<(u32, u32)> {
+    let cell = |x: f64, y: f64| ((x.floor()) as i64, (y.floor()) as i64);
+    let mut edges: Vec<(u32, u32)> = Vec::new();
+    for k in 0..layer_start.len() - 2 {
+        let above = layer_start[k + 1]..layer_start[k + 2];
+        let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
+        for s in above.clone() {
+            let p = positions[s as usize];
+            grid.entry(cell(p[0], p[1])).or_default().push(s);
+        }
+        // The images of a site to look from: itself, and across the seam when periodic
+        // (with two periods or more a neighbour is found through one image only).
+        let shifts: &[f64] = match period_y {
+            Some(t) => &[-t, 0.0, t],
+            None => &[0.0],
+        };
+        for s in layer_start[k]..layer_start[k + 1] {
+            let p0 = positions[s as usize];
+            let mut ups = Vec::new();
+            for &shift in shifts {
+                let p = [p0[0], p0[1] + shift, p0[2]];
+                let (cx, cy) = cell(p[0], p[1]);
+                for gy in cy - 1..=cy + 1 {
+                    for gx in cx - 1..=cx + 1 {
+                        for &q in grid.get(&(gx, gy)).map_or(&[][..], |v| v.as_slice()) {
+                            let r = positions[q as usize];
+                            let d2 = (r[0] - p[0]).powi(2)
+                                + (r[1] - p[1]).powi(2)
+                                + (r[2] - p[2]).powi(2);
+                            if (d2 - 1.0).abs() < 1e-6 {
+                                ups.push(q);
+                            }
+                        }
+                    }
+                }
+            }
+            ups.sort_unstable();
+            debug_assert!(ups.windows(2).all(|w| w[0] != w[1]), "an up-edge twice");
+            edges.extend(ups.into_iter().map(|q| (s, q)));
+        }
+    }
+    edges
+}
+
 /// Tolerance (d) when matching neighbour distances and wall clearances: far below any lattice
 /// spacing, far above round-off.
 const EPS: f64 = 1e-9;
@@ -283,15 +383,6 @@ impl Lattice {
         if let Some(t) = period_y {
             check_whole_periods(kind, t, field)?;
         }
-        let inside = |x: f64, y: f64| {
-            let inside_y = match period_y {
-                // One period, half open: the site at y = T is the image of the one at 0.
-                Some(t) => y >= -EPS && y < t - EPS,
-                None => !kind.is_3d() || (y >= 0.5 - EPS && y <= t - 0.5 + EPS),
-            };
-            x >= 0.5 - EPS && x <= w - 0.5 + EPS && inside_y
-        };
-        let mid_plane = silo.thickness().map_or(0.0, |t| t / 2.0);
         let dz = kind.layer_spacing();
         let layers = ((silo.height() - 1.0) / dz).floor() as i64 + 1;
         if layers < 1 || w < 1.0 || (kind.is_3d() && t < 1.0) {
@@ -300,77 +391,8 @@ impl Lattice {
                 "too small for one particle site (width, thickness and height must be at least 1 d)",
             ));
         }
-        let (sx, sy) = kind.generator_spacing();
-        let (ni, nj) = (
-            (w / sx).ceil() as i64 + 2,
-            if kind.is_3d() {
-                (t / sy).ceil() as i64 + 2
-            } else {
-                0
-            },
-        );
-        let mut positions = Vec::new();
-        let mut layer_start = vec![0u32];
-        for k in 0..layers as usize {
-            let z = 0.5 + k as f64 * dz;
-            for j in -2..=nj {
-                for i in -2..=ni {
-                    let (x, y) = kind.site(k, i, j);
-                    // Shift so the first column sits at x = 1/2 (and y = 1/2).
-                    let (x, y) = (x + 0.5, if kind.is_3d() { y + 0.5 } else { mid_plane });
-                    if inside(x, y) {
-                        // A periodic row within EPS below 0 is the row at 0.
-                        let y = if period_y.is_some() { y.max(0.0) } else { y };
-                        positions.push([x, y, z]);
-                    }
-                }
-                if !kind.is_3d() {
-                    break;
-                }
-            }
-            layer_start.push(positions.len() as u32);
-        }
-        // Up-edges by a hash of the layer above on a unit grid.
-        let cell = |x: f64, y: f64| ((x.floor()) as i64, (y.floor()) as i64);
-        let mut edges: Vec<(u32, u32)> = Vec::new();
-        for k in 0..layers as usize - 1 {
-            let above = layer_start[k + 1]..layer_start[k + 2];
-            let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
-            for s in above.clone() {
-                let p = positions[s as usize];
-                grid.entry(cell(p[0], p[1])).or_default().push(s);
-            }
-            // The images of a site to look from: itself, and across the seam when periodic
-            // (with two periods or more a neighbour is found through one image only).
-            let shifts: &[f64] = match period_y {
-                Some(t) => &[-t, 0.0, t],
-                None => &[0.0],
-            };
-            for s in layer_start[k]..layer_start[k + 1] {
-                let p0 = positions[s as usize];
-                let mut ups = Vec::new();
-                for &shift in shifts {
-                    let p = [p0[0], p0[1] + shift, p0[2]];
-                    let (cx, cy) = cell(p[0], p[1]);
-                    for gy in cy - 1..=cy + 1 {
-                        for gx in cx - 1..=cx + 1 {
-                            for &q in grid.get(&(gx, gy)).map_or(&[][..], |v| v.as_slice()) {
-                                let r = positions[q as usize];
-                                let d2 = (r[0] - p[0]).powi(2)
-                                    + (r[1] - p[1]).powi(2)
-                                    + (r[2] - p[2]).powi(2);
-                                if (d2 - 1.0).abs() < 1e-6 {
-                                    ups.push(q);
-                                }
-                            }
-                        }
-                    }
-                }
-                ups.sort_unstable();
-                debug_assert!(ups.windows(2).all(|w| w[0] != w[1]), "an up-edge twice");
-                edges.extend(ups.into_iter().map(|q| (s, q)));
-            }
-        }
+        let (positions, layer_start) = sites(kind, silo, period_y, layers as usize);
+        let edges = up_edges(&positions, &layer_start, period_y);
         let mut up = Csr::from_sorted_edges(&edges).expect("edges are generated in sorted order");
         while up.node_count() < positions.len() {
             up.add_node(());
