@@ -128,6 +128,41 @@ fn threads_do_not_change_the_result() {
     }
 }
 
+/// Jobs start largest first by their model's estimated work (the spot replicas first), ties in job order, and come back in the order asked for whatever the
+/// order they ran in (asked for in reverse here, on two threads).
+#[test]
+fn jobs_start_largest_first_and_come_back_in_the_order_asked() {
+    use siloflow::compare::jobs;
+    let scene = small_thesis("");
+    let list = jobs::job_list(&scene);
+    let all: Vec<usize> = (0..list.len()).collect();
+    let order = jobs::start_order(&scene, &list, &all);
+    let work = |slot: usize| scene.footprints[list[slot].0].updates();
+    assert!(
+        order
+            .windows(2)
+            .all(|w| work(w[0]) > work(w[1]) || (work(w[0]) == work(w[1]) && w[0] < w[1]))
+    );
+    let kinds: Vec<&str> = order
+        .iter()
+        .map(|&s| scene.models[list[s].0].kind())
+        .collect();
+    assert_eq!(kinds[..2], ["spot", "spot"], "{order:?}");
+    let reversed: Vec<usize> = all.iter().rev().copied().collect();
+    let outcomes = jobs::run_jobs(
+        &scene,
+        11,
+        2,
+        siloflow::driver::ProgressMode::None,
+        compare::scores::needs(&scene),
+        &reversed,
+    )
+    .unwrap();
+    let got: Vec<(usize, usize)> = outcomes.iter().map(|o| (o.model, o.replica)).collect();
+    let asked: Vec<(usize, usize)> = reversed.iter().map(|&i| list[i]).collect();
+    assert_eq!(got, asked);
+}
+
 /// The scene without its mixing, diffusion and streamline scores (mean flow only).
 fn mean_flow_only(scene: &Scene) -> Scene {
     let mut mean = scene.clone();

@@ -1,6 +1,7 @@
 //! The comparison's jobs: every (model, replica) pair run on a rayon pool with only the probes
 //! the score families need, each from its own stream (`rng::stream(seed, model, replica)`),
-//! gathered in job order so the result does not depend on the number of threads.
+//! started largest first and gathered in job order, so the result depends neither on the
+//! number of threads nor on the order the jobs ran in.
 
 use crate::driver::{self, ModelRun};
 use crate::error::{Error, Result};
@@ -15,7 +16,8 @@ use crate::probe::velocity_map::{MapGrid, VelocityMap};
 use crate::probe::{Probe, Table};
 use crate::scene::{ModelConfig, ProbeSpec, Scene};
 use nalgebra::{Point3, Vector3};
-use rayon::prelude::*;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 /// Snapshots of the diffusion window per run.
 pub const DIFFUSION_SNAPSHOTS: usize = 8;
@@ -122,7 +124,13 @@ pub fn run_all(
 /// `threads` threads (0: all cores; threads beyond one per job serve only a spot model's
 /// striped schedule, `schedule = "stripes"`), returned in the order of `indices`.
 /// A job's outcome depends only on the scene, the seed and its index, never on which other
-/// jobs run beside it.
+/// jobs run beside it, nor on when it starts.
+///
+/// Jobs start largest first by their model's estimated work ([`start_order`]), each thread
+/// taking the next as soon as it is free. Split by position instead, as a parallel iterator
+/// splits its range, a scene's last model started only once a thread was done with an
+/// earlier one: the relaxed packing comparison's relaxed job (two thirds of its work) began
+/// after the unrelaxed one had finished, and then ran on alone.
 pub fn run_jobs(
     scene: &Scene,
     seed: u64,
@@ -132,15 +140,49 @@ pub fn run_jobs(
     indices: &[usize],
 ) -> Result<Vec<JobOutcome>> {
     let jobs = job_list(scene);
-    pool(threads)?.install(|| {
-        indices
-            .par_iter()
-            .map(|&i| {
-                let (m, r) = jobs[i];
-                run_one(scene, m, r, seed, progress, needs)
-            })
-            .collect::<Result<Vec<_>>>()
-    })
+    let order = start_order(scene, &jobs, indices);
+    let next = AtomicUsize::new(0);
+    let failed = AtomicBool::new(false);
+    let slots: Vec<Mutex<Option<Result<JobOutcome>>>> =
+        indices.iter().map(|_| Mutex::new(None)).collect();
+    pool(threads)?.broadcast(|_| {
+        while !failed.load(Ordering::Relaxed) {
+            let Some(&slot) = order.get(next.fetch_add(1, Ordering::Relaxed)) else {
+                break;
+            };
+            let (m, r) = jobs[indices[slot]];
+            let outcome = run_one(scene, m, r, seed, progress, needs);
+            failed.fetch_or(outcome.is_err(), Ordering::Relaxed);
+            *slots[slot].lock().expect("no job panics holding its slot") = Some(outcome);
+        }
+    });
+    // After a failure the jobs not yet started are left out: the first error in job order
+    // among those that ran is the one reported.
+    let mut done = Vec::with_capacity(indices.len());
+    for slot in slots {
+        match slot.into_inner().expect("no job panics holding its slot") {
+            Some(Ok(outcome)) => done.push(outcome),
+            Some(Err(e)) => return Err(e),
+            None => {}
+        }
+    }
+    assert_eq!(done.len(), indices.len(), "every job ran, as none failed");
+    Ok(done)
+}
+
+/// The order in which the jobs at `indices` of `jobs` start, as positions in `indices`: by
+/// their model's estimated work (the scene's footprints, elementary updates), largest first,
+/// ties (the replicas of one model) in the order of `indices`.
+pub fn start_order(scene: &Scene, jobs: &[(usize, usize)], indices: &[usize]) -> Vec<usize> {
+    let work = |slot: usize| {
+        scene
+            .footprints
+            .get(jobs[indices[slot]].0)
+            .map_or(0.0, |f| f.updates())
+    };
+    let mut order: Vec<usize> = (0..indices.len()).collect();
+    order.sort_by(|&a, &b| work(b).total_cmp(&work(a)));
+    order
 }
 
 /// A pool of `threads` threads (0: one per core) for the comparison's jobs and scores.

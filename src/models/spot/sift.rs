@@ -220,10 +220,10 @@ mod avx2 {
         table
     };
 
-    /// [`super::overlaps`] eight points of a run at a time, as two groups of four (the lanes
-    /// past a run's end masked off): a run of the relaxation's grid (three cells of 1 d) holds
-    /// about three points and rarely more than eight, so the loop over a run almost always
-    /// runs once and its branch is predicted, and the runs' tests overlap in the pipeline.
+    /// [`super::overlaps`] four points of a run at a time (the lanes past a run's end masked
+    /// off): a run of the relaxation's grid (three cells of 1 d) holds about three points, so
+    /// the loop over a run mostly runs once. (Two groups of four a run, always, measured
+    /// slower: 44 us a relaxation against 39 us.)
     ///
     /// # Safety
     /// The CPU must have AVX2.
