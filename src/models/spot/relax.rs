@@ -80,7 +80,7 @@ impl Relaxer {
         let coord = |p: &[f64; 3], a: usize| (((p[a] - lo[a]) / D) as usize).min(dims[a] - 3) + 1;
         let cells = dims[0] * dims[1] * dims[2];
         let (row, layer) = (dims[0], dims[0] * dims[1]);
-        let runs_at: [usize; 9] = std::array::from_fn(|k| (k / 3) * layer + (k % 3) * row);
+        let runs_at: [usize; sift::RUNS] = std::array::from_fn(|k| (k / 3) * layer + (k % 3) * row);
         let n = points.len();
         self.start.clear();
         self.start.resize(cells + 1, 0);
@@ -96,9 +96,12 @@ impl Relaxer {
         for c in 0..cells {
             start[c + 1] += start[c];
         }
+        // Every sorted slot below n is written by the sort; the padding is read and masked
+        // off, so what an earlier pass left there does: the arrays only grow, never zeroed.
         for v in [&mut self.xs, &mut self.ys, &mut self.zs, &mut self.share] {
-            v.clear();
-            v.resize(n + sift::PAD, 0.0);
+            if v.len() < n + sift::PAD {
+                v.resize(n + sift::PAD, 0.0);
+            }
         }
         // Counting sort: `fill` walks each cell's slots from its start.
         self.fill.clear();
@@ -290,7 +293,7 @@ struct SortedGrid<'a> {
     /// z - 1 ..= z + 1 about its own, in the sorted order: `back` cells before its own (the
     /// first of them), then `runs_at` after that one.
     back: usize,
-    runs_at: [usize; 9],
+    runs_at: [usize; sift::RUNS],
     path: Path,
     /// Push fraction (dimensionless).
     push: f64,
@@ -308,7 +311,7 @@ impl SortedGrid<'_> {
         wall: &impl Fn([f64; 3]) -> [f64; 3],
         hits: &mut [u32],
     ) -> ([f64; 3], f64) {
-        let runs: [Range<usize>; 9] = std::array::from_fn(|k| {
+        let runs: [Range<usize>; sift::RUNS] = std::array::from_fn(|k| {
             let c = cell - self.back + self.runs_at[k];
             self.start[c] as usize..self.start[c + 3] as usize
         });

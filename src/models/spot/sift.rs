@@ -105,6 +105,9 @@ fn sift_scalar(
     count
 }
 
+/// Runs of a relaxation grid a point's partners lie in: 3 rows in each of 3 layers.
+pub const RUNS: usize = 9;
+
 /// Points read past the end of a run by [`overlaps`]' AVX2 path (never used): the coordinate
 /// arrays must extend this far beyond every run, and the hit buffer this far beyond its hits.
 pub const PAD: usize = 8;
@@ -118,7 +121,7 @@ pub const PAD: usize = 8;
 pub fn overlaps(
     path: Path,
     xyz: [&[f64]; 3],
-    runs: &[std::ops::Range<usize>],
+    runs: &[std::ops::Range<usize>; RUNS],
     p: [f64; 3],
     hits: &mut [u32],
 ) -> usize {
@@ -161,7 +164,7 @@ fn overlaps_scalar(
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{BLOCK, Entry, PAD, Sifted, sift_scalar};
+    use super::{BLOCK, Entry, PAD, RUNS, Sifted, sift_scalar};
     use std::arch::x86_64::*;
 
     /// For each 4-bit mask of hits: the 32-bit lanes that move the hits' f64 distances to the
@@ -230,12 +233,17 @@ mod avx2 {
     #[target_feature(enable = "avx2")]
     pub unsafe fn overlaps(
         [xs, ys, zs]: [&[f64]; 3],
-        runs: &[std::ops::Range<usize>],
+        runs: &[std::ops::Range<usize>; RUNS],
         p: [f64; 3],
         hits: &mut [u32],
     ) -> usize {
-        let points: usize = runs.iter().map(|r| r.len()).sum();
-        let end = runs.iter().map(|r| r.end).max().unwrap_or(0);
+        // Over a fixed number of runs these bounds are a few straight-line instructions (over
+        // a slice, a vectorised loop with remainders: about a fifth of the test's instructions).
+        let (mut points, mut end) = (0, 0);
+        for r in runs {
+            points += r.len();
+            end = end.max(r.end);
+        }
         assert!(end + PAD <= xs.len().min(ys.len()).min(zs.len()));
         assert!(points + PAD <= hits.len());
         let (px, py, pz) = (
@@ -415,7 +423,7 @@ mod tests {
 
     /// Coordinate arrays of `n` points (with the padding) and disjoint ascending runs over
     /// them of 0 to 19 points, for the overlap test.
-    fn grid_case(n: usize, rng: &mut SimRng) -> ([Vec<f64>; 3], Vec<std::ops::Range<usize>>) {
+    fn grid_case(n: usize, rng: &mut SimRng) -> ([Vec<f64>; 3], [std::ops::Range<usize>; RUNS]) {
         let xyz = [0, 1, 2].map(|_| {
             (0..n + PAD)
                 .map(|_| rng.random_range(-1.5..1.5))
@@ -423,13 +431,13 @@ mod tests {
         });
         let mut runs = Vec::new();
         let mut at = 0;
-        while runs.len() < 9 {
+        while runs.len() < RUNS {
             let start = (at + rng.random_range(0..4)).min(n);
             let end = (start + rng.random_range(0..20)).min(n);
             runs.push(start..end);
             at = end;
         }
-        (xyz, runs)
+        (xyz, runs.try_into().expect("RUNS runs"))
     }
 
     #[test]
