@@ -104,24 +104,25 @@ pub struct VoidState {
     pub waits: u64,
     /// The working order and the up-neighbours in it.
     layout: tiled::Layout,
-    /// At each working site (plus the padding slot, always [`EMPTY`]): the working number of
-    /// its particle (the working index of the site it started on), [`VOID`] or [`EMPTY`]. A
-    /// void and empty space are both empty of particles, and only the latter lets a void
-    /// leave, hence the two markers.
+    /// At each working site (plus the padding slot, always [`EMPTY`]): the id of its particle
+    /// (the lattice site it started on, so that a drop is reported without a look-up: a
+    /// random read per hop beyond the caches), [`VOID`] or [`EMPTY`]. A void and empty space
+    /// are both empty of particles, and only the latter lets a void leave, hence the two
+    /// markers.
     occ: Vec<u32>,
-    /// Working site of each particle by working number, or [`EMPTY`] while drained; kept up
-    /// to date only while `tracking` (else empty).
+    /// Working site of each particle by id, or [`EMPTY`] while drained; kept up to date only
+    /// while `tracking` (else empty).
     site_of: Vec<u32>,
     /// Whether the hops keep `site_of` (see [`VoidState::set_tracking`]).
     tracking: bool,
     /// Without tracking: `site_of` rebuilt from the occupancy at the first read after a
     /// change (every change clears it).
     inverse: std::sync::OnceLock<Vec<u32>>,
-    /// Times each particle (by working number) was put back on the surface (steady regime).
+    /// Times each particle (by id) was put back on the surface (steady regime).
     returns: Vec<u32>,
     /// Working sites holding moving voids.
     voids: Vec<u32>,
-    /// Drained particles (working numbers) waiting to return (steady regime), first out first
+    /// Drained particles (ids) waiting to return (steady regime), first out first
     /// back.
     waiting: VecDeque<u32>,
     /// The lattice's orifice sites, in its order, as working sites.
@@ -135,7 +136,7 @@ impl VoidState {
     pub fn full(lattice: Lattice, regime: Regime) -> Self {
         let layout = tiled::Layout::new(&lattice);
         let n = lattice.len() as u32;
-        let mut occ: Vec<u32> = (0..n).collect();
+        let mut occ = layout.inv.clone();
         occ.push(EMPTY);
         let orifice = lattice
             .orifice_sites
@@ -144,7 +145,7 @@ impl VoidState {
             .collect();
         Self {
             occ,
-            site_of: (0..n).collect(),
+            site_of: layout.perm.clone(),
             tracking: true,
             inverse: std::sync::OnceLock::new(),
             returns: vec![0; n as usize],
@@ -179,7 +180,7 @@ impl VoidState {
         self.inverse = std::sync::OnceLock::new();
     }
 
-    /// Each particle's working site (by working number) from the occupancy.
+    /// Each particle's working site (by id) from the occupancy.
     fn rebuilt_sites(&self) -> Vec<u32> {
         let mut sites = vec![EMPTY; self.returns.len()];
         for (t, &p) in self.occ.iter().enumerate() {
@@ -190,7 +191,7 @@ impl VoidState {
         sites
     }
 
-    /// Each particle's working site by working number, kept or rebuilt.
+    /// Each particle's working site by id, kept or rebuilt.
     fn sites(&self) -> &[u32] {
         if self.tracking {
             &self.site_of
@@ -202,14 +203,14 @@ impl VoidState {
     /// The particle on `site`, or [`EMPTY`] (a void or empty space).
     pub fn occupant(&self, site: u32) -> u32 {
         match self.occ[self.layout.perm[site as usize] as usize] {
-            p if p < VOID => self.layout.inv[p as usize],
+            p if p < VOID => p,
             _ => EMPTY,
         }
     }
 
     /// The site of particle `id`, or [`EMPTY`] while it is drained.
     pub fn site_of(&self, id: u32) -> u32 {
-        match self.sites()[self.layout.perm[id as usize] as usize] {
+        match self.sites()[id as usize] {
             EMPTY => EMPTY,
             t => self.layout.inv[t as usize],
         }
@@ -394,7 +395,7 @@ impl VoidState {
             *void_moves += 1;
             voids[k] = above;
             on_move(
-                layout.inv[particle as usize],
+                particle,
                 layout.inv[above as usize],
                 layout.inv[site as usize],
             );
@@ -441,7 +442,7 @@ impl ParticleSet for VoidState {
         self.position(id as u32)
     }
     fn returns(&self, id: usize) -> u32 {
-        self.returns[self.layout.perm[id] as usize]
+        self.returns[id]
     }
 }
 
