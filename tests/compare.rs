@@ -128,8 +128,9 @@ fn threads_do_not_change_the_result() {
     }
 }
 
-/// Jobs start largest first by their model's estimated work (the spot replicas first), ties in job order, and come back in the order asked for whatever the
-/// order they ran in (asked for in reverse here, on two threads).
+/// Jobs start largest first by their model's estimated work (the spot replicas first), ties
+/// in job order, and come back in the order asked for whatever the order they ran in (asked
+/// for in reverse here, on two threads).
 #[test]
 fn jobs_start_largest_first_and_come_back_in_the_order_asked() {
     use siloflow::compare::jobs;

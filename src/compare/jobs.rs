@@ -142,22 +142,30 @@ pub fn run_jobs(
     let jobs = job_list(scene);
     let order = start_order(scene, &jobs, indices);
     let next = AtomicUsize::new(0);
-    let failed = AtomicBool::new(false);
+    // The lowest position in `indices` of a job that failed: jobs after it are skipped, those
+    // before it all run, so the error reported is the first in job order whatever the thread
+    // count. A panicking job stops the queue (`StopOnPanic`) before the pool passes it on.
+    let first_failed = AtomicUsize::new(usize::MAX);
+    let panicked = AtomicBool::new(false);
     let slots: Vec<Mutex<Option<Result<JobOutcome>>>> =
         indices.iter().map(|_| Mutex::new(None)).collect();
     pool(threads)?.broadcast(|_| {
-        while !failed.load(Ordering::Relaxed) {
+        let _guard = StopOnPanic(&panicked);
+        while !panicked.load(Ordering::Relaxed) {
             let Some(&slot) = order.get(next.fetch_add(1, Ordering::Relaxed)) else {
                 break;
             };
+            if slot > first_failed.load(Ordering::Relaxed) {
+                continue;
+            }
             let (m, r) = jobs[indices[slot]];
             let outcome = run_one(scene, m, r, seed, progress, needs);
-            failed.fetch_or(outcome.is_err(), Ordering::Relaxed);
+            if outcome.is_err() {
+                first_failed.fetch_min(slot, Ordering::Relaxed);
+            }
             *slots[slot].lock().expect("no job panics holding its slot") = Some(outcome);
         }
     });
-    // After a failure the jobs not yet started are left out: the first error in job order
-    // among those that ran is the one reported.
     let mut done = Vec::with_capacity(indices.len());
     for slot in slots {
         match slot.into_inner().expect("no job panics holding its slot") {
@@ -168,6 +176,18 @@ pub fn run_jobs(
     }
     assert_eq!(done.len(), indices.len(), "every job ran, as none failed");
     Ok(done)
+}
+
+/// Sets its flag when the thread unwinds through it: a job's panic stops the other threads
+/// taking new jobs.
+struct StopOnPanic<'a>(&'a AtomicBool);
+
+impl Drop for StopOnPanic<'_> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            self.0.store(true, Ordering::Relaxed);
+        }
+    }
 }
 
 /// The order in which the jobs at `indices` of `jobs` start, as positions in `indices`: by

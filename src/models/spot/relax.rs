@@ -96,8 +96,8 @@ impl Relaxer {
         for c in 0..cells {
             start[c + 1] += start[c];
         }
-        // Every sorted slot below n is written by the sort; the padding is read and masked
-        // off, so what an earlier pass left there does: the arrays only grow, never zeroed.
+        // Every sorted slot below n is written by the sort and the padding is read only to be
+        // masked off, so the arrays are not zeroed: values an earlier pass left past n stay.
         for v in [&mut self.xs, &mut self.ys, &mut self.zs, &mut self.share] {
             if v.len() < n + sift::PAD {
                 v.resize(n + sift::PAD, 0.0);
@@ -122,8 +122,14 @@ impl Relaxer {
             share[k] = if i < mobile { 0.5 } else { 1.0 };
         }
         let grid = SortedGrid {
-            xyz: [&self.xs, &self.ys, &self.zs],
-            share: &self.share,
+            // Cut to this pass's points and padding, so that the overlap test's bound checks
+            // hold against them, not against what earlier, larger passes left.
+            xyz: [
+                &self.xs[..n + sift::PAD],
+                &self.ys[..n + sift::PAD],
+                &self.zs[..n + sift::PAD],
+            ],
+            share: &self.share[..n + sift::PAD],
             start: &self.start,
             runs_at,
             back: layer + row + 1,
@@ -632,6 +638,38 @@ mod tests {
         assert!(f64::from_bits(serial.1) > 0.1, "the points overlap");
         assert_eq!(serial, on(2));
         assert_eq!(serial, on(3));
+    }
+
+    #[test]
+    fn a_reused_relaxer_gives_a_fresh_ones_moves() {
+        // The sorted arrays are not cleared between passes: a small pass after a large one
+        // (and after a periodic pass, which shares them) must not see what they left. Both
+        // clouds fill one 3 d box away from the origin, so what a large pass leaves past a
+        // small one's points lies among them (a fresh relaxer's padding, zeros, far off):
+        // an unmasked padding lane would count as a partner.
+        let mut rng = rng::stream(5, 0, 0);
+        let mut cloud = |n: usize| -> Vec<[f64; 3]> {
+            (0..n)
+                .map(|_| [0, 1, 2].map(|_| 20.0 + 3.0 * rng.random::<f64>()))
+                .collect()
+        };
+        let (large, small) = (cloud(400), cloud(40));
+        let wall = |p: [f64; 3]| wall_push(p, 50.0, 50.0, 0.8, |_, _| false);
+        let bits = |relaxer: &mut Relaxer, points: &[[f64; 3]]| {
+            let mut moves = Vec::new();
+            relaxer.pass(points, points.len() / 2, 0.8, wall, &mut moves);
+            let m: Vec<[u64; 3]> = moves.iter().map(|m| m.map(f64::to_bits)).collect();
+            (m, relaxer.largest_overlap.to_bits())
+        };
+        let fresh = bits(&mut Relaxer::default(), &small);
+        assert!(f64::from_bits(fresh.1) > 0.0, "the small cloud overlaps");
+        let mut reused = Relaxer::default();
+        bits(&mut reused, &large);
+        assert_eq!(bits(&mut reused, &small), fresh);
+        let mut moves = Vec::new();
+        reused.pass_periodic_y(&large, 200, 0.8, 50.0, |_| [0.0; 3], &mut moves);
+        bits(&mut reused, &large);
+        assert_eq!(bits(&mut reused, &small), fresh);
     }
 
     #[test]

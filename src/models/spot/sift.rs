@@ -108,8 +108,9 @@ fn sift_scalar(
 /// Runs of a relaxation grid a point's partners lie in: 3 rows in each of 3 layers.
 pub const RUNS: usize = 9;
 
-/// Points read past the end of a run by [`overlaps`]' AVX2 path (never used): the coordinate
-/// arrays must extend this far beyond every run, and the hit buffer this far beyond its hits.
+/// Slack past the end of a run for [`overlaps`]' AVX2 path, which reads up to 4 points there
+/// (never used) and writes up to 4 indices past its hits: the coordinate arrays must extend
+/// this far beyond every run, and the hit buffer this far beyond its hits.
 pub const PAD: usize = 8;
 
 /// The overlap test of a relaxation pass: writes to `hits` the indices of the points in
@@ -256,8 +257,8 @@ mod avx2 {
         const INSIDE: [usize; 5] = [0, 0b1, 0b11, 0b111, 0b1111];
         let mut count = 0;
         let mut test = |at: usize, left: usize| {
-            // SAFETY: `at` is at most 4 past a run's start below 8 past it, or, past that,
-            // below its end, so `at + 4 <= end + PAD`, within every array (asserted).
+            // SAFETY: `at` is a run's start or below its end, so `at + 4 <= end + 4 <= end +
+            // PAD`, within every array (asserted).
             let (x, y, z) = unsafe {
                 (
                     _mm256_loadu_pd(xs.as_ptr().add(at)),

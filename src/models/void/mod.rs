@@ -86,8 +86,9 @@ const GATHER: usize = 16;
 /// lattice checks and the spot model's limit test drive it directly).
 ///
 /// Sites and particles are named as the lattice numbers them (particle `i` starts on site
-/// `i`); inside, the state works in the tile-by-tile order of [`tiled::Layout`], where the
-/// sites a void visits lie close together in memory, and translates at the accessors.
+/// `i`); inside, the state keeps its sites in the tile-by-tile order of [`tiled::Layout`],
+/// where the sites a void visits lie close together in memory, and translates sites (not
+/// particles) at the accessors.
 #[derive(Debug, Clone)]
 pub struct VoidState {
     /// The lattice.
