@@ -362,11 +362,15 @@ pub struct WorkCounters {
     pub particle_updates: u64,
     /// Packing relaxation passes (spot model).
     pub relaxations: u64,
+    /// Particles a striped step's move carried out of its task's window, re-binned after the
+    /// phase (spot model, `schedule = "stripes"`): 0 in every run measured, the windows'
+    /// margins exceeding a move's reach, so a manifest shows whether a run kept to them.
+    pub window_spills: u64,
 }
 
 impl WorkCounters {
     /// `(name, value)` pairs of the counters, for manifests and tables.
-    pub fn entries(&self) -> [(&'static str, u64); 7] {
+    pub fn entries(&self) -> [(&'static str, u64); 8] {
         [
             ("steps", self.steps),
             ("grid_point_updates", self.grid_point_updates),
@@ -375,6 +379,7 @@ impl WorkCounters {
             ("spot_moves", self.spot_moves),
             ("particle_updates", self.particle_updates),
             ("relaxations", self.relaxations),
+            ("window_spills", self.window_spills),
         ]
     }
 }

@@ -278,6 +278,7 @@ impl Codec for WorkCounters {
             spot_moves,
             particle_updates,
             relaxations,
+            window_spills,
         } = self;
         for v in [
             steps,
@@ -287,6 +288,7 @@ impl Codec for WorkCounters {
             spot_moves,
             particle_updates,
             relaxations,
+            window_spills,
         ] {
             v.put(out);
         }
@@ -300,6 +302,7 @@ impl Codec for WorkCounters {
             spot_moves: Codec::take(r)?,
             particle_updates: Codec::take(r)?,
             relaxations: Codec::take(r)?,
+            window_spills: Codec::take(r)?,
         })
     }
 }

@@ -14,7 +14,7 @@
 //! **File.** `shard-K-of-N.shard`: one text line, then a TOML header, then the payload:
 //!
 //! ```text
-//! siloflow shard format 1: header 1234 bytes, payload 56789 bytes, fnv1a-64 0123456789abcdef
+//! siloflow shard format 2: header 1234 bytes, payload 56789 bytes, fnv1a-64 0123456789abcdef
 //! format = 1
 //! program = "siloflow 0.1.0"
 //! kind = "compare"
@@ -34,8 +34,9 @@ use crate::error::{Error, InvalidField, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// The shard file format this program writes and reads.
-pub const FORMAT: u32 = 1;
+/// The shard file format this program writes and reads (2: the work counters gained
+/// `window_spills`).
+pub const FORMAT: u32 = 2;
 
 /// The opening of a shard file's first line.
 const MAGIC: &str = "siloflow shard format ";

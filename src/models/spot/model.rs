@@ -222,6 +222,7 @@ impl Model for SpotModel {
             spot_moves: s.map_or(0, |s| s.spot_moves),
             particle_updates: s.map_or(0, |s| s.particle_updates),
             relaxations: s.map_or(0, |s| s.relaxations),
+            window_spills: s.map_or(0, |s| s.spill_count),
             ..WorkCounters::default()
         }
     }
