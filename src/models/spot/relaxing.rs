@@ -7,7 +7,7 @@
 
 use super::config::{Influence, SpotConfig};
 use super::relax;
-use super::shift::{Mover, largest_component};
+use super::shift::{Mover, largest_component, reuse};
 use super::sink::ShiftSink;
 
 impl Mover<'_, '_> {
@@ -20,7 +20,7 @@ impl Mover<'_, '_> {
         let mobile_range = relax_mobile_range(config);
         let Self { env, cells, work } = self;
         // The particles found, as the entries themselves and their squared distances (d^2).
-        let mut found = Vec::with_capacity(work.relaxed_most);
+        let mut found = reuse(std::mem::take(&mut work.gathered));
         match env.period_y {
             Some(t) => {
                 let mut places = std::mem::take(&mut work.relax_found);
@@ -44,7 +44,6 @@ impl Mover<'_, '_> {
                 work.gather_cells = scratch;
             }
         }
-        work.relaxed_most = work.relaxed_most.max(found.len());
         // Mobile particles first: the pass moves the first `mobile` points. Each mobile one
         // swaps with the first fixed one; the swap is made every time, with itself for a
         // fixed one, as about half are mobile and a branch on it is unpredictable.
@@ -80,7 +79,7 @@ impl Mover<'_, '_> {
         work.relaxed_particles += mobile as u64;
         work.relax_points = points;
         work.relax_moves = moves;
-        drop(found);
+        work.gathered = reuse(found);
         self.settle_moved();
     }
 }

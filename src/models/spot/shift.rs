@@ -79,11 +79,9 @@ pub(super) struct Worker {
     found: Vec<Found>,
     /// Scratch of a gathered shift: the cells it visits.
     pub(super) gather_cells: Vec<usize>,
-    /// The most particles a gathered shift has held (its next list's capacity: the list
-    /// borrows the cells, so it cannot be kept between shifts).
-    gathered_most: usize,
-    /// The same for a relaxation's neighbourhood.
-    pub(super) relaxed_most: usize,
+    /// The memory of a gathered shift's or a relaxation's list of entries (`reuse`): the
+    /// list borrows the cells, so it cannot be kept between moves, but its allocation can.
+    pub(super) gathered: Vec<(usize, f64)>,
     /// Particles a shift moved out of their cells, to re-bin once the query is done.
     rebin: Vec<u32>,
     /// Particles a shift moved out through the orifice, to drain once the query is done.
@@ -221,6 +219,19 @@ impl MoveEnv<'_> {
     }
 }
 
+/// `buffer`'s allocation as an empty vector of another element type: the standard library
+/// collects a mapped `into_iter` in place when the two have the same size and alignment, so a
+/// list that borrows the cells keeps its memory between moves (a new list each move was an
+/// allocation and a free on every shift). Correct for any types; only the reuse needs the
+/// layouts to match.
+pub(super) fn reuse<A, B>(mut buffer: Vec<A>) -> Vec<B> {
+    buffer.clear();
+    buffer
+        .into_iter()
+        .map(|_| unreachable!("cleared"))
+        .collect()
+}
+
 /// The largest component of a move `d` (d), in magnitude: what a particle's drift grows by.
 #[inline(always)]
 pub(super) fn largest_component(d: [f64; 3]) -> f64 {
@@ -346,23 +357,22 @@ impl Mover<'_, '_> {
         let range = self.range();
         let Self { env, cells, work } = self;
         let mut scratch = std::mem::take(&mut work.gather_cells);
-        let mut gathered = Vec::with_capacity(work.gathered_most);
+        let mut gathered = reuse(std::mem::take(&mut work.gathered));
         cells.gather_within(centre, range, &mut scratch, &mut gathered);
         work.gather_cells = scratch;
         let count = gathered.len();
-        work.gathered_most = work.gathered_most.max(count);
         let mut stats = ShiftStats {
             particles: count,
             ..ShiftStats::default()
         };
-        if count == 0 {
-            return stats;
+        if count > 0 {
+            let total = env.occupancy(gathered.iter().map(|&(_, r2)| r2));
+            let plan = env.plan(centre, d_s, total, sink);
+            for (entry, r2) in gathered.drain(..) {
+                plan.shift_one::<SUM>(env, work, sink, entry, r2, &mut stats.sum);
+            }
         }
-        let total = env.occupancy(gathered.iter().map(|&(_, r2)| r2));
-        let plan = env.plan(centre, d_s, total, sink);
-        for (entry, r2) in gathered {
-            plan.shift_one::<SUM>(env, work, sink, entry, r2, &mut stats.sum);
-        }
+        work.gathered = reuse(gathered);
         work.particle_updates += count as u64;
         self.settle_moved();
         stats
@@ -532,6 +542,20 @@ mod tests {
     use crate::models::spot::{Packing, RelaxConfig, SpotState};
     use crate::models::void::lattice::LatticeKind;
     use crate::silo::Orifice;
+
+    #[test]
+    fn a_reused_list_keeps_its_allocation() {
+        let mut entries = [Entry {
+            position: [0.0; 3],
+            id: 0,
+            drift: 0.0,
+        }; 3];
+        let mut list: Vec<(&mut Entry, f64)> = reuse(Vec::<(usize, f64)>::with_capacity(64));
+        let at = list.as_ptr() as usize;
+        list.extend(entries.iter_mut().map(|e| (e, 1.0)));
+        let kept: Vec<(usize, f64)> = reuse(list);
+        assert_eq!((kept.as_ptr() as usize, kept.capacity()), (at, 64));
+    }
 
     /// A sink that checks each move it is offered against the bounds it was last asked about.
     #[derive(Default)]
