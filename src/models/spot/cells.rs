@@ -12,7 +12,8 @@
 //! of a cell computation. Nothing is ever rebuilt wholesale.
 //!
 //! A [`CellWindow`] is a mutable view of a run of whole cell layers: the spot model's striped
-//! schedule moves spots in windows on disjoint layers at once, one thread each.
+//! schedule moves spots in windows on disjoint layers at once, one thread each, claimed at
+//! run time from [`SharedCells`].
 //!
 //! In a slab periodic in y the particles are stored wrapped into `0 <= y < T`, and the
 //! `*_images` queries look from every image `p + k T y` of the query point whose range
@@ -20,8 +21,9 @@
 //! range) is found once through each, with its distance to that image.
 
 use super::sift::{self, Path, Sifted, distance2};
-use std::sync::atomic::AtomicU64;
-use std::sync::atomic::Ordering::Relaxed;
+use std::marker::PhantomData;
+use std::sync::atomic::Ordering::{Acquire, Relaxed, Release};
+use std::sync::atomic::{AtomicBool, AtomicU64};
 
 /// Largest distance (d, per axis) a particle may stray outside its cell before re-binning.
 pub const SKIN: f64 = 0.05;
@@ -153,6 +155,94 @@ pub struct CellWindow<'a> {
     slot: &'a [AtomicU64],
 }
 
+/// A [`CellList`]'s cells shared out as windows claimed at run time: [`SharedCells::claim`]
+/// hands out a [`Claim`] on a run of layers only while no other live claim holds any of them
+/// (each layer's claim is an atomic flag, released when the claim drops), so a schedule that
+/// runs windows as their layers come free needs no unsafe code of its own, and a mistake in
+/// it is a refused claim rather than two threads on one cell.
+pub struct SharedCells<'a> {
+    grid: Grid,
+    /// The list's first cell; the cells of claimed layers are lent out from here.
+    cells: *mut Vec<Entry>,
+    slot: &'a [AtomicU64],
+    /// Whether a live window holds each layer.
+    claimed: Vec<AtomicBool>,
+    /// The cells are borrowed mutably from the list for `'a`.
+    _cells: PhantomData<&'a mut [Vec<Entry>]>,
+}
+
+// SAFETY: the pointer is turned into slices only for claimed layers (`claim`), which no two
+// live windows share, so sharing the `SharedCells` between threads shares no cell.
+unsafe impl Send for SharedCells<'_> {}
+unsafe impl Sync for SharedCells<'_> {}
+
+impl SharedCells<'_> {
+    /// A claim on layers `lo..=hi` (z coordinates), or `None` if the run is empty or out of
+    /// the list, or a live claim holds one of its layers.
+    pub fn claim(&self, [lo, hi]: [usize; 2]) -> Option<Claim<'_>> {
+        if hi < lo || hi >= self.grid.dims[2] {
+            return None;
+        }
+        let flags = &self.claimed[lo..=hi];
+        for (k, flag) in flags.iter().enumerate() {
+            // Acquire: the last claim on this layer wrote its cells before releasing it.
+            if flag.swap(true, Acquire) {
+                for taken in &flags[..k] {
+                    taken.store(false, Release);
+                }
+                return None;
+            }
+        }
+        let per_layer = self.grid.layer_cells();
+        // SAFETY: layers lo..=hi lie in the list (hi < dims[2]) and are claimed by this claim
+        // alone until it drops, so its cells alias no other claim's; the list is borrowed
+        // mutably for as long as `self` lives, which outlives the claim.
+        let cells = unsafe {
+            std::slice::from_raw_parts_mut(self.cells.add(lo * per_layer), flags.len() * per_layer)
+        };
+        Some(Claim {
+            grid: self.grid,
+            layers: [lo, hi],
+            cells,
+            slot: self.slot,
+            flags,
+        })
+    }
+}
+
+/// The cell layers `layers[0]..=layers[1]` lent out by [`SharedCells::claim`], released when
+/// it drops; its windows ([`Claim::window`]) cannot outlive it.
+pub struct Claim<'s> {
+    grid: Grid,
+    layers: [usize; 2],
+    cells: &'s mut [Vec<Entry>],
+    slot: &'s [AtomicU64],
+    flags: &'s [AtomicBool],
+}
+
+impl Claim<'_> {
+    /// A window on the claimed layers.
+    pub fn window(&mut self) -> CellWindow<'_> {
+        CellWindow {
+            grid: self.grid,
+            first: self.layers[0] * self.grid.layer_cells(),
+            layers: self.layers,
+            cells: self.cells,
+            slot: self.slot,
+        }
+    }
+}
+
+impl Drop for Claim<'_> {
+    fn drop(&mut self) {
+        // Release: what the claim's windows wrote to its cells happens before the next claim
+        // of them.
+        for flag in self.flags {
+            flag.store(false, Release);
+        }
+    }
+}
+
 impl CellList {
     /// Cells at least `range` (d) wide over a box `extent` (d), for `particles` ids.
     pub fn new(extent: [f64; 3], range: f64, particles: usize) -> Self {
@@ -203,30 +293,17 @@ impl CellList {
         }
     }
 
-    /// Windows on the layer runs `runs` (inclusive z coordinates), which must be in increasing
-    /// order and disjoint; `None` if they are not.
-    pub fn windows(&mut self, runs: &[[usize; 2]]) -> Option<Vec<CellWindow<'_>>> {
-        let per_layer = self.grid.layer_cells();
-        let mut rest: &mut [Vec<Entry>] = &mut self.cells;
-        let mut start = 0; // the first layer of `rest`
-        let mut out = Vec::with_capacity(runs.len());
-        for &[lo, hi] in runs {
-            if lo < start || hi < lo || hi >= self.grid.dims[2] {
-                return None;
-            }
-            let (_, tail) = std::mem::take(&mut rest).split_at_mut((lo - start) * per_layer);
-            let (mine, tail) = tail.split_at_mut((hi + 1 - lo) * per_layer);
-            out.push(CellWindow {
-                grid: self.grid,
-                first: lo * per_layer,
-                layers: [lo, hi],
-                cells: mine,
-                slot: &self.slot,
-            });
-            rest = tail;
-            start = hi + 1;
+    /// The cells shared out as windows claimed at run time ([`SharedCells`]).
+    pub fn shared(&mut self) -> SharedCells<'_> {
+        SharedCells {
+            grid: self.grid,
+            cells: self.cells.as_mut_ptr(),
+            slot: &self.slot,
+            claimed: (0..self.grid.dims[2])
+                .map(|_| AtomicBool::new(false))
+                .collect(),
+            _cells: PhantomData,
         }
-        Some(out)
     }
 
     /// Puts particle `id` at `p` (d).
@@ -580,5 +657,40 @@ impl CellWindow<'_> {
             count = self.query_after([p[0], p[1] + shift, p[2]], range, out, count);
         }
         count
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_claimed_layer_is_lent_to_one_window_at_a_time() {
+        // 10 x 10 x 10 d in cells of 1 d: ten layers.
+        let mut list = CellList::new([10.0; 3], 1.0, 4);
+        list.insert(0, [0.5, 0.5, 2.5]);
+        list.insert(1, [0.5, 0.5, 7.5]);
+        let shared = list.shared();
+        let mut low = shared.claim([0, 4]).expect("nothing claimed yet");
+        assert!(shared.claim([4, 6]).is_none(), "layer 4 is held");
+        // A refused claim takes nothing: layers 5 and 6 stay free.
+        let mut high = shared.claim([5, 9]).expect("layers 5-9 are free");
+        assert!(shared.claim([3, 3]).is_none() && shared.claim([9, 9]).is_none());
+        assert!(shared.claim([0, 10]).is_none() && shared.claim([6, 5]).is_none());
+        // Each window sees its own layers' particles.
+        assert_eq!(low.window().position(0), Some([0.5, 0.5, 2.5]));
+        assert_eq!(high.window().position(1), Some([0.5, 0.5, 7.5]));
+        low.window().remove(0);
+        drop(low);
+        let mut again = shared
+            .claim([2, 4])
+            .expect("released when the claim dropped");
+        assert_eq!(
+            again.window().position(0),
+            None,
+            "what the last claim did is seen"
+        );
+        drop((again, high));
+        assert!(shared.claim([0, 9]).is_some());
     }
 }

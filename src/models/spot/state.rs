@@ -95,12 +95,13 @@ pub struct SpotState {
     pub relaxations: u64,
     /// Mobile particles the relaxation passes moved (or examined).
     pub relaxed_particles: u64,
-    /// Particles a striped step's move carried out of its window's layers (inserted after
-    /// its phase; none in any run measured: the windows' margins exceed a move's reach).
+    /// Particles a striped step's move carried out of its window's layers (inserted at the
+    /// end of the step; none in any run measured: the windows' margins exceed a move's
+    /// reach).
     pub spill_count: u64,
     /// The serial schedule's scratch space.
     pub(super) worker: Worker,
-    /// The striped schedule's: one per stripe of a phase.
+    /// The striped schedule's: one per batch running at once.
     pub(super) workers: Vec<Worker>,
     /// Spots at each lattice site (lattice walk; empty otherwise): a site with no particle
     /// is a spot's or empty space above the free surface, and only the latter lets a spot
@@ -405,23 +406,29 @@ impl SpotState {
         }
     }
 
-    /// Takes in what a worker's moves left: its counters, the particles it drained (queued to
-    /// return in the steady regime, in the order they drained) and those it spilled out of
-    /// its window (inserted now).
+    /// Takes in what a worker's moves left: its counters and its particles
+    /// ([`SpotState::take_in`]).
     pub(super) fn absorb(&mut self, work: &mut Worker) {
-        for (id, p) in work.spilled.drain(..) {
-            self.spill_count += 1;
-            self.cells.insert(id, p);
-        }
-        self.drained += work.drained.len() as u64;
-        if self.config.regime == Regime::Steady {
-            self.waiting.extend(work.drained.iter().copied());
-        }
-        work.drained.clear();
+        self.take_in(&mut work.drained, &mut work.spilled);
         self.spot_moves += std::mem::take(&mut work.spot_moves);
         self.particle_updates += std::mem::take(&mut work.particle_updates);
         self.relaxations += std::mem::take(&mut work.relaxations);
         self.relaxed_particles += std::mem::take(&mut work.relaxed_particles);
+    }
+
+    /// Takes in the particles some moves drained (queued to return in the steady regime, in
+    /// the order they drained) and those they spilled out of their window (inserted now),
+    /// leaving both lists empty.
+    pub(super) fn take_in(&mut self, drained: &mut Vec<u32>, spilled: &mut Vec<(u32, [f64; 3])>) {
+        for (id, p) in spilled.drain(..) {
+            self.spill_count += 1;
+            self.cells.insert(id, p);
+        }
+        self.drained += drained.len() as u64;
+        if self.config.regime == Regime::Steady {
+            self.waiting.extend(drained.iter().copied());
+        }
+        drained.clear();
     }
 
     /// [`SpotState::absorb`] of the serial schedule's own worker.
