@@ -165,14 +165,14 @@ pub struct SharedCells<'a> {
     /// The list's first cell; the cells of claimed layers are lent out from here.
     cells: *mut Vec<Entry>,
     slot: &'a [AtomicU64],
-    /// Whether a live window holds each layer.
+    /// Whether a live claim holds each layer.
     claimed: Vec<AtomicBool>,
     /// The cells are borrowed mutably from the list for `'a`.
     _cells: PhantomData<&'a mut [Vec<Entry>]>,
 }
 
 // SAFETY: the pointer is turned into slices only for claimed layers (`claim`), which no two
-// live windows share, so sharing the `SharedCells` between threads shares no cell.
+// live claims share, so sharing the `SharedCells` between threads shares no cell.
 unsafe impl Send for SharedCells<'_> {}
 unsafe impl Sync for SharedCells<'_> {}
 
