@@ -87,9 +87,9 @@ pub enum Relaxation {
 pub enum Schedule {
     /// One after another in a freshly shuffled order (the thesis, Rycroft et al.).
     Serial,
-    /// In horizontal stripes, those of one colour at once on as many threads as there are
-    /// (see `SpotState::step_striped`): the same for any thread count, statistically the
-    /// serial order. Free walks only.
+    /// In horizontal stripes, those whose reach cannot overlap at once on as many threads as
+    /// there are (see `SpotState::step_striped`): the same for any thread count,
+    /// statistically the serial order. Free walks only.
     Stripes,
 }
 

@@ -95,8 +95,8 @@ pub struct SpotSpec {
     #[serde(default = "default_true")]
     pub retire_early: bool,
     /// `serial` (default: spots move one after another in a shuffled order) or `stripes`
-    /// (spots in horizontal stripes far enough apart move at once, one thread each; free
-    /// walks only).
+    /// (spots in horizontal stripes far enough apart move at once on the threads there are;
+    /// free walks only).
     #[serde(default = "default_schedule")]
     pub schedule: String,
 }
