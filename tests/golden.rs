@@ -18,7 +18,7 @@ use std::process::Command;
 use siloflow::compare::timing::mask;
 
 /// (command, scene) pairs: every shipped scene that runs in a second or two, and a fit.
-const CASES: [(&str, &str); 25] = [
+const CASES: [(&str, &str); 27] = [
     ("run", "comparisons/ckm-disc-3d.toml"),
     ("compare", "comparisons/ckm-disc-3d.toml"),
     ("run", "comparisons/ckm-slot-2d.toml"),
@@ -40,6 +40,8 @@ const CASES: [(&str, &str); 25] = [
     ("fit", "tests/scenes/good/fit-ckm.toml"),
     ("run", "tests/scenes/good/spot-frozen-velocity.toml"),
     ("compare", "tests/scenes/good/spot-frozen-velocity.toml"),
+    ("run", "tests/scenes/good/spot-stripes.toml"),
+    ("compare", "tests/scenes/good/spot-stripes.toml"),
     ("run", "tests/scenes/good/spot-thesis-small.toml"),
     ("compare", "tests/scenes/good/spot-thesis-small.toml"),
     ("run", "tests/scenes/good/void-ckm-2d.toml"),

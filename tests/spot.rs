@@ -543,8 +543,8 @@ fn band_filtered_moves_give_the_same_profiles() {
 /// bit, on a lattice packing between walls and in a periodic slab and on a random packing. No
 /// move carries a particle out of its stripe's window. The silo is 40 d high, so each colour
 /// has two or three stripes moving at once (Rycroft's relaxed spot: stripes 6.4 d high, one
-/// colour's 12.8 d apart), and the relaxation after every move gives the tasks the most to
-/// race over; the unrelaxed case checks that every task's moves reach the sink.
+/// colour's 12.8 d apart), and the relaxation after every move gives the batches the most to
+/// race over; the unrelaxed case checks that every batch's moves reach the sink.
 #[test]
 fn striped_runs_are_the_same_on_any_number_of_threads() {
     let walk = Walk::calibrated(

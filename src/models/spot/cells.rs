@@ -123,7 +123,8 @@ pub struct CellList {
     /// `(cell, index)` of each particle id ([`pack`]), `cell == NOWHERE` when absent. Atomic
     /// only so that windows on disjoint layers can share it safely; every access is
     /// `Relaxed` (a plain load or store on x86 and ARM): a particle's slot is only ever
-    /// touched by the window that holds the particle.
+    /// touched by the window that holds the particle, and windows on one layer one after
+    /// another are ordered by their claims' Acquire and Release ([`SharedCells::claim`]).
     slot: Vec<AtomicU64>,
 }
 

@@ -60,8 +60,8 @@ impl<'a> MoveEnv<'a> {
     }
 }
 
-/// A spot move's scratch space and what it leaves to be settled: one per thread, reused
-/// between moves so that the hot path never allocates once it has seen its largest
+/// A spot move's scratch space and what it leaves to be settled: one per batch running at
+/// once (the serial schedule's one), reused between moves so that the hot path never allocates once it has seen its largest
 /// neighbourhood. [`SpotState`] takes in its counters, drained and spilled particles
 /// (`SpotState::absorb`).
 #[derive(Debug, Clone, Default)]

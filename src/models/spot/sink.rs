@@ -1,6 +1,6 @@
 //! What sees a spot step's particle moves: [`ShiftSink`] (offered every move, asked first
-//! which heights it wants), [`SplitSink`] (taken in parts, one per task of a striped step, in
-//! a fixed order), and the plain sinks [`EveryMove`] and [`MoveList`].
+//! which heights it wants), [`SplitSink`] (taken in parts, one per batch of a striped step,
+//! in a fixed order), and the plain sinks [`EveryMove`] and [`MoveList`].
 
 /// What sees the particle moves of a spot step: each move is offered to
 /// [`ShiftSink::record`], except those of a spot shift whose every move a sink has said it
@@ -29,11 +29,11 @@ impl<F: FnMut(u32, [f64; 3], [f64; 3])> ShiftSink for EveryMove<F> {
     }
 }
 
-/// A sink whose moves can be gathered in parts, one per task of a striped step
+/// A sink whose moves can be gathered in parts, one per batch of a striped step
 /// (`SpotState::step_striped`), and taken back in a fixed order, so that what it sees does not
 /// depend on the number of threads.
 pub trait SplitSink: ShiftSink {
-    /// A sink for one task's moves.
+    /// A sink for one batch's moves.
     type Part: ShiftSink + Send;
     /// An empty part that wants what this sink wants.
     fn part(&self) -> Self::Part;
@@ -41,7 +41,7 @@ pub trait SplitSink: ShiftSink {
     fn absorb(&mut self, part: Self::Part);
 }
 
-/// The moves `(id, from, to)` (d) of one task, kept in order.
+/// The moves `(id, from, to)` (d) of one batch, kept in order.
 #[derive(Debug, Default)]
 pub struct MoveList(pub Vec<(u32, [f64; 3], [f64; 3])>);
 

@@ -162,7 +162,8 @@ fn group_stripes(
 
 /// The batches each batch must wait for: for every layer it touches, the batch before it
 /// that touched that layer last. Any two batches that share a layer are thus ordered (through
-/// the batches on that layer between them), and batches that share none are not.
+/// the batches on that layer between them), and a batch waits directly only for batches
+/// sharing a layer with it.
 fn dependencies(batches: &[[usize; 2]], layers: usize) -> Vec<Vec<usize>> {
     let mut last: Vec<Option<usize>> = vec![None; layers];
     batches
@@ -201,7 +202,7 @@ struct Run<'c, 'e, P> {
 }
 
 impl<P: ShiftSink + Send> Run<'_, '_, P> {
-    /// Moves batch `i`'s spots, then starts the batches that waited for it alone.
+    /// Moves batch `i`'s spots, then starts each batch for which it was the last one awaited.
     fn batch<'s>(&'s self, i: usize, scope: &rayon::ScopeFifo<'s>) {
         let Batch {
             layers,
@@ -233,8 +234,8 @@ impl<P: ShiftSink + Send> Run<'_, '_, P> {
         });
         lock(&self.workers).push(work);
         for &j in &self.waiting[i] {
-            // AcqRel: the last batch to finish before `j` sees every earlier one's writes
-            // (the layers' claims order the cells themselves).
+            // The count only decides who starts `j` (AcqRel is more than it needs): the cells
+            // are ordered by the layers' claims, `left` and the workers by their mutexes.
             if self.pending[j].fetch_sub(1, AcqRel) == 1 {
                 scope.spawn_fifo(move |scope| self.batch(j, scope));
             }
@@ -302,18 +303,19 @@ impl SpotState {
                 }
             }
         });
+        // A panicking batch has re-raised its panic at the scope's end: no mutex is poisoned
+        // here.
         let Run { left, workers, .. } = run;
-        self.workers = workers.into_inner().unwrap_or_else(|p| p.into_inner());
         for left in left {
             let mut left = left
                 .into_inner()
-                .unwrap_or_else(|p| p.into_inner())
+                .expect("no batch panicked")
                 .expect("every batch ran");
             sink.absorb(left.sink);
             self.spots.extend(left.spots);
             self.take_in(&mut left.drained, &mut left.spilled);
         }
-        let mut workers = std::mem::take(&mut self.workers);
+        let mut workers = workers.into_inner().expect("no batch panicked");
         for work in &mut workers {
             self.absorb(work);
         }
