@@ -362,9 +362,10 @@ pub struct WorkCounters {
     pub particle_updates: u64,
     /// Packing relaxation passes (spot model).
     pub relaxations: u64,
-    /// Particles a striped step's move carried out of its task's window, re-binned after the
-    /// phase (spot model, `schedule = "stripes"`): 0 in every run measured, the windows'
-    /// margins exceeding a move's reach, so a manifest shows whether a run kept to them.
+    /// Particles a striped step's move carried out of its batch's window, re-binned at the
+    /// end of the step (spot model, `schedule = "stripes"`): 0 in every run measured, the
+    /// windows' margins exceeding a move's reach, so a manifest shows whether a run kept to
+    /// them.
     pub window_spills: u64,
 }
 

@@ -15,7 +15,7 @@
 //!
 //! ```text
 //! siloflow shard format 2: header 1234 bytes, payload 56789 bytes, fnv1a-64 0123456789abcdef
-//! format = 1
+//! format = 2
 //! program = "siloflow 0.1.0"
 //! kind = "compare"
 //! ...

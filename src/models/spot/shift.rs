@@ -61,8 +61,8 @@ impl<'a> MoveEnv<'a> {
 }
 
 /// A spot move's scratch space and what it leaves to be settled: one per batch running at
-/// once (the serial schedule's one), reused between moves so that the hot path never allocates once it has seen its largest
-/// neighbourhood. [`SpotState`] takes in its counters, drained and spilled particles
+/// once (the serial schedule's one), reused between moves so that the hot path never
+/// allocates once it has seen its largest neighbourhood. [`SpotState`] takes in its counters, drained and spilled particles
 /// (`SpotState::absorb`).
 #[derive(Debug, Clone, Default)]
 pub(super) struct Worker {
