@@ -457,3 +457,140 @@ drained = 100.0
         assert_eq!(summed[1], recorded[1], "{schedule}: the profiles differ");
     }
 }
+
+/// The velocity map computed from the particles' own positions: each step, every particle
+/// still in the packing since the last step (same return count) is one sample of the cell
+/// its position at the start of the step lies in, its sample the change of position over
+/// the step. This is the map's definition with nothing taken from the moves the model
+/// reports.
+struct PositionMap {
+    grid: MapGrid,
+    last: Vec<Option<(Point3<f64>, u32)>>,
+    /// Per cell: samples, sum of v_x, sum of the drop (d per step).
+    cells: Vec<[f64; 3]>,
+}
+
+impl PositionMap {
+    fn new(grid: MapGrid) -> Self {
+        Self {
+            grid,
+            last: Vec::new(),
+            cells: vec![[0.0; 3]; grid.len()],
+        }
+    }
+
+    fn take(&mut self, set: &dyn ParticleSet) {
+        self.last = (0..set.count())
+            .map(|id| set.position(id).map(|p| (p, set.returns(id))))
+            .collect();
+    }
+
+    fn observe(&mut self, set: &dyn ParticleSet) {
+        for id in 0..set.count() {
+            let (Some((from, returns)), Some(now)) = (self.last[id], set.position(id)) else {
+                continue;
+            };
+            if set.returns(id) != returns {
+                continue;
+            }
+            if let Some(c) = self.grid.cell(&from) {
+                self.cells[c][0] += 1.0;
+                self.cells[c][1] += now.x - from.x;
+                self.cells[c][2] += from.z - now.z;
+            }
+        }
+        self.take(set);
+    }
+}
+
+/// The map the spot model's moves give is the map of the particles' own displacements, cell
+/// for cell, the bottom row beside the opening included: the moves offered to probes are
+/// those the particles made, after the floor and the walls confined them (issue 33: they
+/// were offered before, and the bottom row's v_z beside the opening read +34 % for the
+/// thesis preset and 4.3x for the relaxed Rycroft preset). Deterministic for its seed: both
+/// maps are of one run, so they agree to the rounding of summing a particle's moves (a few
+/// ulps of a displacement; 1e-9 d per step is far above that and far below any real
+/// difference). Seen failing with the moves recorded before `place` confines them.
+#[test]
+fn the_spot_models_map_is_the_particles_own_displacements_bottom_row_included() {
+    use siloflow::model::{Needs, Request};
+    for (preset, thickness, extra) in [
+        ("spot-thesis-2003", 7.0, ""),
+        ("spot-rycroft-2010-relaxed", 8.0, "dz = 0.5\n"),
+    ] {
+        let text = format!(
+            r#"version = 1
+seed = 5
+[silo]
+width = 16.0
+thickness = {thickness}
+height = 24.0
+orifice = {{ type = "slot", width = 5.0 }}
+[[model]]
+preset = "{preset}"
+{extra}[run]
+drained = 100.0
+"#
+        );
+        let scene = Scene::parse(&text, "made.toml", "made").unwrap();
+        let silo = &scene.silo;
+        let grid = MapGrid::new(silo, 1.0, None);
+        let mut map = VelocityMap::new(silo, grid, 1);
+        let mut own = PositionMap::new(grid);
+        let mut model = driver::build_model(&scene.models[0]);
+        let request = Request {
+            needs: Needs::VELOCITY | Needs::MAP | Needs::TEMPERATURE,
+            moves: map.request().moves,
+            ..Request::default()
+        };
+        let mut rng = siloflow::rng::stream(5, 0, 0);
+        model.setup(silo, &request, &mut rng).unwrap();
+        map.start(&model.view());
+        own.take(model.view().particles.unwrap());
+        for _ in 0..80 {
+            model.step(&mut rng).unwrap();
+            let view = model.view();
+            map.observe(&view);
+            own.observe(view.particles.unwrap());
+        }
+        let table = map.finish(&model.view());
+        // The bottom row beside the opening (cells wholly outside the slot), pooled: the
+        // figure issue 33 quotes, printed for `--nocapture`.
+        let beside = |row: &[String]| {
+            let (x, z): (f64, f64) = (row[0].parse().unwrap(), row[2].parse().unwrap());
+            z < 1.0 && (x - 8.0).abs() > 3.0
+        };
+        let (mut pooled_map, mut pooled_own, mut samples) = (0.0, 0.0, 0.0);
+        for (k, row) in table.rows.iter().enumerate().filter(|(_, r)| beside(r)) {
+            let n: f64 = row[3].parse().unwrap();
+            pooled_map += n * row[5].parse::<f64>().unwrap();
+            pooled_own += own.cells[k][2];
+            samples += n;
+        }
+        eprintln!(
+            "{preset}: bottom row beside the opening, v_z: map {:.4e}, positions {:.4e} d/step",
+            pooled_map / samples,
+            pooled_own / samples
+        );
+        let mut bottom_moving = 0;
+        for (k, row) in table.rows.iter().enumerate() {
+            let row: Vec<f64> = row.iter().map(|c| c.parse().unwrap()).collect();
+            let [n, sx, sz] = own.cells[k];
+            assert_eq!(row[3], n, "{preset}: samples of cell {k}");
+            if n == 0.0 {
+                continue;
+            }
+            let (vx, vz) = (sx / n, sz / n);
+            assert!(
+                (row[4] - vx).abs() < 1e-9 && (row[5] - vz).abs() < 1e-9,
+                "{preset}: cell {k} at x {} z {}: map v_x {} v_z {}, positions {vx} {vz}",
+                row[0],
+                row[2],
+                row[4],
+                row[5]
+            );
+            bottom_moving += usize::from(row[2] < 1.0 && vz > 1e-3);
+        }
+        assert!(bottom_moving > 2, "{preset}: the bottom row barely moves");
+    }
+}

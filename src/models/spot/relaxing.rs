@@ -72,8 +72,8 @@ impl Mover<'_, '_> {
                 continue;
             }
             let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
-            sink.record(entry.id, from, to);
-            env.place(work, entry, to, largest_component(d));
+            let made = env.place(work, entry, to, largest_component(d));
+            sink.record(entry.id, from, made);
         }
         work.relaxations += 1;
         work.relaxed_particles += mobile as u64;
