@@ -7,6 +7,7 @@
 
 pub mod bench;
 pub mod budget;
+pub mod build;
 pub mod check;
 pub mod compare;
 pub mod driver;

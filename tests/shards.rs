@@ -310,6 +310,31 @@ fn incomplete_or_mismatched_shards_are_refused_in_one_line() {
     std::fs::write(f.join("shards/notes.txt"), "mine").unwrap();
     merge_refused(&f, "notes.txt", "is not a siloflow shard file");
 
+    // Shards written by another build of siloflow (this binary with one byte appended: the
+    // same program, another file) are not merged by this one, which would score them with
+    // its own code. Seen passing the merge before the build's hash was in the header.
+    let other_build = dir.join("siloflow-other-build");
+    let mut exe = std::fs::read(env!("CARGO_BIN_EXE_siloflow")).unwrap();
+    exe.push(0);
+    std::fs::write(&other_build, &exe).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&other_build, std::fs::Permissions::from_mode(0o755)).unwrap();
+    for k in 1..=3 {
+        let done = Command::new(&other_build)
+            .args(["compare", s(&scene), "--quiet", "--threads", "1", "--shard"])
+            .arg(format!("{k}/3"))
+            .arg("--out")
+            .arg(dir.join("build"))
+            .output()
+            .unwrap();
+        assert!(done.status.success(), "{done:?}");
+    }
+    merge_refused(
+        &dir.join("build/small"),
+        &shard(1),
+        "merge with the binary that ran the shards",
+    );
+
     // No shards at all; a folder renamed away from the scene's name.
     merge_refused(
         &dir.join("nowhere/small"),

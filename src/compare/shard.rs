@@ -55,7 +55,7 @@ pub fn run(
         .to_string();
     let header = Header {
         format: shard::FORMAT,
-        program: format!("siloflow {}", env!("CARGO_PKG_VERSION")),
+        program: crate::build::program().to_string(),
         kind: KIND.into(),
         scene_name: scene.name.clone(),
         scene_file,
@@ -79,6 +79,18 @@ pub fn merge(dir: &Path) -> Result<(Scene, u64, Comparison)> {
     let refuse = |path: &Path, problem: String| {
         Error::Invalid(InvalidField::new(path.display().to_string(), problem))
     };
+    // Merging scores the outcomes again: only the build that ran them scores them as it
+    // would have (gather has checked that every shard names the same program).
+    if !crate::build::same_build(&h.program, crate::build::program()) {
+        return Err(refuse(
+            &pieces[0].path,
+            format!(
+                "was written by {}, and this is {}: merge with the binary that ran the shards (or rerun every shard with this one)",
+                h.program,
+                crate::build::program()
+            ),
+        ));
+    }
     if shard::scene_hash(&h.scene) != h.scene_hash {
         return Err(refuse(
             &pieces[0].path,

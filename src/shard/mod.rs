@@ -16,7 +16,7 @@
 //! ```text
 //! siloflow shard format 2: header 1234 bytes, payload 56789 bytes, fnv1a-64 0123456789abcdef
 //! format = 2
-//! program = "siloflow 0.1.0"
+//! program = "siloflow 0.1.0 (build fnv1a-64:0123456789abcdef)"
 //! kind = "compare"
 //! ...
 //! <payload: the outcomes of the header's jobs, in its order, encoded by `codec`>
