@@ -11,9 +11,10 @@ ratio; the order inside a pair alternates so that neither binary always runs sec
 Cases are `NAME=ARGS` (ARGS split on spaces, run as `BINARY ARGS`), or a scene path, which
 means `run SCENE --quiet --out TMP` (each run into a fresh temporary folder, removed after).
 
-Exit status: 0, or 1 with `--fail-above R` when some case's median ratio exceeds R (for
-`git bisect run`, where a bad commit must exit 1..124), or 125 when the candidate cannot run
-a case (bisect's "skip").
+A case either binary cannot run (an old binary refusing a newer scene field, say) is reported
+and passed over. Exit status: 125 when the candidate could not run some case (bisect's
+"skip"), else 1 with `--fail-above R` when some case's median ratio exceeds R (for `git
+bisect run`, where a bad commit must exit 1..124), else 0.
 
 Standard library only (runs on any CPython 3.8+).
 """
@@ -73,10 +74,12 @@ def main():
     a = p.parse_args()
     rows = []
     worst = 0.0
+    failed = set()
     print(f"{'case':32} {'base cpu s':>11} {'cand cpu s':>11} {'ratio':>7} {'range':>15}  wall ratio")
     for text in a.cases:
         name, args, scene = parse_case(text)
         base, cand = [], []
+        case_failed = None
         for pair in range(a.pairs):
             order = [("base", a.baseline), ("cand", a.candidate)]
             if pair % 2 == 1:
@@ -84,9 +87,17 @@ def main():
             for who, binary in order:
                 got = run_once(binary, args, scene)
                 if got is None:
-                    return 125 if who == "cand" else 2
+                    failed.add(who)
+                    case_failed = who
+                    break
                 (base if who == "base" else cand).append(got)
                 rows.append((name, pair, who, got[0], got[1]))
+            if case_failed:
+                break
+        if case_failed:
+            who = "candidate" if case_failed == "cand" else "baseline"
+            print(f"{name:32} not timed: the {who} cannot run it (above)", flush=True)
+            continue
         ratios = [c[0] / b[0] for b, c in zip(base, cand)]
         walls = [c[1] / b[1] for b, c in zip(base, cand)]
         med = statistics.median(ratios)
@@ -102,6 +113,8 @@ def main():
             f.write("case,pair,binary,cpu_s,wall_s\n")
             for r in rows:
                 f.write(f"{r[0]},{r[1]},{r[2]},{r[3]:.6f},{r[4]:.6f}\n")
+    if "cand" in failed:
+        return 125
     if a.fail_above is not None and worst > a.fail_above:
         return 1
     return 0

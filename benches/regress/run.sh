@@ -28,7 +28,8 @@ if [ ${#cases[@]} -eq 0 ]; then
     benches/scenes/relaxed-short.toml       # Rycroft's relaxed spot: moves + relaxation
     benches/scenes/void-1e6.toml            # the void model on a lattice of about 10^6 sites
     comparisons/thesis-2d.toml              # the main job's models (run, not compare)
-    comparisons/ckm-disc-3d.toml            # the 3D kinematic solver
+    comparisons/ckm-disc-3d.toml            # the 3D kinematic solver (tolerance 1e-4)
+    benches/scenes/ckm-disc-3d-1e6.toml     # the same at 1e-6 (issue 35 item 3)
     comparisons/ckm-slot-2d.toml            # the 2D kinematic solver, exact and grid
   )
 fi

@@ -72,8 +72,8 @@ impl Mover<'_, '_> {
                 continue;
             }
             let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
-            let made = env.place(work, entry, to, largest_component(d));
-            sink.record(entry.id, from, made);
+            let at = env.place(work, entry, to, largest_component(d));
+            sink.record(entry.id, from, env.made(at, to));
         }
         work.relaxations += 1;
         work.relaxed_particles += mobile as u64;

@@ -196,36 +196,9 @@ impl MoveEnv<'_> {
         (p, false)
     }
 
-    /// Where a particle sent to `to` (d) lands: its position, wrapped into a periodic slab's
-    /// period and confined; the end of the move it made (the same, but not wrapped: a
-    /// periodic slab is unbounded in y, so confinement never changes y there); whether it
-    /// wrapped; whether it leaves through the orifice. The move made, not the move asked
-    /// for, is what probes are offered: a particle pushed into the floor beside the opening
-    /// stays on it, and its velocity is what it did (issue 33).
-    #[inline(always)]
-    pub(super) fn land(&self, to: [f64; 3]) -> Landing {
-        // Across the seam of a periodic slab: back into the period, and into the cell there.
-        let mut inside = to;
-        let mut wrapped = false;
-        if let Some(t) = self.period_y
-            && !(0.0..t).contains(&to[1])
-        {
-            inside[1] = crate::silo::wrap(to[1], t);
-            wrapped = true;
-        }
-        let (at, leaves) = self.confine(inside);
-        Landing {
-            at,
-            made: if wrapped { [at[0], to[1], at[2]] } else { at },
-            wrapped,
-            leaves,
-        }
-    }
-
     /// Moves `entry` to `to` (d), confined, by a move whose largest component is `step` (d,
     /// [`largest_component`]); a particle that leaves through the orifice or outgrows its
-    /// cell is queued in `work` for [`Mover::settle_moved`]. Returns the end of the move
-    /// made ([`Landing::made`], d).
+    /// cell is queued in `work` for [`Mover::settle_moved`]. Returns where it landed (d).
     #[inline(always)]
     pub(super) fn place(
         &self,
@@ -234,28 +207,50 @@ impl MoveEnv<'_> {
         to: [f64; 3],
         step: f64,
     ) -> [f64; 3] {
-        let landing = self.land(to);
-        if landing.leaves {
+        let (at, wrapped) = self.wrap(to);
+        let (at, leaves) = self.confine(at);
+        if leaves {
             work.leaving.push(entry.id);
         }
-        if entry.advance(landing.at, step) || landing.wrapped {
+        if entry.advance(at, step) || wrapped {
             work.rebin.push(entry.id);
         }
-        landing.made
+        at
     }
-}
 
-/// Where a move's particle ends ([`MoveEnv::land`]).
-#[derive(Clone, Copy)]
-pub(super) struct Landing {
-    /// Its position (d): in the period, confined.
-    pub at: [f64; 3],
-    /// The end of the move it made (d): confined, not wrapped.
-    pub made: [f64; 3],
-    /// Whether it crossed a periodic slab's seam.
-    pub wrapped: bool,
-    /// Whether it left through the orifice.
-    pub leaves: bool,
+    /// `to` (d) back into a periodic slab's period, and whether it had left it.
+    #[inline(always)]
+    fn wrap(&self, mut to: [f64; 3]) -> ([f64; 3], bool) {
+        // Across the seam of a periodic slab: back into the period, and into the cell there.
+        if let Some(t) = self.period_y
+            && !(0.0..t).contains(&to[1])
+        {
+            to[1] = crate::silo::wrap(to[1], t);
+            return (to, true);
+        }
+        (to, false)
+    }
+
+    /// The end (d) of the move made by a particle sent to `to` (d) that landed at `at` (d,
+    /// where [`Self::place`] put it): `at`, but not wrapped into a periodic slab's period (a
+    /// periodic slab is unbounded in y, so confinement never changes y there and the y asked
+    /// for is the move's own). This, not the move asked for, is what probes are offered: a
+    /// particle pushed into the floor beside the opening stays on it, and its velocity is
+    /// what it did (issue 33).
+    #[inline(always)]
+    pub(super) fn made(&self, at: [f64; 3], to: [f64; 3]) -> [f64; 3] {
+        if self.period_y.is_some() {
+            [at[0], to[1], at[2]]
+        } else {
+            at
+        }
+    }
+
+    /// Where a particle sent to `to` (d) would land, [`Self::place`] without moving it.
+    #[inline(always)]
+    fn landing(&self, to: [f64; 3]) -> [f64; 3] {
+        self.confine(self.wrap(to).0).0
+    }
 }
 
 /// `buffer`'s allocation as an empty vector of another element type: the standard library
@@ -323,16 +318,15 @@ impl ShiftPlan {
         let from = entry.position;
         let to = [from[0] + d[0], from[1] + d[1], from[2] + d[2]];
         // Recorded where the particle went, after confinement (frozen: where it would go).
-        let made = if self.frozen {
-            if !self.record {
-                return;
+        if self.frozen {
+            if self.record {
+                sink.record(entry.id, from, env.made(env.landing(to), to));
             }
-            env.land(to).made
-        } else {
-            env.place(work, entry, to, step)
-        };
+            return;
+        }
+        let at = env.place(work, entry, to, step);
         if self.record {
-            sink.record(entry.id, from, made);
+            sink.record(entry.id, from, env.made(at, to));
         }
     }
 }
