@@ -2,11 +2,12 @@
 //! it to the drained-volume target, and writes the tables and a manifest.
 //!
 //! Output goes to `DIR/<scene name>/run/` (`compare` writes `.../compare/`, so neither
-//! replaces the other's), staged in a hidden sibling `.run.partial-<pid>` renamed into place
-//! only when complete: a failed or interrupted run never leaves a partial result where a
-//! complete one is expected, and never replaces an earlier result. Staging folders of
-//! processes that no longer exist (killed outright) are cleared by the next run into the
-//! same folder; those of an interrupted process it removes itself ([`remove_staging`]).
+//! replaces the other's), staged in a hidden sibling `.run.partial-<host>-<pid>-<token>`
+//! (marked with its owner) renamed into place only when complete: a failed or interrupted run
+//! never leaves a partial result where a complete one is expected, and never replaces an
+//! earlier result. Staging entries of processes of this host that provably no longer exist
+//! (killed outright) are cleared by the next run into the same folder, and nothing else
+//! ([`staging`]); those of an interrupted process it removes itself ([`remove_staging`]).
 
 use crate::error::{Error, Result};
 use crate::model::{Model, MoveFilter, Needs, Request, StopReason, View, WorkCounters};
@@ -17,11 +18,13 @@ use std::time::Instant;
 
 mod output;
 mod progress;
+pub mod staging;
 pub use output::{
-    check_writable, clear_stale, manifest, output_dir, remove_staging, write_csv, write_directory,
-    write_file, write_outputs,
+    check_writable, clear_stale, lock_output, manifest, output_dir, remove_staging, write_csv,
+    write_directory, write_file, write_outputs,
 };
 pub use progress::{Progress, ProgressMode, progress};
+pub use staging::OutputLock;
 
 /// Builds the model a configuration describes (each model's settings know how, through the
 /// scene's model registry).

@@ -1,6 +1,7 @@
 //! The `siloflow` command line: parses arguments, calls the library, maps errors to exit
-//! codes (2 for bad input, 1 for a failed run or check; 130 and 143 when stopped by SIGINT
-//! and SIGTERM).
+//! codes (2 for bad input, 1 for a failed run or check; 129, 130 and 143 when stopped by
+//! SIGHUP, SIGINT and SIGTERM). Standard output closed early (`siloflow run X | head -0`) is
+//! not an error: the result is written before the path is printed, so the run ends quietly.
 
 use clap::{Parser, Subcommand, ValueEnum};
 use siloflow::budget::{self, Budget};
@@ -179,25 +180,40 @@ enum Command {
     },
 }
 
-/// Stops the process on SIGINT or SIGTERM: removes the staging folders being written and
-/// exits with 128 + the signal's number (130, 143), the shell's convention.
+/// Stops the process on SIGHUP (the terminal or the session closed), SIGINT or SIGTERM:
+/// removes the staging entries being written, lets its locks go and exits with 128 + the
+/// signal's number (129, 130, 143), the shell's convention.
 fn stop_on_signals() {
-    use signal_hook::consts::{SIGINT, SIGTERM};
-    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) else {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGHUP, SIGINT, SIGTERM]) else {
         return;
     };
     std::thread::spawn(move || {
         if let Some(signal) = signals.forever().next() {
-            let name = if signal == SIGINT {
-                "SIGINT"
-            } else {
-                "SIGTERM"
+            let name = match signal {
+                SIGHUP => "SIGHUP",
+                SIGINT => "SIGINT",
+                _ => "SIGTERM",
             };
             driver::remove_staging();
             eprintln!("siloflow: stopped by {name}; nothing was written");
             std::process::exit(128 + signal);
         }
     });
+}
+
+/// Prints `text` and a newline on standard output. A reader that has gone (a closed pipe:
+/// `siloflow run X | true`) is not an error: what it would have read is the path of a result
+/// already in place. Any other failure to write is.
+fn say(text: &str) -> Result<(), Error> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{text}").and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(Error::io("standard output", e))
+        }
+        _ => Ok(()),
+    }
 }
 
 fn main() -> ExitCode {
@@ -288,6 +304,7 @@ fn execute(command: Command) -> Result<ExitCode, Error> {
 /// `siloflow run`: every model of the scene, observed by its probes, written to `run/`.
 fn run_command(common: Common) -> Result<ExitCode, Error> {
     let (scene, _) = common.load()?;
+    let _lock = driver::lock_output(&scene, &common.out, "run")?;
     let seed = common.seed.unwrap_or(scene.seed);
     let progress = common.progress();
     let runs = driver::run_scene(&scene, seed, progress)?;
@@ -304,7 +321,7 @@ fn run_command(common: Common) -> Result<ExitCode, Error> {
             );
         }
     }
-    println!("{}", dir.display());
+    say(&dir.display().to_string())?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -315,8 +332,12 @@ fn compare_shard(common: Common, threads: Option<usize>, shard: String) -> Resul
     let seed = common.seed.unwrap_or(scene.seed);
     let jobs = slice.jobs(compare::jobs::job_list(&scene).len()).len();
     let threads = compare_threads(&scene, threads, &budget, jobs, "this shard's")?;
+    let _lock = driver::staging::lock(
+        &compare::shard::shards_dir(&scene, &common.out),
+        &slice.file_name(),
+    )?;
     let file = compare::shard::run(&scene, seed, slice, threads, common.progress(), &common.out)?;
-    println!("{}", file.display());
+    say(&file.display().to_string())?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -326,6 +347,7 @@ fn compare_all(common: Common, threads: Option<usize>) -> Result<ExitCode, Error
     let seed = common.seed.unwrap_or(scene.seed);
     let jobs = compare::jobs::job_list(&scene).len();
     let threads = compare_threads(&scene, threads, &budget, jobs, "the scene's")?;
+    let _lock = driver::lock_output(&scene, &common.out, "compare")?;
     let progress = common.progress();
     let comparison = compare::compare(&scene, seed, threads, progress)?;
     let dir = compare::write(&scene, seed, &comparison, &common.out)?;
@@ -334,7 +356,7 @@ fn compare_all(common: Common, threads: Option<usize>) -> Result<ExitCode, Error
             eprintln!("band not met: {v}");
         }
     }
-    println!("{}", dir.display());
+    say(&dir.display().to_string())?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -353,9 +375,10 @@ fn fit_command(common: Common, threads: Option<usize>) -> Result<ExitCode, Error
         .unwrap_or(scene.compare.replicas)
         .max(spec.confirm_replicas);
     let threads = compare_threads(&scene, threads, &budget, replicas, "the fit's")?;
+    let _lock = driver::lock_output(&scene, &common.out, "fit")?;
     let result = siloflow::fit::fit(&scene, seed, threads, &budget, common.progress())?;
     let dir = siloflow::fit::write(&scene, seed, &result, &common.out)?;
-    println!("{}", dir.display());
+    say(&dir.display().to_string())?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -366,6 +389,12 @@ fn merge_command(dir: PathBuf) -> Result<ExitCode, Error> {
         Some(_) => dir,
         None => std::path::absolute(&dir).map_err(|e| Error::io(&dir, e))?,
     };
+    // Locked before the work: a second merge (or compare) of this scene is refused at once.
+    let _lock = if dir.join("shards").is_dir() {
+        Some(driver::staging::lock(&dir, "compare")?)
+    } else {
+        None
+    };
     let (scene, seed, comparison) = compare::shard::merge(&dir)?;
     let base = dir
         .parent()
@@ -375,7 +404,7 @@ fn merge_command(dir: PathBuf) -> Result<ExitCode, Error> {
     for v in comparison.band_violations(&scene) {
         eprintln!("band not met: {v}");
     }
-    println!("{}", written.display());
+    say(&written.display().to_string())?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -414,7 +443,10 @@ fn slurm_command(
         cpus,
     };
     let submit = slurm::write(&plan)?;
-    println!("bash {}", slurm::quote(&submit.display().to_string()));
+    say(&format!(
+        "bash {}",
+        slurm::quote(&submit.display().to_string())
+    ))?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -430,7 +462,7 @@ fn bench_command(name: &str, model: &str, out: &Path) -> Result<ExitCode, Error>
             )));
         }
     };
-    print!("{text}");
+    say(text.strip_suffix('\n').unwrap_or(&text))?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -448,7 +480,7 @@ fn check_command(name: &str) -> Result<ExitCode, Error> {
             )));
         }
     };
-    print!("{}", report.text);
+    say(report.text.strip_suffix('\n').unwrap_or(&report.text))?;
     Ok(if report.passed {
         ExitCode::SUCCESS
     } else {

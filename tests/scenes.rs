@@ -1,8 +1,8 @@
 //! Scene files through the binary: every good scene runs and writes its files; every bad one
 //! prints exactly the line in its `.expected` file, exits with status 2 and leaves no output
 //! (run with `--max-memory 4G`, so that memory refusals read the same on every machine).
-//! Then the command line's own refusals (scene files, `--out`, `--threads`), signals, stale
-//! staging folders, the output layout, the stop reason and plain progress.
+//! Then the command line's own refusals (scene files, `--out`, `--threads`), signals, the
+//! output layout, the stop reason and plain progress (stale staging: `tests/staging.rs`).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -497,50 +497,6 @@ fn sigint_and_sigterm_stop_the_run_with_their_status_and_leave_nothing() {
             .unwrap_or_default();
         assert!(left.is_empty(), "left behind: {left:?}");
     }
-}
-
-#[test]
-fn staging_folders_of_dead_processes_are_cleared_by_the_next_run() {
-    let dir = scratch("stale");
-    let scene = dir.join("scene.toml");
-    std::fs::write(
-        &scene,
-        format!("name = \"s\"\n{}", good("ckm-slot-2d.toml")),
-    )
-    .unwrap();
-    let out = dir.join("out");
-    // A process id that existed and no longer does.
-    let mut gone = Command::new("true").spawn().unwrap();
-    let pid = gone.id();
-    gone.wait().unwrap();
-    let stale = [
-        out.join(format!(".s.partial-{pid}")),
-        out.join(format!("s/.run.partial-{pid}")),
-        out.join(format!("s/.compare.partial-{pid}")),
-    ];
-    for d in &stale {
-        std::fs::create_dir_all(d).unwrap();
-        std::fs::write(d.join("profiles.csv"), "half").unwrap();
-    }
-    // An earlier result moved aside by a process killed between its two renames goes back.
-    let aside = out.join(format!("s/.compare.old-{pid}"));
-    std::fs::create_dir_all(&aside).unwrap();
-    std::fs::write(aside.join("report.md"), "kept").unwrap();
-    // A live process's staging folder is not touched.
-    let live = out.join(format!("s/.run.partial-{}", std::process::id()));
-    std::fs::create_dir_all(&live).unwrap();
-    let (code, _, stderr) = run_cli(&[os("run"), os(&scene), os("--out"), os(&out), os("--quiet")]);
-    assert_eq!(code, Some(0), "{stderr}");
-    for d in &stale {
-        assert!(!d.exists(), "{} left", d.display());
-    }
-    assert!(!aside.exists());
-    assert_eq!(
-        std::fs::read_to_string(out.join("s/compare/report.md")).unwrap(),
-        "kept"
-    );
-    assert!(live.exists());
-    assert!(out.join("s/run/profiles.csv").exists());
 }
 
 #[test]

@@ -1,7 +1,9 @@
-//! The run's files: CSV tables and the manifest, written into a hidden staging folder that is
-//! renamed into place only when complete; staging folders of this process are removed on a
-//! signal ([`remove_staging`]) and those of dead processes by the next run.
+//! The run's files: CSV tables and the manifest, written into a hidden staging entry that is
+//! renamed into place only when complete; staging entries of this process are removed on a
+//! signal ([`remove_staging`]) and those of provably dead processes of this host by the next
+//! run ([`staging`] says which entries count as siloflow's and when their owner is gone).
 
+use super::staging::{self, OutputLock, Role};
 use super::{ModelRun, merged_tables};
 use crate::error::{Error, Result};
 use crate::probe::Table;
@@ -84,23 +86,33 @@ pub fn write_outputs(scene: &Scene, seed: u64, runs: &[ModelRun], base: &Path) -
     })
 }
 
-/// Staging folders of this process, removed by [`remove_staging`] when it is interrupted.
+/// Staging entries of this process, removed by [`remove_staging`] when it is interrupted.
 static STAGING: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 
-/// Removes the staging folders this process is writing, for a signal handler about to exit.
-/// It waits for a rename into place that has begun, so a result is either whole or absent.
+/// Removes the staging entries this process is writing and lets its locks go, for a signal
+/// handler about to exit. It waits for a rename into place that has begun, so a result is
+/// either whole or absent.
 pub fn remove_staging() {
     let staging = STAGING.lock().unwrap_or_else(|e| e.into_inner());
     for dir in staging.iter() {
         // The writer may still be adding files: a few tries empty the folder for good.
         for _ in 0..10 {
-            if std::fs::remove_dir_all(dir).is_ok() || !dir.exists() {
+            staging::remove_entry(dir);
+            if std::fs::symlink_metadata(dir).is_err() {
                 break;
             }
         }
     }
+    staging::release_all_for_exit();
     // The lock is held until the process exits, so no rename starts after this.
     std::mem::forget(staging);
+}
+
+/// Locks the result `base/<scene name>/<sub>/` for this process until the guard is dropped
+/// (see [`staging::lock`]): a second siloflow writing the same result is refused in one line
+/// before it does any work. Take it once the scene is validated and before the work starts.
+pub fn lock_output(scene: &Scene, base: &Path, sub: &str) -> Result<OutputLock> {
+    staging::lock(&base.join(&scene.name), sub)
 }
 
 /// Where a run of `scene` writes: `base/<scene name>/<sub>/` (`sub` is `run` or `compare`).
@@ -159,51 +171,27 @@ fn io_problem(e: &std::io::Error) -> String {
     }
 }
 
-/// Whether process `pid` still exists (read from `/proc`; where there is no `/proc`, every
-/// process is taken to exist, so nothing is removed by mistake).
-fn process_exists(pid: u32) -> bool {
-    if !Path::new("/proc/self").exists() {
-        return true;
-    }
-    Path::new("/proc").join(pid.to_string()).exists()
-}
-
-/// Clears what dead processes left in `dir`: staging folders `.<x>.partial-<pid>` are
-/// removed; an earlier result moved aside as `.<x>.old-<pid>` goes back to `<x>` if nothing
-/// replaced it (the process died between the two renames), else it is removed.
+/// Clears what provably dead processes of this host left in `dir` (see [`staging`]);
+/// nothing without a valid marker is touched.
 pub fn clear_stale(dir: &Path) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for entry in entries.flatten() {
-        let name = entry.file_name().to_string_lossy().into_owned();
-        let Some(rest) = name.strip_prefix('.') else {
-            continue;
-        };
-        for marker in [".partial-", ".old-"] {
-            let Some((sub, pid)) = rest.rsplit_once(marker) else {
-                continue;
-            };
-            let Ok(pid) = pid.parse::<u32>() else {
-                continue;
-            };
-            if pid == std::process::id() || process_exists(pid) {
-                continue;
-            }
-            let path = entry.path();
-            let original = dir.join(sub);
-            if marker == ".old-" && !original.exists() {
-                let _ = std::fs::rename(&path, &original);
-            } else {
-                let _ = std::fs::remove_dir_all(&path);
-            }
-        }
+    staging::clear_stale(dir);
+}
+
+/// Registers `dir` for [`remove_staging`] (or, with `keep` false, forgets it).
+fn register(dir: &Path, keep: bool) {
+    let mut staging = STAGING.lock().unwrap_or_else(|e| e.into_inner());
+    staging.retain(|p| p != dir);
+    if keep {
+        staging.push(dir.to_path_buf());
     }
 }
 
-/// Creates `base/<scene name>/<sub>/` atomically: `fill` writes into a hidden staging sibling,
-/// which replaces any earlier result only once `fill` has succeeded. Stale staging folders of
-/// dead processes are cleared first; errors name the result's folder, not the staging one.
+/// Creates `base/<scene name>/<sub>/` atomically: `fill` writes into `<sub>/` inside a
+/// hidden staging entry (see [`staging`]), which replaces any earlier result only once `fill`
+/// has succeeded; the earlier result is moved aside into an entry of its own first and put
+/// back if the last rename fails. The result is locked meanwhile (unless this process holds
+/// the lock already) and stale entries of dead processes cleared first; errors name the
+/// result's folder, not the staging one.
 pub fn write_directory(
     scene: &Scene,
     base: &Path,
@@ -212,78 +200,67 @@ pub fn write_directory(
 ) -> Result<PathBuf> {
     let parent = base.join(&scene.name);
     let final_dir = parent.join(sub);
-    let pid = std::process::id();
-    let partial = parent.join(format!(".{sub}.partial-{pid}"));
-    let old = parent.join(format!(".{sub}.old-{pid}"));
     let named = |e: Error| match e {
         Error::Io { source, .. } => Error::io(&final_dir, source),
         other => other,
     };
-    // The layout before results had subfolders staged beside the scene's folder.
-    clear_stale(base);
-    std::fs::create_dir_all(&parent).map_err(|e| Error::io(&parent, e))?;
+    let _lock = staging::lock(&parent, sub)?;
     clear_stale(&parent);
-    STAGING
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .push(partial.clone());
+    let entry = staging::create_entry(&parent, sub, Role::Partial).map_err(named)?;
+    register(&entry, true);
     let result = (|| {
-        std::fs::create_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
-        fill(&partial)?;
+        let inner = entry.join(sub);
+        std::fs::create_dir(&inner).map_err(|e| Error::io(&inner, e))?;
+        fill(&inner)?;
         // Under the lock: an interrupt waits for both renames, so the result is whole.
-        let mut staging = STAGING.lock().unwrap_or_else(|e| e.into_inner());
-        if final_dir.exists() {
-            std::fs::rename(&final_dir, &old).map_err(|e| Error::io(&final_dir, e))?;
+        let staging = STAGING.lock().unwrap_or_else(|e| e.into_inner());
+        let aside = if std::fs::symlink_metadata(&final_dir).is_ok() {
+            let aside = staging::create_entry(&parent, sub, Role::Old)?;
+            std::fs::rename(&final_dir, aside.join(sub)).map_err(|e| Error::io(&final_dir, e))?;
+            Some(aside)
+        } else {
+            None
+        };
+        if let Err(e) = std::fs::rename(&inner, &final_dir) {
+            // Never lose the earlier result to a failed rename: put it back.
+            if let Some(aside) = &aside {
+                let _ = std::fs::rename(aside.join(sub), &final_dir);
+                staging::remove_entry(aside);
+            }
+            return Err(Error::io(&final_dir, e));
         }
-        std::fs::rename(&partial, &final_dir).map_err(|e| Error::io(&final_dir, e))?;
-        staging.retain(|p| p != &partial);
         drop(staging);
-        if old.exists() {
-            std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+        if let Some(aside) = aside {
+            staging::remove_entry(&aside);
         }
         Ok(final_dir.clone())
     })()
     .map_err(named);
-    if result.is_err() {
-        let _ = std::fs::remove_dir_all(&partial);
-        STAGING
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .retain(|p| p != &partial);
-        // Leave no empty scene folder behind a first run that failed.
-        let _ = std::fs::remove_dir(&parent);
-    }
+    staging::remove_entry(&entry);
+    register(&entry, false);
     result
 }
 
-/// Writes `bytes` to `dir/name` atomically: staged as `dir/.name.partial-<pid>/name` (a
-/// folder, so the signal handler and [`clear_stale`] treat it like any staging) and renamed
-/// over any earlier `dir/name` only once written and synced. Only that one file changes.
+/// Writes `bytes` to `dir/name` atomically: staged in a hidden entry of `dir` (a folder with
+/// its marker, see [`staging`]) as `name` and renamed over any earlier `dir/name` only once
+/// written and synced. Only that one file changes.
 pub fn write_file(dir: &Path, name: &str, bytes: &[u8]) -> Result<PathBuf> {
     let target = dir.join(name);
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let _lock = staging::lock(dir, name)?;
     clear_stale(dir);
-    let partial = dir.join(format!(".{name}.partial-{}", std::process::id()));
-    STAGING
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .push(partial.clone());
+    let entry = staging::create_entry(dir, name, Role::Partial)?;
+    register(&entry, true);
     let result = (|| {
-        std::fs::create_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
-        let staged = partial.join(name);
+        let staged = entry.join(name);
         let mut file = std::fs::File::create(&staged).map_err(|e| Error::io(&target, e))?;
         std::io::Write::write_all(&mut file, bytes).map_err(|e| Error::io(&target, e))?;
         file.sync_all().map_err(|e| Error::io(&target, e))?;
         // Under the lock: an interrupt waits for the rename, so the file is whole or absent.
-        let mut staging = STAGING.lock().unwrap_or_else(|e| e.into_inner());
+        let _staging = STAGING.lock().unwrap_or_else(|e| e.into_inner());
         std::fs::rename(&staged, &target).map_err(|e| Error::io(&target, e))?;
-        staging.retain(|p| p != &partial);
         Ok(target.clone())
     })();
-    let _ = std::fs::remove_dir_all(&partial);
-    STAGING
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .retain(|p| p != &partial);
+    staging::remove_entry(&entry);
+    register(&entry, false);
     result
 }
