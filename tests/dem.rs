@@ -685,3 +685,171 @@ fn the_dem_velocity_map_is_each_column_speed_with_zero_temperature() {
     assert!(cells >= 8 * 10, "{cells} cells with samples");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// One way of damaging the lattice's dump, in snapshot `s` at atom `a` (both taken modulo
+/// what the dump has): the kinds of damage of issue 34 and more.
+fn damage(texts: &[String], kind: usize, s: usize, a: usize) -> (String, &'static str) {
+    let s = s % texts.len();
+    let mut snaps: Vec<Vec<String>> = texts
+        .iter()
+        .map(|t| t.lines().map(str::to_string).collect())
+        .collect();
+    // Lines 0-8 are the header; atoms follow.
+    let atoms = snaps[s].len() - 9;
+    let line = 9 + a % atoms;
+    let set = |snaps: &mut Vec<Vec<String>>, column: usize, value: &str| {
+        let mut w: Vec<String> = snaps[s][line]
+            .split_whitespace()
+            .map(str::to_string)
+            .collect();
+        w[column] = value.into();
+        snaps[s][line] = w.join(" ");
+    };
+    let what = match kind {
+        0 => {
+            // Truncated inside snapshot s (at an atom line, or in its header).
+            snaps[s].truncate(line - (a % 9));
+            snaps.truncate(s + 1);
+            "truncated"
+        }
+        1 => {
+            set(&mut snaps, 4, "NaN");
+            "NaN z"
+        }
+        2 => {
+            set(&mut snaps, 4, "1e13");
+            "z = 1e13"
+        }
+        3 => {
+            set(&mut snaps, 2, "-1e300");
+            "x = -1e300"
+        }
+        4 => {
+            snaps[s][3] = "1000000000000".into();
+            "NUMBER OF ATOMS 10^12"
+        }
+        5 => {
+            snaps[s][3] = u64::MAX.to_string();
+            "NUMBER OF ATOMS 2^64-1"
+        }
+        6 => {
+            snaps[s][3] = "1e12".into();
+            "NUMBER OF ATOMS 1e12"
+        }
+        7 => {
+            // A timestep at or before the previous snapshot's (or after the next one's).
+            let other = if s > 0 { s - 1 } else { 1 };
+            snaps[s][1] = snaps[other][1].clone();
+            if a % 2 == 1 && s > 0 {
+                snaps.swap(s, s - 1);
+            }
+            "reversed or repeated timestep"
+        }
+        8 => {
+            let copy = snaps[s].clone();
+            snaps.insert(s, copy);
+            "duplicate snapshot"
+        }
+        9 => {
+            snaps[s][line] = "1".repeat(100 * 1024);
+            "a 100 KiB line"
+        }
+        10 => {
+            set(&mut snaps, 7, "inf");
+            "infinite velocity"
+        }
+        11 => {
+            set(
+                &mut snaps,
+                0,
+                if a.is_multiple_of(2) { "1.5" } else { "-3" },
+            );
+            "an id that is no whole number"
+        }
+        12 => {
+            set(&mut snaps, 3, "y");
+            "a word for a number"
+        }
+        _ => {
+            snaps[s][line] = snaps[s][line]
+                .rsplit_once(' ')
+                .map(|(head, _)| head.to_string())
+                .unwrap();
+            "a missing column"
+        }
+    };
+    let text: String = snaps.iter().map(|l| l.join("\n") + "\n").collect();
+    (text, what)
+}
+
+/// Damage anywhere in a dump, at any snapshot (the two before the window included, and the
+/// last), plain or gzipped: `run` exits 2 with one line of bounded length naming the dump
+/// file and its line, before any work (nothing in `--out`), never a panic, an abort or a
+/// huge allocation (issue 34: z = 1e300 panicked, 1e13 aborted on 40 TB).
+#[test]
+fn a_damaged_dump_is_refused_in_one_line_before_any_work() {
+    let lattice = Lattice::small();
+    let (texts, _) = lattice.write();
+    let dir = scratch("damaged");
+    let run = |name: &str, text: &[u8]| {
+        std::fs::write(dir.join(name), text).unwrap();
+        let scene = dir.join("scene.toml");
+        std::fs::write(&scene, scene_text(name, 1e6, "")).unwrap();
+        let out = dir.join("out");
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_siloflow"))
+            .arg("run")
+            .arg(&scene)
+            .arg("--out")
+            .arg(&out)
+            .arg("--quiet")
+            .output()
+            .unwrap();
+        let left = out.exists();
+        let _ = std::fs::remove_dir_all(&out);
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+            left,
+        )
+    };
+    // The undamaged dump runs, so each refusal below is the damage's.
+    let (code, stderr, _) = run("dump.txt", texts.concat().as_bytes());
+    assert_eq!(code, Some(0), "{stderr}");
+    let mut cases = Vec::new();
+    for kind in 0..14 {
+        for s in [0, 2, 7, texts.len() - 1] {
+            cases.push((kind, s, 3 * kind + s, kind % 2 == 1));
+        }
+    }
+    // And a deterministic spread of other atoms and snapshots, gzipped or not.
+    let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+    for _ in 0..40 {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        cases.push((
+            (x % 14) as usize,
+            (x >> 8) as usize,
+            (x >> 20) as usize,
+            x >> 40 & 1 == 1,
+        ));
+    }
+    for (kind, s, a, gz) in cases {
+        let (text, what) = damage(&texts, kind, s, a);
+        let (name, bytes) = if gz {
+            ("dump.txt.gz", gzip(&text))
+        } else {
+            ("dump.txt", text.into_bytes())
+        };
+        let (code, stderr, left) = run(name, &bytes);
+        let case = format!("{what} in snapshot {} (atom {a}, {name})", s % texts.len());
+        assert_eq!(code, Some(2), "{case}: {stderr}");
+        let line = stderr.trim_end();
+        assert_eq!(line.lines().count(), 1, "{case}: {stderr}");
+        assert!(line.len() < 400, "{case}: {} bytes", line.len());
+        assert!(line.contains(&format!("{name}:")), "{case}: {line}");
+        assert!(!left, "{case}: --out was written");
+        let _ = std::fs::remove_file(dir.join(name));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

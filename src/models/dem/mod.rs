@@ -328,21 +328,51 @@ pub fn packing_top(z: &[f64]) -> (usize, f64) {
     }
     let mut sorted = z.to_vec();
     sorted.sort_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
-    let slabs = sorted[sorted.len() - 1].floor() as usize + 1;
-    let mut counts = vec![0usize; slabs];
+    // The non-empty slabs and their counts, never a table as high as the highest particle:
+    // one particle far above the silo (z = 1e13 d) must cost nothing.
+    let mut slabs: Vec<(f64, usize)> = Vec::new();
     for &h in &sorted {
-        counts[h.floor() as usize] += 1;
+        let slab = h.floor();
+        match slabs.last_mut() {
+            Some((s, c)) if *s == slab => *c += 1,
+            _ => slabs.push((slab, 1)),
+        }
     }
-    let below = median.floor() as usize;
-    let mut bulk: Vec<usize> = counts[..below.max(1)].to_vec();
-    bulk.sort_unstable();
-    let bulk = bulk[bulk.len() / 2];
-    let n = (below + 1..slabs)
-        .find(|&s| 2 * counts[s] < bulk)
-        .map_or(sorted.len(), |cut| {
-            sorted.partition_point(|&h| h < cut as f64)
-        });
+    let median = sorted[sorted.len() / 2];
+    let below = median.floor();
+    // The bulk: the median count of slabs 0 to below - 1 (at least slab 0), empty ones 0.
+    let width = below.max(1.0);
+    let mut counts: Vec<usize> = slabs
+        .iter()
+        .filter(|(s, _)| *s < width)
+        .map(|&(_, c)| c)
+        .collect();
+    counts.sort_unstable();
+    let zeros = width - counts.len() as f64;
+    let middle = (width / 2.0).floor();
+    let bulk = if middle < zeros {
+        0
+    } else {
+        counts[(middle - zeros) as usize]
+    };
+    // The first slab above the median holding under half the bulk: an empty one (a gap in
+    // the non-empty slabs) or a thin one. A bulk of 0 makes no slab thin.
+    let mut cut = None;
+    if bulk > 0 {
+        let mut expected = below + 1.0;
+        for &(slab, c) in slabs.iter().filter(|(s, _)| *s > below) {
+            if slab != expected {
+                cut = Some(expected);
+                break;
+            }
+            if 2 * c < bulk {
+                cut = Some(slab);
+                break;
+            }
+            expected = slab + 1.0;
+        }
+    }
+    let n = cut.map_or(sorted.len(), |cut| sorted.partition_point(|&h| h < cut));
     (n, sorted[n - 1].max(0.0) + 0.5)
 }
 
@@ -537,5 +567,12 @@ mod tests {
         // A packing alone is all of it; so is one particle.
         assert_eq!(packing_top(&packed), (packed.len(), top));
         assert_eq!(packing_top(&[2.0]), (1, 2.5));
+        // One particle far above: out of the packing, at no cost (the slab table this
+        // replaced was as high as the particle: 1e13 slabs, or an overflow at 1e300).
+        for far in [1e13, 1e300, f64::MAX] {
+            let mut z = packed.clone();
+            z.push(far);
+            assert_eq!(packing_top(&z), (packed.len(), top), "{far}");
+        }
     }
 }

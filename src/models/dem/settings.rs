@@ -142,9 +142,48 @@ impl ModelTable for DemSpec {
     }
 }
 
+/// The first snapshot of the dump `files` once every snapshot has passed [`dump::check`].
+/// A fit re-reads its scene at every evaluation: a dump already checked, its files unchanged
+/// (same sizes and modification times), is not read again.
+fn checked(files: &[std::path::PathBuf]) -> crate::error::Result<Option<dump::Snapshot>> {
+    use std::collections::HashMap;
+    use std::sync::Mutex;
+    type Key = Vec<(std::path::PathBuf, u64, Option<std::time::SystemTime>)>;
+    static CHECKED: Mutex<Option<HashMap<Key, dump::Snapshot>>> = Mutex::new(None);
+    let key: Key = files
+        .iter()
+        .map(|f| {
+            let meta = std::fs::metadata(f).ok();
+            (
+                f.clone(),
+                meta.as_ref().map_or(0, |m| m.len()),
+                meta.and_then(|m| m.modified().ok()),
+            )
+        })
+        .collect();
+    if let Some(first) = CHECKED
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .get_or_insert_with(HashMap::new)
+        .get(&key)
+    {
+        return Ok(Some(first.clone()));
+    }
+    let Some(c) = dump::check(files.to_vec())? else {
+        return Ok(None);
+    };
+    CHECKED
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .get_or_insert_with(HashMap::new)
+        .insert(key, c.first.clone());
+    Ok(Some(c.first))
+}
+
 impl DemConfig {
-    /// Finds the dump's files relative to `scene_dir` (the scene file's directory) and reads
-    /// the first snapshot: the diameter when none is given, and whether radii are dumped.
+    /// Finds the dump's files relative to `scene_dir` (the scene file's directory), checks
+    /// every snapshot ([`dump::check`]) and reads the first: the diameter when none is
+    /// given, and whether radii are dumped.
     /// Errors name the dump as written in the scene, so they read the same wherever the scene
     /// is run from.
     pub fn resolve(&mut self, scene_dir: &Path) -> Result<(), InvalidField> {
@@ -160,15 +199,17 @@ impl DemConfig {
             };
             bad(&dump_field, problem)
         })?;
-        let first = match dump::Snapshots::new(files.clone()).next() {
-            None => {
+        // Every snapshot is checked now, before any work: damage far into a dump is found
+        // here rather than mid-run.
+        let first = match checked(&files) {
+            Ok(Some(s)) => s,
+            Ok(None) => {
                 return Err(bad(
                     &dump_field,
                     format!("{:?} holds no snapshot", self.dump),
                 ));
             }
-            Some(Err(e)) => return Err(bad(&dump_field, e.to_string())),
-            Some(Ok(s)) => s,
+            Err(e) => return Err(bad(&dump_field, e.to_string())),
         };
         let radii = first.radius.as_ref().filter(|r| !r.is_empty());
         let diameter = match (self.diameter, radii) {
