@@ -552,3 +552,40 @@ fn the_slurm_scripts_run_shards_and_merge() {
     }
     assert!(!dir.join("x").exists());
 }
+
+/// N and the job count are read from the files: a merge bounds what it makes by the files
+/// present and says what is missing in a short line (issue 34: N = 10^7 printed a 178 MB
+/// line, 10^9 ran out of memory; a header claiming 10^12 jobs asked for terabytes).
+#[test]
+fn huge_shard_and_job_counts_are_refused_in_a_short_line() {
+    let dir = scratch("huge");
+    let scene = dir.join("small.toml");
+    std::fs::write(&scene, SMALL).unwrap();
+    for n in [10_000_000usize, 1_000_000_000, usize::MAX] {
+        let out = dir.join(format!("n{n}"));
+        shards(s(&scene), &out, n, [1], "1");
+        let folder = out.join("small");
+        let line = refused(&["merge", s(&folder)]);
+        assert!(line.len() < 400, "{n}: a line of {} bytes", line.len());
+        let says = format!(
+            "shards 2, 3, 4, 5, 6, ... ({} in all) of {n} are missing",
+            n - 1
+        );
+        assert!(line.contains(&says), "{line}");
+        assert!(!folder.join("compare").exists());
+    }
+    // A header claiming 10^12 jobs, its checksum made good: refused, nothing allocated.
+    let out = dir.join("forged");
+    shards(s(&scene), &out, 1, [1], "1");
+    let path = out.join("small/shards/shard-1-of-1.shard");
+    let (mut header, payload) = shard::parse(&path, &std::fs::read(&path).unwrap()).unwrap();
+    header.total_jobs = 1_000_000_000_000;
+    std::fs::write(&path, shard::file_bytes(&header, &payload)).unwrap();
+    let line = refused(&["merge", s(&out.join("small"))]);
+    assert!(line.len() < 400, "a line of {} bytes", line.len());
+    assert!(
+        line.contains("holds 4 jobs (0, 1, 2, 3), but shard 1/1 of 1000000000000 jobs holds 1000000000000 (the jobs i with i mod 1 = 0)"),
+        "{line}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

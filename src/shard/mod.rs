@@ -76,6 +76,11 @@ impl Shard {
         (self.k - 1..total).step_by(self.n).collect()
     }
 
+    /// How many of `total` jobs this shard holds, without listing them.
+    pub fn job_count(&self, total: usize) -> usize {
+        total.saturating_sub(self.k - 1).div_ceil(self.n)
+    }
+
     /// The shard's file name.
     pub fn file_name(&self) -> String {
         format!("shard-{}-of-{}.shard", self.k, self.n)
@@ -250,6 +255,16 @@ pub struct Piece {
     pub payload: Vec<u8>,
 }
 
+/// The first few of `jobs`, for a message of bounded length.
+fn brief(jobs: &[usize]) -> String {
+    let shown: Vec<String> = jobs.iter().take(4).map(|j| j.to_string()).collect();
+    match jobs.len() {
+        0 => "none".into(),
+        n if n > shown.len() => format!("{}, ...", shown.join(", ")),
+        _ => shown.join(", "),
+    }
+}
+
 /// Reads every shard in `dir` and checks that they belong together: all of `kind`, one
 /// format, program, scene (name and hash of its text), seed, N and job count; every shard 1
 /// to N present exactly once; each holding exactly the jobs the assignment gives it (so
@@ -341,15 +356,32 @@ pub fn gather(dir: &Path, kind: &str) -> Result<Vec<Piece>> {
                 ),
             ));
         }
-        let expected = h.slice().jobs(h.total_jobs);
-        if h.jobs != expected {
+        // Checked without listing the expected jobs: N and the job count are read from the
+        // file and may be anything (10^12 jobs would be terabytes).
+        let held = h.slice().job_count(h.total_jobs);
+        let wrong = (h.jobs.len() != held).then_some(0).or_else(|| {
+            h.jobs.iter().enumerate().position(|(i, &j)| {
+                Some(j)
+                    != i.checked_mul(h.shards)
+                        .and_then(|x| x.checked_add(h.shard - 1))
+            })
+        });
+        if let Some(at) = wrong {
             return Err(refuse(
                 &p.path,
                 format!(
-                    "holds jobs {:?}, but shard {} of {} jobs is jobs {expected:?}",
-                    h.jobs,
+                    "holds {} jobs ({}), but shard {} of {} jobs holds {held} (the jobs i with i mod {} = {}){}",
+                    h.jobs.len(),
+                    brief(&h.jobs),
                     h.slice(),
-                    h.total_jobs
+                    h.total_jobs,
+                    h.shards,
+                    h.shard - 1,
+                    if h.jobs.len() == held {
+                        format!(": its job {at} is {}", h.jobs[at])
+                    } else {
+                        String::new()
+                    }
                 ),
             ));
         }
@@ -368,18 +400,33 @@ pub fn gather(dir: &Path, kind: &str) -> Result<Vec<Piece>> {
     }
     let n = f.shards;
     if pieces.len() < n {
-        let missing: Vec<String> = (1..=n)
-            .filter(|k| !pieces.iter().any(|p| p.header.shard == *k))
-            .map(|k| k.to_string())
-            .collect();
+        // N comes from the files: only the first few missing shards are named (found among
+        // the files present, at most their number plus a few steps), so the line stays
+        // short and nothing of N's size is made.
+        const NAMED: usize = 5;
+        let mut present = pieces.iter().map(|p| p.header.shard).peekable();
+        let mut missing = Vec::new();
+        let mut k = 1;
+        while missing.len() < NAMED && k <= n {
+            if present.peek() == Some(&k) {
+                present.next();
+            } else {
+                missing.push(k.to_string());
+            }
+            k += 1;
+        }
+        let count = n - pieces.len();
+        let listed = if count > missing.len() {
+            format!("{}, ... ({count} in all)", missing.join(", "))
+        } else {
+            missing.join(", ")
+        };
         let problem = match missing.as_slice() {
-            [k] => format!(
+            [k] if count == 1 => format!(
                 "shard {k} of {n} is missing: run `siloflow compare SCENE --shard {k}/{n} --out DIR`"
             ),
             _ => format!(
-                "shards {} of {n} are missing: run `siloflow compare SCENE --shard K/{n} --out DIR` for K = {}",
-                missing.join(", "),
-                missing.join(", ")
+                "shards {listed} of {n} are missing: run `siloflow compare SCENE --shard K/{n} --out DIR` for K = {listed}"
             ),
         };
         return Err(refuse(dir, problem));
@@ -398,6 +445,7 @@ mod tests {
                 let mut seen = vec![0; total];
                 for k in 1..=n {
                     let jobs = Shard { k, n }.jobs(total);
+                    assert_eq!(jobs.len(), Shard { k, n }.job_count(total));
                     for &i in &jobs {
                         assert_eq!(i % n, k - 1);
                         seen[i] += 1;
