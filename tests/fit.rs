@@ -328,3 +328,74 @@ fn bad_fit_tables_are_refused_in_one_line() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Runs `siloflow fit` on `text` (killed after `limit`); returns (status, stderr, whether
+/// `out` was written).
+fn fit_binary(text: &str, name: &str, limit: std::time::Duration) -> (Option<i32>, String, bool) {
+    let dir = std::env::temp_dir().join(format!("siloflow-fit-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, text).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_siloflow"))
+        .args(["fit", path.to_str().unwrap(), "--quiet", "--out"])
+        .arg(dir.join("out"))
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() && start.elapsed() < limit {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let out = child.wait_with_output().unwrap();
+    let written = dir.join("out").exists();
+    std::fs::remove_dir_all(&dir).ok();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+        written,
+    )
+}
+
+/// An objective the fitted model cannot make (a CKM has no b_p) is infinite at the start:
+/// refused in one line naming the scene, the field and the score, at once (issue 34: the
+/// search stepped to b = NaN and spun without spending its budget).
+#[test]
+fn an_objective_infinite_at_the_start_is_refused_in_one_line() {
+    for score in ["b_p", "interface_thickness"] {
+        let text = ckm_scene("[[fit.parameter]]\nname = \"b\"\nmin = 0.3\nmax = 3.0\n")
+            .replace("score = \"mean_flow_l2\"", &format!("score = \"{score}\""))
+            .replace("model = \"ckm\"\n", "model = \"ckm\"\nbudget = 30\n");
+        let (code, stderr, written) =
+            fit_binary(&text, "infinite", std::time::Duration::from_secs(20));
+        assert_eq!(code, Some(2), "{score}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(
+            stderr.contains(
+                "infinite.toml: fit.objective: cannot be computed at the start (b = 1.5)"
+            ) && stderr.contains(&format!("not scored: {score}")),
+            "{stderr}"
+        );
+        assert!(!written, "{score}: a refused fit wrote output");
+    }
+}
+
+/// Most of a parameter's range a wall (b_slope below -0.03 makes b negative in the silo, which
+/// the CKM refuses): the search stays on finite values and ends within its budget.
+#[test]
+fn a_range_mostly_walled_is_searched_within_the_budget_on_finite_values() {
+    let r = run(&ckm_scene(
+        "[[fit.parameter]]\nname = \"b_slope\"\nmin = -0.5\nmax = 0.05\nstart = 0.0\n",
+    )
+    .replace("model = \"ckm\"\n", "model = \"ckm\"\nbudget = 30\n"));
+    let searched = r.log.iter().filter(|e| e.phase != "confirm").count();
+    assert!(searched <= 30 + 8, "{searched} evaluations");
+    assert!(r.log.iter().all(|e| e.values.iter().all(|v| v.is_finite())));
+    let slope = r.parameters[0].value;
+    assert!(
+        slope.is_finite() && (-0.03..=0.05).contains(&slope),
+        "{slope}"
+    );
+    assert!(!r.ending.contains("NaN"), "{}", r.ending);
+}

@@ -104,11 +104,37 @@ struct Search<'p, 'a> {
     seen: RefCell<std::collections::HashMap<Vec<u64>, f64>>,
     /// The objective given where the model cannot run: far above the start's.
     wall: f64,
+    /// Why the search was stopped short of its budget (a non-finite point, endless asks).
+    stopped: RefCell<Option<String>>,
+    /// Every ask so far, cached or not: bounds a search that keeps asking for points it
+    /// already has (they cost no evaluation) to [`Search::asks_limit`].
+    asks: std::cell::Cell<usize>,
+    /// The most asks allowed.
+    asks_limit: usize,
 }
+
+/// Asks allowed per evaluation of the budget: a line search asks for a point or two again,
+/// never hundreds of times.
+const ASKS_PER_EVALUATION: usize = 50;
 
 impl Objective for Search<'_, '_> {
     fn at(&self, x: &[f64]) -> Option<f64> {
-        if self.failure.borrow().is_some() {
+        if self.failure.borrow().is_some() || self.stopped.borrow().is_some() {
+            return None;
+        }
+        self.asks.set(self.asks.get() + 1);
+        if self.asks.get() > self.asks_limit {
+            *self.stopped.borrow_mut() = Some(format!(
+                "stopped: the search asked for points it had already evaluated {} times without converging",
+                self.asks_limit
+            ));
+            return None;
+        }
+        // A non-finite point (NaN from an infinite slope) is no place to evaluate or cache:
+        // the search ends there, with the best point so far.
+        if x.iter().any(|v| !v.is_finite()) {
+            *self.stopped.borrow_mut() =
+                Some("stopped: the search stepped to a non-finite point".into());
             return None;
         }
         let key: Vec<u64> = x.iter().map(|v| v.to_bits()).collect();
@@ -169,12 +195,44 @@ pub fn fit(
     let (start, start_jobs) = problem
         .evaluate(&start_values, "start", replicas, seed, false)?
         .expect("the budget allows the start");
+    // A search needs a finite objective where it starts: every slope from an infinite one is
+    // NaN (and the wall, a multiple of it, infinite too). At a start the scene's checks let
+    // through, an infinite objective is a score the model does not make there.
+    if !start.objective.is_finite() {
+        let values: Vec<String> = problem
+            .params
+            .iter()
+            .zip(&start_values)
+            .map(|(p, v)| format!("{} = {v}", p.name))
+            .collect();
+        let note: String = start.note.chars().take(200).collect();
+        return Err(crate::error::Error::SceneInvalid {
+            file: scene.file.clone(),
+            source: crate::InvalidField::new(
+                "fit.objective",
+                format!(
+                    "cannot be computed at the start ({}): {}{}; fit to scores the model {} makes",
+                    values.join(", "),
+                    note,
+                    if start.note.chars().count() > 200 {
+                        "..."
+                    } else {
+                        ""
+                    },
+                    spec.model
+                ),
+            ),
+        });
+    }
     let search = Search {
         problem: &problem,
         replicas,
         failure: RefCell::new(None),
         seen: RefCell::new(std::collections::HashMap::new()),
         wall: 1e3 * (1.0 + start.objective),
+        stopped: RefCell::new(None),
+        asks: std::cell::Cell::new(0),
+        asks_limit: ASKS_PER_EVALUATION * spec.budget.max(1) + 1000,
     };
     let x0: Vec<f64> = problem.params.iter().map(|p| p.unit_box(p.start)).collect();
     let iterations = spec.budget as u64;
@@ -188,9 +246,10 @@ pub fn fit(
     if let Some(e) = search.failure.into_inner() {
         return Err(e);
     }
-    let ending = match ending {
-        Ending::Converged(s) => s,
-        Ending::Budget => format!("the budget of {} evaluations was spent", spec.budget),
+    let ending = match (ending, search.stopped.into_inner()) {
+        (_, Some(why)) => why,
+        (Ending::Converged(s), None) => s,
+        (Ending::Budget, None) => format!("the budget of {} evaluations was spent", spec.budget),
     };
     let best_search = problem
         .log

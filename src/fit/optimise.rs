@@ -111,7 +111,12 @@ pub fn bfgs<O: Objective>(objective: &O, start: &[f64], iterations: u64) -> Endi
             Err(e) => return ending::<()>(Err(e), |_| String::new()),
         }
     }
-    let hess = hessian(&f, &h);
+    let mut hess = hessian(&f, &h);
+    // A wall beside the start gives huge or non-finite second differences: the identity's
+    // scale then, so the first step is a cautious one, never a NaN.
+    if hess.iter().any(|v| !v.is_finite()) {
+        hess = DMatrix::identity(n, n);
+    }
     let inverse = hess.clone().cholesky().map_or_else(
         || {
             DMatrix::from_fn(n, n, |i, j| {
@@ -124,6 +129,11 @@ pub fn bfgs<O: Objective>(objective: &O, start: &[f64], iterations: u64) -> Endi
         },
         |c| c.inverse(),
     );
+    let inverse = if inverse.iter().all(|v| v.is_finite()) {
+        inverse
+    } else {
+        DMatrix::identity(n, n)
+    };
     let inverse: Vec<Vec<f64>> = (0..n)
         .map(|i| (0..n).map(|j| inverse[(i, j)]).collect())
         .collect();
