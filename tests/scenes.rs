@@ -425,7 +425,7 @@ fn bad_reference_data_is_refused_before_the_jobs() {
         ),
         (
             "bracketing-nothing",
-            "height,x,v\n21,0.5,1.0\n33,0.5,1.0\n",
+            "height,x,v\n21,0.5,1.0\n21,1.5,1.0\n33,0.5,1.0\n33,1.5,1.0\n",
             "its profile heights (21, 33 d) reach no velocity-profile height of the scene (10, 20 d): none matches and none lies between two of them, so it would be unused",
         ),
         (
@@ -437,6 +437,32 @@ fn bad_reference_data_is_refused_before_the_jobs() {
             "wrong-header",
             "height,x,v,sigma\n10,0.5,1.0,0.1\n",
             "header must be height,x,v or height,x,v,v_se (got height,x,v,sigma)",
+        ),
+        // Data that would be passed over without a word (issue 34): refused, saying why.
+        (
+            "negative-v",
+            "height,x,v\n10,0.5,-1.0\n10,1.5,-2.0\n",
+            "its profile at height 10 d carries no downward flux (v integrates to -1.500000): v is the downward speed, positive; a DEM's v_z (negative downward) must be given as -v_z",
+        ),
+        (
+            "zero-v",
+            "height,x,v\n10,0.5,0\n10,1.5,0\n20,0.5,1\n20,1.5,1\n",
+            "its profile at height 10 d has v = 0 at every point: no flux to normalise by",
+        ),
+        (
+            "one-point",
+            "height,x,v\n10,0.5,1.0\n20,0.5,1.0\n",
+            "its profile at height 10 d has one point: a profile needs v at two x positions at least",
+        ),
+        (
+            "duplicate",
+            "height,x,v\n10,0.5,1.0\n10,1.5,2.0\n10,0.5,3.0\n",
+            "line 4: height 10 d, x 0.5 d again (first on line 2): each point once",
+        ),
+        (
+            "beside",
+            "height,x,v\n10,50,1.0\n10,51,2.0\n",
+            "its profile at height 10 d lies at x = 50 to 51 d, outside the silo (x = 0 to 40 d): x is measured from the silo's left wall",
         ),
     ];
     for (name, profiles, tail) in cases {

@@ -253,6 +253,25 @@ fn check_reference(scene: &Scene, dir: &Path, data: &ReferenceData) -> Result<()
             "holds no data: give profiles.csv (height,x,v) or diffusion.csv (drop,variance) rows",
         )));
     }
+    // Data beside the silo would put no flux on any model's bins: unused, so refused.
+    let width = scene.silo.width();
+    for p in &data.profiles {
+        let inside = p
+            .points
+            .iter()
+            .filter(|q| (0.0..=width).contains(&q.0))
+            .count();
+        if inside == 0 {
+            let (lo, hi) = (p.points[0].0, p.points[p.points.len() - 1].0);
+            return Err(Error::Invalid(crate::InvalidField::new(
+                field,
+                format!(
+                    "its profile at height {} d lies at x = {lo} to {hi} d, outside the silo (x = 0 to {width} d): x is measured from the silo's left wall",
+                    p.height
+                ),
+            )));
+        }
+    }
     let (heights, _) = jobs::heights(scene);
     let matched = heights.iter().any(|&h| data.match_height(h).is_some());
     if !data.profiles.is_empty() && !matched {

@@ -78,9 +78,12 @@ struct Header<'a> {
     error: &'a str,
 }
 
+/// The rows of a data file, each with its line number, and whether the error column is there.
+type Rows = (Vec<(usize, Vec<f64>)>, bool);
+
 /// Rows of `path` (None when the file is absent), each holding the required columns and, when
-/// the header has it, the error column (which must be finite and >= 0).
-fn read_columns(path: &Path, header: Header) -> Result<Option<(Vec<Vec<f64>>, bool)>> {
+/// the header has it, the error column (which must be finite and >= 0), with its line number.
+fn read_columns(path: &Path, header: Header) -> Result<Option<Rows>> {
     if !path.exists() {
         return Ok(None);
     }
@@ -125,7 +128,7 @@ fn read_columns(path: &Path, header: Header) -> Result<Option<(Vec<Vec<f64>>, bo
                     && v.iter().all(|x| x.is_finite())
                     && (!errors || v[columns - 1] >= 0.0) =>
             {
-                rows.push(v)
+                rows.push((line + 2, v))
             }
             _ => {
                 return Err(Error::Invalid(InvalidField::new(
@@ -207,8 +210,17 @@ impl ReferenceData {
             required: &["height", "x", "v"],
             error: "v_se",
         };
-        if let Some((rows, errors)) = read_columns(&dir.join("profiles.csv"), profiles)? {
-            for row in rows {
+        let path = dir.join("profiles.csv");
+        let refuse = |problem: String| {
+            Error::Invalid(InvalidField::new(
+                format!("compare.reference_data ({})", path.display()),
+                problem,
+            ))
+        };
+        // (profile, x, line) of every row, to name a repeated point's lines.
+        let mut lines: Vec<(usize, f64, usize)> = Vec::new();
+        if let Some((rows, errors)) = read_columns(&path, profiles)? {
+            for (line, row) in rows {
                 let at = data
                     .profiles
                     .iter()
@@ -222,6 +234,7 @@ impl ReferenceData {
                     data.profiles.len() - 1
                 });
                 let p = &mut data.profiles[k];
+                lines.push((k, row[1], line));
                 p.points.push((row[1], row[2]));
                 if let Some(se) = &mut p.se {
                     se.push(row[3]);
@@ -236,14 +249,68 @@ impl ReferenceData {
                 *se = order.iter().map(|&k| se[k]).collect();
             }
         }
+        // A repeated point (x again at the same height, within 1e-6 d) would keep one of its
+        // values silently: refused, naming both lines. Sorted, repeats are neighbours.
+        lines.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        for w in lines.windows(2) {
+            if w[0].0 == w[1].0 && w[0].1 == w[1].1 {
+                let (first, again) = (w[0].2.min(w[1].2), w[0].2.max(w[1].2));
+                return Err(refuse(format!(
+                    "line {again}: height {} d, x {} d again (first on line {first}): each point once",
+                    data.profiles[w[0].0].height, w[0].1
+                )));
+            }
+        }
         data.profiles.sort_by(|a, b| a.height.total_cmp(&b.height));
+        // A profile that cannot be normalised by its flux would be passed over without a
+        // word (no data_l2 at its height): refused, saying why.
+        for p in &data.profiles {
+            let h = p.height;
+            if p.points.len() < 2 {
+                return Err(refuse(format!(
+                    "its profile at height {h} d has one point: a profile needs v at two x positions at least"
+                )));
+            }
+            if p.points.iter().all(|q| q.1 == 0.0) {
+                return Err(refuse(format!(
+                    "its profile at height {h} d has v = 0 at every point: no flux to normalise by"
+                )));
+            }
+            let flux: f64 = p
+                .points
+                .windows(2)
+                .map(|w| (w[1].0 - w[0].0) * (w[0].1 + w[1].1) / 2.0)
+                .sum();
+            if flux <= 0.0 {
+                return Err(refuse(format!(
+                    "its profile at height {h} d carries no downward flux (v integrates to {flux:.6}): v is the downward speed, positive; a DEM's v_z (negative downward) must be given as -v_z"
+                )));
+            }
+        }
+        let path = dir.join("diffusion.csv");
         let diffusion = Header {
             required: &["drop", "variance"],
             error: "variance_se",
         };
-        if let Some((rows, errors)) = read_columns(&dir.join("diffusion.csv"), diffusion)? {
-            data.diffusion = rows.iter().map(|r| (r[0], r[1])).collect();
-            data.diffusion_se = errors.then(|| rows.iter().map(|r| r[2]).collect());
+        if let Some((rows, errors)) = read_columns(&path, diffusion)? {
+            let mut order: Vec<usize> = (0..rows.len()).collect();
+            order.sort_by(|&a, &b| rows[a].1[0].total_cmp(&rows[b].1[0]));
+            for pair in order.windows(2) {
+                let ((la, a), (lb, b)) = (&rows[pair[0]], &rows[pair[1]]);
+                if a[0] == b[0] {
+                    return Err(Error::Invalid(InvalidField::new(
+                        format!("compare.reference_data ({})", path.display()),
+                        format!(
+                            "line {}: drop {} d again (first on line {}): each drop once",
+                            la.max(lb),
+                            a[0],
+                            la.min(lb)
+                        ),
+                    )));
+                }
+            }
+            data.diffusion = rows.iter().map(|r| (r.1[0], r.1[1])).collect();
+            data.diffusion_se = errors.then(|| rows.iter().map(|r| r.1[2]).collect());
         }
         Ok(data)
     }
@@ -319,6 +386,38 @@ mod tests {
                 .collect(),
             ..ReferenceData::default()
         }
+    }
+
+    #[test]
+    fn a_repeated_drop_or_point_is_refused_naming_both_lines() {
+        let dir = std::env::temp_dir().join(format!("siloflow-ref-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join("diffusion.csv"),
+            "drop,variance\n1,0.1\n2,0.2\n1,0.3\n",
+        )
+        .unwrap();
+        let e = ReferenceData::load(&dir).unwrap_err().to_string();
+        assert!(
+            e.ends_with("diffusion.csv): line 4: drop 1 d again (first on line 2): each drop once"),
+            "{e}"
+        );
+        std::fs::write(dir.join("diffusion.csv"), "drop,variance\n1,0.1\n2,0.2\n").unwrap();
+        // The same point at heights within 1e-6 d of each other is the same point.
+        std::fs::write(
+            dir.join("profiles.csv"),
+            "height,x,v\n10,0.5,1\n10.0000001,0.5,2\n10,1.5,1\n",
+        )
+        .unwrap();
+        let e = ReferenceData::load(&dir).unwrap_err().to_string();
+        assert!(
+            e.contains("line 3: height 10 d, x 0.5 d again (first on line 2)"),
+            "{e}"
+        );
+        std::fs::write(dir.join("profiles.csv"), "height,x,v\n10,0.5,1\n10,1.5,1\n").unwrap();
+        assert_eq!(ReferenceData::load(&dir).unwrap().diffusion.len(), 2);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
