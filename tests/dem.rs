@@ -791,27 +791,7 @@ fn a_damaged_dump_is_refused_in_one_line_before_any_work() {
     let lattice = Lattice::small();
     let (texts, _) = lattice.write();
     let dir = scratch("damaged");
-    let run = |name: &str, text: &[u8]| {
-        std::fs::write(dir.join(name), text).unwrap();
-        let scene = dir.join("scene.toml");
-        std::fs::write(&scene, scene_text(name, 1e6, "")).unwrap();
-        let out = dir.join("out");
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_siloflow"))
-            .arg("run")
-            .arg(&scene)
-            .arg("--out")
-            .arg(&out)
-            .arg("--quiet")
-            .output()
-            .unwrap();
-        let left = out.exists();
-        let _ = std::fs::remove_dir_all(&out);
-        (
-            o.status.code(),
-            String::from_utf8_lossy(&o.stderr).into_owned(),
-            left,
-        )
-    };
+    let run = |name: &str, text: &[u8]| run_dump(&dir, name, text);
     // The undamaged dump runs, so each refusal below is the damage's.
     let (code, stderr, _) = run("dump.txt", texts.concat().as_bytes());
     assert_eq!(code, Some(0), "{stderr}");
@@ -835,21 +815,74 @@ fn a_damaged_dump_is_refused_in_one_line_before_any_work() {
         ));
     }
     for (kind, s, a, gz) in cases {
-        let (text, what) = damage(&texts, kind, s, a);
-        let (name, bytes) = if gz {
-            ("dump.txt.gz", gzip(&text))
-        } else {
-            ("dump.txt", text.into_bytes())
-        };
-        let (code, stderr, left) = run(name, &bytes);
-        let case = format!("{what} in snapshot {} (atom {a}, {name})", s % texts.len());
-        assert_eq!(code, Some(2), "{case}: {stderr}");
-        let line = stderr.trim_end();
-        assert_eq!(line.lines().count(), 1, "{case}: {stderr}");
-        assert!(line.len() < 400, "{case}: {} bytes", line.len());
-        assert!(line.contains(&format!("{name}:")), "{case}: {line}");
-        assert!(!left, "{case}: --out was written");
-        let _ = std::fs::remove_file(dir.join(name));
+        refused_in_one_line(&dir, &texts, kind, s, a, gz);
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Runs `run` on a scene replaying the dump `name` (written with `bytes`) in `dir`: the exit
+/// status, standard error and whether `--out` was written.
+fn run_dump(dir: &Path, name: &str, bytes: &[u8]) -> (Option<i32>, String, bool) {
+    std::fs::write(dir.join(name), bytes).unwrap();
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, scene_text(name, 1e6, "")).unwrap();
+    let out = dir.join("out");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_siloflow"))
+        .arg("run")
+        .arg(&scene)
+        .arg("--out")
+        .arg(&out)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    let left = out.exists();
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_file(dir.join(name));
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+        left,
+    )
+}
+
+/// The dump `texts` damaged by [`damage`]`(kind, s, a)`, gzipped or not, is refused: exit 2,
+/// one line under 400 bytes naming the file, nothing in `--out`.
+fn refused_in_one_line(dir: &Path, texts: &[String], kind: usize, s: usize, a: usize, gz: bool) {
+    let (text, what) = damage(texts, kind, s, a);
+    let (name, bytes) = if gz {
+        ("dump.txt.gz", gzip(&text))
+    } else {
+        ("dump.txt", text.into_bytes())
+    };
+    let (code, stderr, left) = run_dump(dir, name, &bytes);
+    let case = format!("{what} in snapshot {} (atom {a}, {name})", s % texts.len());
+    assert_eq!(code, Some(2), "{case}: {stderr}");
+    let line = stderr.trim_end();
+    assert_eq!(line.lines().count(), 1, "{case}: {stderr}");
+    assert!(line.len() < 400, "{case}: {} bytes", line.len());
+    assert!(line.contains(&format!("{name}:")), "{case}: {line}");
+    assert!(!left, "{case}: --out was written");
+}
+
+mod random_damage {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        /// Drawn damage (kind, snapshot, atom, gzip), as the enumerated cases above but
+        /// anywhere: never a panic, an abort or exit 0, always one short line.
+        #[test]
+        fn a_randomly_damaged_dump_is_refused_in_one_line(
+            kind in 0usize..14,
+            s in 0usize..64,
+            a in 0usize..10_000,
+            gz in any::<bool>(),
+        ) {
+            let (texts, _) = Lattice::small().write();
+            let dir = scratch(&format!("random-{kind}-{s}-{a}-{gz}"));
+            refused_in_one_line(&dir, &texts, kind, s, a, gz);
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
 }
