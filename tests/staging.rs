@@ -432,3 +432,31 @@ fn a_closed_standard_output_ends_a_run_quietly_with_its_result_in_place() {
     assert!(out.join("s/run/manifest.toml").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A staging entry tampered with while it is written (here its marker removed, as a
+/// careless cleaner elsewhere would) replaces nothing: the earlier result stays whole.
+#[test]
+fn a_staging_entry_changed_by_another_process_replaces_nothing() {
+    let dir = scratch("tampered");
+    let scene_file = quick_scene(&dir);
+    let text = std::fs::read_to_string(&scene_file).unwrap();
+    let scene = siloflow::Scene::parse(&text, "scene.toml", "scene").unwrap();
+    let out = dir.join("out");
+    let write = |body: &'static str, tamper: bool| {
+        siloflow::driver::write_directory(&scene, &out, "run", |inner| {
+            std::fs::write(inner.join("profiles.csv"), body).unwrap();
+            if tamper {
+                std::fs::remove_file(inner.parent().unwrap().join(".siloflow-owner")).unwrap();
+            }
+            Ok(())
+        })
+    };
+    write("first", false).unwrap();
+    let e = write("second", true).unwrap_err().to_string();
+    assert!(e.contains("changed by another process"), "{e}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("s/run/profiles.csv")).unwrap(),
+        "first"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

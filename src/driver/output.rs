@@ -214,6 +214,16 @@ pub fn write_directory(
         fill(&inner)?;
         // Under the lock: an interrupt waits for both renames, so the result is whole.
         let staging = STAGING.lock().unwrap_or_else(|e| e.into_inner());
+        // Something else removed from the staging entry (its marker gone) means the result
+        // cannot be trusted whole: it replaces nothing.
+        if !entry.join(staging::MARKER).is_file() {
+            return Err(Error::io(
+                &final_dir,
+                std::io::Error::other(
+                    "its staging folder was changed by another process while being written; the earlier result is untouched",
+                ),
+            ));
+        }
         let aside = if std::fs::symlink_metadata(&final_dir).is_ok() {
             let aside = staging::create_entry(&parent, sub, Role::Old)?;
             std::fs::rename(&final_dir, aside.join(sub)).map_err(|e| Error::io(&final_dir, e))?;
