@@ -142,6 +142,8 @@ pub struct DumpReader {
     snapshot: usize,
     /// The current snapshot's timestep, once read.
     timestep: Option<u64>,
+    /// Whether a snapshot has begun (its first line read) and not yet ended.
+    within: bool,
 }
 
 /// Opens `path`, plain or gzipped; with the most bytes of text it can hold.
@@ -174,6 +176,7 @@ impl DumpReader {
             capacity,
             snapshot: 0,
             timestep: None,
+            within: false,
         })
     }
 
@@ -185,10 +188,10 @@ impl DumpReader {
     /// An error at line `line`: the file and line, then the snapshot it is in.
     fn bad_at(&self, line: usize, problem: impl Into<String>) -> Error {
         let problem = problem.into();
-        let within = match (self.snapshot, self.timestep) {
-            (0, _) => String::new(),
-            (k, Some(t)) => format!("snapshot {k} (timestep {t}): "),
-            (k, None) => format!("snapshot {k}: "),
+        let within = match (self.within, self.timestep) {
+            (false, _) => String::new(),
+            (true, Some(t)) => format!("snapshot {} (timestep {t}): ", self.snapshot),
+            (true, None) => format!("snapshot {}: ", self.snapshot),
         };
         Error::Invalid(InvalidField::new(
             format!("{}:{line}", self.path.display()),
@@ -280,6 +283,7 @@ impl DumpReader {
     /// dropped (the snapshot comes back with its header and no atoms), so a whole dump can be
     /// checked in the memory of one line.
     fn read_snapshot(&mut self, keep: bool) -> Result<Option<Snapshot>> {
+        self.within = false;
         let first = loop {
             match self.next_line()? {
                 None => return Ok(None),
@@ -288,6 +292,7 @@ impl DumpReader {
             }
         };
         self.snapshot += 1;
+        self.within = true;
         self.timestep = None;
         if first != "ITEM: TIMESTEP" {
             return Err(self.bad(format!("expected ITEM: TIMESTEP, found {}", quote(&first))));
@@ -592,6 +597,8 @@ pub struct Snapshots {
     keep: bool,
     /// Snapshots read so far, from every file.
     count: usize,
+    /// Whether an error was returned: the iterator ends after its first error.
+    failed: bool,
 }
 
 impl Snapshots {
@@ -603,6 +610,7 @@ impl Snapshots {
             last: None,
             keep: true,
             count: 0,
+            failed: false,
         }
     }
 }
@@ -611,6 +619,18 @@ impl Iterator for Snapshots {
     type Item = Result<Snapshot>;
 
     fn next(&mut self) -> Option<Result<Snapshot>> {
+        if self.failed {
+            return None;
+        }
+        let next = self.advance();
+        self.failed = matches!(next, Some(Err(_)));
+        next
+    }
+}
+
+impl Snapshots {
+    /// The next snapshot or error, across files.
+    fn advance(&mut self) -> Option<Result<Snapshot>> {
         loop {
             if self.current.is_none() {
                 let path = self.files.next()?;

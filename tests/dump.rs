@@ -170,3 +170,45 @@ fn malformed_dumps_name_the_file_and_the_line() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Errors name the snapshot (numbered over every file of the dump) and its timestep, and
+/// only once one has begun: damage before a snapshot's first line names none.
+#[test]
+fn errors_name_the_snapshot_they_are_in() {
+    let dir = scratch("which");
+    std::fs::write(dir.join("d.1"), DUMP).unwrap();
+    std::fs::write(
+        dir.join("d.2"),
+        DUMP.replacen("1000", "3000", 1)
+            .replacen("2000", "4000", 1)
+            .replacen("1.0 1.0 9.0", "1.0 1.0 nan", 1),
+    )
+    .unwrap();
+    std::fs::write(dir.join("d.3"), "1".repeat(70_000)).unwrap();
+    let found = files(&dir.join("d.*"), "dump").unwrap();
+    let errors: Vec<String> = Snapshots::new(found.clone())
+        .filter_map(|s| s.err().map(|e| e.to_string()))
+        .collect();
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    assert!(
+        errors[0].contains("d.2:22: snapshot 4 (timestep 4000): atom values must be finite"),
+        "{}",
+        errors[0]
+    );
+    std::fs::write(
+        dir.join("d.2"),
+        DUMP.replacen("1000", "3000", 1).replacen("2000", "4000", 1),
+    )
+    .unwrap();
+    let e = Snapshots::new(found)
+        .find_map(|s| s.err())
+        .unwrap()
+        .to_string();
+    assert!(
+        e.ends_with(
+            "d.3:1: the line is longer than 65536 bytes: not a text dump, or a damaged one"
+        ),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

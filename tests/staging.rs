@@ -361,6 +361,7 @@ fn a_second_run_into_the_same_result_is_refused_while_the_first_works() {
     assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
     assert!(
         stderr.contains("s/run: another siloflow (pid ")
+            && stderr.contains(" on host ")
             && stderr.contains("is writing this result"),
         "{stderr}"
     );

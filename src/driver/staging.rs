@@ -469,7 +469,7 @@ fn busy(result: &Path, lock: &Path) -> Error {
     }
     let holder = Marker::parse(&text).map_or(String::new(), |m| {
         let host: String = m.owner.host.chars().take(64).collect();
-        format!(" (pid {} on {host})", m.owner.pid)
+        format!(" (pid {} on host {host})", m.owner.pid)
     });
     Error::Invalid(InvalidField::new(
         result.display().to_string(),
