@@ -175,6 +175,18 @@ fn a_users_own_hidden_entries_named_like_staging_survive_a_run() {
         assert!(!out.join(p).exists(), "{p} appeared");
     }
     assert!(out.join("s/run/profiles.csv").exists());
+    // A file of the user's where the lock goes is neither overwritten nor removed.
+    let lock = out.join("s/.run.lock");
+    std::fs::write(&lock, "the user's").unwrap();
+    let (code, _, stderr) = run(&scene, &out);
+    assert_eq!(code, Some(2), "{stderr}");
+    assert!(
+        stderr.trim_end().ends_with(
+            "s/.run.lock: is not a siloflow lock file, and siloflow locks the result with a file of that name: move it away"
+        ) && stderr.trim_end().lines().count() == 1,
+        "{stderr}"
+    );
+    assert_eq!(std::fs::read_to_string(&lock).unwrap(), "the user's");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -459,5 +471,31 @@ fn a_staging_entry_changed_by_another_process_replaces_nothing() {
         std::fs::read_to_string(out.join("s/run/profiles.csv")).unwrap(),
         "first"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A run killed outright (SIGKILL: no handler runs) leaves its lock file; the kernel let the
+/// lock itself go, so the next run takes it over and removes it at its end.
+#[test]
+fn the_lock_file_of_a_killed_run_is_taken_over() {
+    let dir = scratch("killed");
+    let out = dir.join("out");
+    let mut first = siloflow()
+        .arg("run")
+        .arg(long_scene(&dir))
+        .arg("--out")
+        .arg(&out)
+        .arg("--quiet")
+        .spawn()
+        .unwrap();
+    let lock = out.join("s/.run.lock");
+    assert!(wait_for(&lock, Duration::from_secs(10)));
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert!(lock.exists());
+    let (code, _, stderr) = run(&quick_scene(&dir), &out);
+    assert_eq!(code, Some(0), "{stderr}");
+    assert!(!lock.exists());
+    assert!(out.join("s/run/profiles.csv").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -431,6 +431,21 @@ pub fn lock(dir: &Path, target: &str) -> Result<OutputLock> {
             continue;
         }
         let mut file = file;
+        // A file of that name that is not a lock of ours (empty, or one a killed run left)
+        // is the user's: neither overwritten nor removed.
+        let mut text = String::new();
+        let readable = (&file)
+            .take(MARKER_MAX + 1)
+            .read_to_string(&mut text)
+            .is_ok();
+        let ours = Marker::parse(&text).is_some_and(|m| m.role == "lock");
+        if !(readable && (text.is_empty() || ours)) {
+            drop(file);
+            return Err(Error::Invalid(InvalidField::new(
+                path.display().to_string(),
+                "is not a siloflow lock file, and siloflow locks the result with a file of that name: move it away",
+            )));
+        }
         let text = Marker {
             owner: Owner::this_process().clone(),
             role: "lock".into(),
@@ -439,6 +454,7 @@ pub fn lock(dir: &Path, target: &str) -> Result<OutputLock> {
         }
         .text();
         file.set_len(0).map_err(|e| Error::io(&path, e))?;
+        std::io::Seek::rewind(&mut file).map_err(|e| Error::io(&path, e))?;
         file.write_all(text.as_bytes())
             .map_err(|e| Error::io(&path, e))?;
         locks.push(Held {
