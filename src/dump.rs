@@ -21,8 +21,10 @@
 //! - box bounds finite with `lo <= hi`;
 //! - every atom value finite, ids whole numbers from 0 to 2^53, radii not negative, and each
 //!   position inside the box along its walled axes (and along periodic axes when the
-//!   coordinates are wrapped), widened by [`BOX_SLACK`] of the box's length on each side: a
-//!   DEM writes atoms a little past a wall between re-neighbourings, never far;
+//!   coordinates are wrapped), widened on each side by [`BOX_SLACK`] of the box's longest
+//!   side: a DEM writes atoms a little past a periodic boundary between re-neighbourings
+//!   (up to half its neighbour skin), never far, and the check is there to catch the far
+//!   (a position of 1e13 or 1e300), not to hold atoms to the box exactly;
 //! - timesteps strictly increasing, across the files of a glob too (so no snapshot twice).
 
 use crate::error::{Error, InvalidField, Result};
@@ -34,7 +36,7 @@ pub const MAX_LINE: usize = 64 * 1024;
 /// The most text a gzipped file can expand to per byte (deflate's limit is about 1032:1).
 pub const GZIP_RATIO: u64 = 1032;
 
-/// How far past the box (a fraction of its length on each side) a position may lie.
+/// How far past the box a position may lie, as a fraction of the box's longest side.
 pub const BOX_SLACK: f64 = 0.05;
 
 /// The most characters of a file's text quoted in an error.
@@ -395,10 +397,9 @@ impl DumpReader {
         let checked = [0, 1, 2].map(|k| {
             !periodic[k] || (c.image.is_none() && c.coordinates != Coordinates::Unwrapped)
         });
-        let limits = [0, 1, 2].map(|k| {
-            let slack = BOX_SLACK * length[k];
-            [bounds[k][0] - slack, bounds[k][1] + slack]
-        });
+        // The longest side's share on every axis: a thin periodic slab's skin is no thinner.
+        let slack = BOX_SLACK * length.iter().copied().fold(0.0, f64::max);
+        let limits = [0, 1, 2].map(|k| [bounds[k][0] - slack, bounds[k][1] + slack]);
         let axes = ["x", "y", "z"];
         let mut values = Vec::with_capacity(c.count);
         for _ in 0..count {
@@ -451,12 +452,15 @@ impl DumpReader {
                 let [lo, hi] = limits[k];
                 if !p[k].is_finite() || (checked[k] && !(lo..=hi).contains(&p[k])) {
                     return Err(self.bad(format!(
-                        "atom {id} is at {} = {:e}, outside the box ({} to {}, with {} % slack)",
+                        "atom {id} is at {} = {:e}, outside the box ({} to {}, give or take {})",
                         axes[k],
                         p[k],
                         bounds[k][0],
                         bounds[k][1],
-                        BOX_SLACK * 100.0
+                        // Four significant digits: the slack is a tolerance, not a datum.
+                        format!("{:.3e}", slack)
+                            .parse::<f64>()
+                            .map_or_else(|_| slack.to_string(), |v| v.to_string()),
                     )));
                 }
             }

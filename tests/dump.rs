@@ -212,3 +212,24 @@ fn errors_name_the_snapshot_they_are_in() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The box check catches the far, not the near: an atom 0.4 past a 4-long periodic side of a
+/// 20-long box (half a neighbour skin, as LAMMPS writes between re-neighbourings) is read;
+/// one 1.5 past it, beyond 5 % of the longest side, is refused naming it.
+#[test]
+fn the_box_slack_is_a_share_of_the_longest_side() {
+    let dir = scratch("slack");
+    let path = dir.join("d");
+    std::fs::write(&path, DUMP.replacen("1.0 1.0 10.0", "1.0 4.4 10.0", 1)).unwrap();
+    assert_eq!(read_all(&path)[0].position[0], [1.0, 4.4, 10.0]);
+    std::fs::write(&path, DUMP.replacen("1.0 1.0 10.0", "1.0 5.5 10.0", 1)).unwrap();
+    let e = Snapshots::new(vec![path.clone()])
+        .find_map(|s| s.err())
+        .unwrap()
+        .to_string();
+    assert!(
+        e.ends_with(":10: snapshot 1 (timestep 1000): atom 2 is at y = 5.5e0, outside the box (0 to 4, give or take 1)"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
