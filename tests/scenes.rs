@@ -1,8 +1,8 @@
 //! Scene files through the binary: every good scene runs and writes its files; every bad one
 //! prints exactly the line in its `.expected` file, exits with status 2 and leaves no output
 //! (run with `--max-memory 4G`, so that memory refusals read the same on every machine).
-//! Then the command line's own refusals (scene files, `--out`, `--threads`), signals, stale
-//! staging folders, the output layout, the stop reason and plain progress.
+//! Then the command line's own refusals (scene files, `--out`, `--threads`), signals, the
+//! output layout, the stop reason and plain progress (stale staging: `tests/staging.rs`).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -425,7 +425,7 @@ fn bad_reference_data_is_refused_before_the_jobs() {
         ),
         (
             "bracketing-nothing",
-            "height,x,v\n21,0.5,1.0\n33,0.5,1.0\n",
+            "height,x,v\n21,0.5,1.0\n21,1.5,1.0\n33,0.5,1.0\n33,1.5,1.0\n",
             "its profile heights (21, 33 d) reach no velocity-profile height of the scene (10, 20 d): none matches and none lies between two of them, so it would be unused",
         ),
         (
@@ -437,6 +437,32 @@ fn bad_reference_data_is_refused_before_the_jobs() {
             "wrong-header",
             "height,x,v,sigma\n10,0.5,1.0,0.1\n",
             "header must be height,x,v or height,x,v,v_se (got height,x,v,sigma)",
+        ),
+        // Data that would be passed over without a word (issue 34): refused, saying why.
+        (
+            "negative-v",
+            "height,x,v\n10,0.5,-1.0\n10,1.5,-2.0\n",
+            "its profile at height 10 d carries no downward flux (v integrates to -1.500000): v is the downward speed, positive; a DEM's v_z (negative downward) must be given as -v_z",
+        ),
+        (
+            "zero-v",
+            "height,x,v\n10,0.5,0\n10,1.5,0\n20,0.5,1\n20,1.5,1\n",
+            "its profile at height 10 d has v = 0 at every point: no flux to normalise by",
+        ),
+        (
+            "one-point",
+            "height,x,v\n10,0.5,1.0\n20,0.5,1.0\n",
+            "its profile at height 10 d has one point: a profile needs v at two x positions at least",
+        ),
+        (
+            "duplicate",
+            "height,x,v\n10,0.5,1.0\n10,1.5,2.0\n10,0.5,3.0\n",
+            "line 4: height 10 d, x 0.5 d again (first on line 2): each point once",
+        ),
+        (
+            "beside",
+            "height,x,v\n10,50,1.0\n10,51,2.0\n",
+            "its profile at height 10 d lies at x = 50 to 51 d, outside the silo (x = 0 to 40 d): x is measured from the silo's left wall",
         ),
     ];
     for (name, profiles, tail) in cases {
@@ -497,50 +523,6 @@ fn sigint_and_sigterm_stop_the_run_with_their_status_and_leave_nothing() {
             .unwrap_or_default();
         assert!(left.is_empty(), "left behind: {left:?}");
     }
-}
-
-#[test]
-fn staging_folders_of_dead_processes_are_cleared_by_the_next_run() {
-    let dir = scratch("stale");
-    let scene = dir.join("scene.toml");
-    std::fs::write(
-        &scene,
-        format!("name = \"s\"\n{}", good("ckm-slot-2d.toml")),
-    )
-    .unwrap();
-    let out = dir.join("out");
-    // A process id that existed and no longer does.
-    let mut gone = Command::new("true").spawn().unwrap();
-    let pid = gone.id();
-    gone.wait().unwrap();
-    let stale = [
-        out.join(format!(".s.partial-{pid}")),
-        out.join(format!("s/.run.partial-{pid}")),
-        out.join(format!("s/.compare.partial-{pid}")),
-    ];
-    for d in &stale {
-        std::fs::create_dir_all(d).unwrap();
-        std::fs::write(d.join("profiles.csv"), "half").unwrap();
-    }
-    // An earlier result moved aside by a process killed between its two renames goes back.
-    let aside = out.join(format!("s/.compare.old-{pid}"));
-    std::fs::create_dir_all(&aside).unwrap();
-    std::fs::write(aside.join("report.md"), "kept").unwrap();
-    // A live process's staging folder is not touched.
-    let live = out.join(format!("s/.run.partial-{}", std::process::id()));
-    std::fs::create_dir_all(&live).unwrap();
-    let (code, _, stderr) = run_cli(&[os("run"), os(&scene), os("--out"), os(&out), os("--quiet")]);
-    assert_eq!(code, Some(0), "{stderr}");
-    for d in &stale {
-        assert!(!d.exists(), "{} left", d.display());
-    }
-    assert!(!aside.exists());
-    assert_eq!(
-        std::fs::read_to_string(out.join("s/compare/report.md")).unwrap(),
-        "kept"
-    );
-    assert!(live.exists());
-    assert!(out.join("s/run/profiles.csv").exists());
 }
 
 #[test]
