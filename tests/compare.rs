@@ -197,14 +197,24 @@ fn skipping_never_changes_a_result() {
     // marches only to the top height) leaves every model's evolution as it was, so every
     // score the two scenes share is the same bit for bit, on the small thesis scene and on
     // every cheap shipped scene.
+    // The far-field scene at a tenth of its drainage: the property is step by step, so a
+    // shorter run tests it as well (the whole scene cost 35 s a compare).
     let mut scenes = vec![small_thesis("")];
     for name in ["diffusion.toml", "vm-limit.toml", "ckm-far-field.toml"] {
-        scenes.push(shipped_scene(name));
+        let scene = shipped_scene(name);
+        scenes.push(if name == "ckm-far-field.toml" {
+            let text = scene.text.replace("drained = 20000.0", "drained = 2000.0");
+            assert_ne!(text, scene.text, "the far-field scene's drainage moved");
+            Scene::parse(&text, &scene.file, &scene.name).unwrap()
+        } else {
+            scene
+        });
     }
     for full in &scenes {
         let mean_only = mean_flow_only(full);
-        let everything = compare::compare(full, 5, 1, false).unwrap();
-        let mean = compare::compare(&mean_only, 5, 1, false).unwrap();
+        // Two threads: a comparison is the same on any number (threads_do_not_change_the_result).
+        let everything = compare::compare(full, 5, 2, false).unwrap();
+        let mean = compare::compare(&mean_only, 5, 2, false).unwrap();
         let shared = shared_scores(&mean, &everything);
         assert!(
             shared.iter().any(|s| s.0.contains("mean_flow_l2")),
@@ -308,6 +318,7 @@ fn shipped(name: &str) -> (Scene, Comparison) {
 }
 
 #[test]
+#[ignore = "long physical run (68 s on 2 busy cores): the long suite, cargo test --release -- --ignored"]
 fn far_field_diffusion_mixing_and_vm_limit_scenes_hold_their_bands() {
     for name in [
         "ckm-far-field.toml",
@@ -397,6 +408,7 @@ fn one_in_a_million_upper_bound(d: &siloflow::compare::Score, df: f64) -> f64 {
 }
 
 #[test]
+#[ignore = "long physical run (181 s on 2 busy cores): the long suite, cargo test --release -- --ignored"]
 fn relaxation_leaves_the_mean_flow_and_the_order_of_b_p_over_b() {
     use statrs::distribution::{ContinuousCDF, StudentsT};
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/relaxation-flow.toml");
@@ -521,6 +533,7 @@ fn relaxation_keeps_packings_physical_and_the_probe_reports_it() {
 /// 16 replicas), which it would not have caught (BENCHMARKS.md); that it records every move is
 /// `striped_runs_are_the_same_on_any_number_of_threads`'s to check (profiles are normalised).
 #[test]
+#[ignore = "long physical run (184 s on 2 busy cores): the long suite, cargo test --release -- --ignored"]
 fn the_striped_schedule_has_the_serial_schedules_mean_flow_and_b_p() {
     use statrs::distribution::{ContinuousCDF, StudentsT};
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/stripes-flow.toml");

@@ -207,6 +207,7 @@ score = "mean_flow_l2"
 }
 
 #[test]
+#[ignore = "long physical run (97 s on 2 busy cores): the long suite, cargo test --release -- --ignored"]
 fn the_spot_walks_step_is_fitted_back_within_its_interval() {
     // Synthetic data: Rycroft's spot model with a discrete walk step dx = 0.45 d (8
     // replicas) as the reference; the fitted one starts at 0.8 d with 4 replicas per
