@@ -199,30 +199,7 @@ pub fn fit(
     // NaN (and the wall, a multiple of it, infinite too). At a start the scene's checks let
     // through, an infinite objective is a score the model does not make there.
     if !start.objective.is_finite() {
-        let values: Vec<String> = problem
-            .params
-            .iter()
-            .zip(&start_values)
-            .map(|(p, v)| format!("{} = {v}", p.name))
-            .collect();
-        let note: String = start.note.chars().take(200).collect();
-        return Err(crate::error::Error::SceneInvalid {
-            file: scene.file.clone(),
-            source: crate::InvalidField::new(
-                "fit.objective",
-                format!(
-                    "cannot be computed at the start ({}): {}{}; fit to scores the model {} makes",
-                    values.join(", "),
-                    note,
-                    if start.note.chars().count() > 200 {
-                        "..."
-                    } else {
-                        ""
-                    },
-                    spec.model
-                ),
-            ),
-        });
+        return Err(infinite_start(scene, &problem, &start_values, &start.note));
     }
     let search = Search {
         problem: &problem,
@@ -324,6 +301,40 @@ pub fn fit(
         profiles,
         confirm_replicas,
     })
+}
+
+/// The refusal of a fit whose objective is not finite at the start `start_values`, the
+/// evaluation's note saying why (cut to 200 characters).
+fn infinite_start(
+    scene: &Scene,
+    problem: &Problem,
+    start_values: &[f64],
+    note_in_full: &str,
+) -> crate::error::Error {
+    let values: Vec<String> = problem
+        .params
+        .iter()
+        .zip(start_values)
+        .map(|(p, v)| format!("{} = {v}", p.name))
+        .collect();
+    let note: String = note_in_full.chars().take(200).collect();
+    crate::error::Error::SceneInvalid {
+        file: scene.file.clone(),
+        source: crate::InvalidField::new(
+            "fit.objective",
+            format!(
+                "cannot be computed at the start ({}): {}{}; fit to scores the model {} makes",
+                values.join(", "),
+                note,
+                if note_in_full.chars().count() > 200 {
+                    "..."
+                } else {
+                    ""
+                },
+                problem.spec.model
+            ),
+        ),
+    }
 }
 
 /// Per profile height, the reference's, the start's and the fit's replica-mean profiles.

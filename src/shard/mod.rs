@@ -272,9 +272,39 @@ fn brief(jobs: &[usize]) -> String {
 /// hidden files (staging of a shard being written) are passed over. Every refusal is one
 /// line naming the file or shard and what to do.
 pub fn gather(dir: &Path, kind: &str) -> Result<Vec<Piece>> {
-    let refuse = |path: &Path, problem: String| {
-        Error::Invalid(InvalidField::new(path.display().to_string(), problem))
-    };
+    let mut pieces = read_pieces(dir)?;
+    pieces.sort_by_key(|p| p.header.shard);
+    let first = &pieces[0];
+    for p in &pieces {
+        check_piece(first, p, kind)?;
+    }
+    for pair in pieces.windows(2) {
+        if pair[0].header.shard == pair[1].header.shard {
+            return Err(refuse(
+                &pair[1].path,
+                format!(
+                    "is shard {} again, as is {}: remove one of them",
+                    pair[1].header.slice(),
+                    pair[0].path.display()
+                ),
+            ));
+        }
+    }
+    let n = first.header.shards;
+    if pieces.len() < n {
+        return Err(refuse(dir, missing_shards(&pieces, n)));
+    }
+    Ok(pieces)
+}
+
+/// A refusal naming `path`.
+fn refuse(path: &Path, problem: String) -> Error {
+    Error::Invalid(InvalidField::new(path.display().to_string(), problem))
+}
+
+/// Every shard file in `dir`, read and parsed (hidden files passed over, anything else
+/// refused); at least one.
+fn read_pieces(dir: &Path) -> Result<Vec<Piece>> {
     if !dir.is_dir() {
         return Err(refuse(
             dir,
@@ -309,129 +339,120 @@ pub fn gather(dir: &Path, kind: &str) -> Result<Vec<Piece>> {
             "holds no shard files: run `siloflow compare SCENE --shard K/N --out DIR` for every K first".into(),
         ));
     }
-    pieces.sort_by_key(|p| p.header.shard);
-    let first = pieces[0].clone();
-    let f = &first.header;
-    for p in &pieces {
-        let h = &p.header;
-        let differences = [
-            ("kind", &f.kind, &h.kind),
-            ("program", &f.program, &h.program),
-            ("scene name", &f.scene_name, &h.scene_name),
-            ("scene (hash of its text)", &f.scene_hash, &h.scene_hash),
-            ("seed", &f.seed, &h.seed),
-            (
-                "shard count N",
-                &f.shards.to_string(),
-                &h.shards.to_string(),
-            ),
-            (
-                "job count",
-                &f.total_jobs.to_string(),
-                &h.total_jobs.to_string(),
-            ),
-        ];
-        if let Some((what, ours, theirs)) = differences.iter().find(|d| d.1 != d.2) {
-            return Err(refuse(
-                &p.path,
-                format!(
-                    "does not belong with {}: its {what} is {theirs}, that file's is {ours}; rerun shard {} with the same scene, seed and program (or remove the stray file)",
-                    first.path.display(),
-                    h.slice(),
-                ),
-            ));
-        }
-        if h.kind != kind {
-            return Err(refuse(
-                &p.path,
-                format!("holds {} jobs, not {kind} jobs", h.kind),
-            ));
-        }
-        if h.shard == 0 || h.shard > h.shards {
-            return Err(refuse(
-                &p.path,
-                format!(
-                    "says it is shard {} of {}, which does not exist",
-                    h.shard, h.shards
-                ),
-            ));
-        }
-        // Checked without listing the expected jobs: N and the job count are read from the
-        // file and may be anything (10^12 jobs would be terabytes).
-        let held = h.slice().job_count(h.total_jobs);
-        let wrong = (h.jobs.len() != held).then_some(0).or_else(|| {
-            h.jobs.iter().enumerate().position(|(i, &j)| {
-                Some(j)
-                    != i.checked_mul(h.shards)
-                        .and_then(|x| x.checked_add(h.shard - 1))
-            })
-        });
-        if let Some(at) = wrong {
-            return Err(refuse(
-                &p.path,
-                format!(
-                    "holds {} jobs ({}), but shard {} of {} jobs holds {held} (the jobs i with i mod {} = {}){}",
-                    h.jobs.len(),
-                    brief(&h.jobs),
-                    h.slice(),
-                    h.total_jobs,
-                    h.shards,
-                    h.shard - 1,
-                    if h.jobs.len() == held {
-                        format!(": its job {at} is {}", h.jobs[at])
-                    } else {
-                        String::new()
-                    }
-                ),
-            ));
-        }
-    }
-    for pair in pieces.windows(2) {
-        if pair[0].header.shard == pair[1].header.shard {
-            return Err(refuse(
-                &pair[1].path,
-                format!(
-                    "is shard {} again, as is {}: remove one of them",
-                    pair[1].header.slice(),
-                    pair[0].path.display()
-                ),
-            ));
-        }
-    }
-    let n = f.shards;
-    if pieces.len() < n {
-        // N comes from the files: only the first few missing shards are named (found among
-        // the files present, at most their number plus a few steps), so the line stays
-        // short and nothing of N's size is made.
-        const NAMED: usize = 5;
-        let mut present = pieces.iter().map(|p| p.header.shard).peekable();
-        let mut missing = Vec::new();
-        let mut k = 1;
-        while missing.len() < NAMED && k <= n {
-            if present.peek() == Some(&k) {
-                present.next();
-            } else {
-                missing.push(k.to_string());
-            }
-            k += 1;
-        }
-        let count = n - pieces.len();
-        let listed = if count > missing.len() {
-            format!("{}, ... ({count} in all)", missing.join(", "))
-        } else {
-            missing.join(", ")
-        };
-        let problem = match missing.as_slice() {
-            [k] if count == 1 => format!(
-                "shard {k} of {n} is missing: run `siloflow compare SCENE --shard {k}/{n} --out DIR`"
-            ),
-            _ => format!(
-                "shards {listed} of {n} are missing: run `siloflow compare SCENE --shard K/{n} --out DIR` for K = {listed}"
-            ),
-        };
-        return Err(refuse(dir, problem));
-    }
     Ok(pieces)
+}
+
+/// Checks that shard `p` belongs with `first` (kind, program, scene, seed, N, job count), is
+/// of `kind`, exists (1 <= K <= N) and holds exactly the jobs the assignment gives it.
+fn check_piece(first: &Piece, p: &Piece, kind: &str) -> Result<()> {
+    let f = &first.header;
+    let h = &p.header;
+    let differences = [
+        ("kind", &f.kind, &h.kind),
+        ("program", &f.program, &h.program),
+        ("scene name", &f.scene_name, &h.scene_name),
+        ("scene (hash of its text)", &f.scene_hash, &h.scene_hash),
+        ("seed", &f.seed, &h.seed),
+        (
+            "shard count N",
+            &f.shards.to_string(),
+            &h.shards.to_string(),
+        ),
+        (
+            "job count",
+            &f.total_jobs.to_string(),
+            &h.total_jobs.to_string(),
+        ),
+    ];
+    if let Some((what, ours, theirs)) = differences.iter().find(|d| d.1 != d.2) {
+        return Err(refuse(
+            &p.path,
+            format!(
+                "does not belong with {}: its {what} is {theirs}, that file's is {ours}; rerun shard {} with the same scene, seed and program (or remove the stray file)",
+                first.path.display(),
+                h.slice(),
+            ),
+        ));
+    }
+    if h.kind != kind {
+        return Err(refuse(
+            &p.path,
+            format!("holds {} jobs, not {kind} jobs", h.kind),
+        ));
+    }
+    if h.shard == 0 || h.shard > h.shards {
+        return Err(refuse(
+            &p.path,
+            format!(
+                "says it is shard {} of {}, which does not exist",
+                h.shard, h.shards
+            ),
+        ));
+    }
+    // Checked without listing the expected jobs: N and the job count are read from the
+    // file and may be anything (10^12 jobs would be terabytes).
+    let held = h.slice().job_count(h.total_jobs);
+    let wrong = (h.jobs.len() != held).then_some(0).or_else(|| {
+        h.jobs.iter().enumerate().position(|(i, &j)| {
+            Some(j)
+                != i.checked_mul(h.shards)
+                    .and_then(|x| x.checked_add(h.shard - 1))
+        })
+    });
+    if let Some(at) = wrong {
+        return Err(refuse(
+            &p.path,
+            format!(
+                "holds {} jobs ({}), but shard {} of {} jobs holds {held} (the jobs i with i mod {} = {}){}",
+                h.jobs.len(),
+                brief(&h.jobs),
+                h.slice(),
+                h.total_jobs,
+                h.shards,
+                h.shard - 1,
+                if h.jobs.len() == held {
+                    format!(": its job {at} is {}", h.jobs[at])
+                } else {
+                    String::new()
+                }
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The refusal of a set of `pieces` (sorted by K, no repeats) that lacks some of its `n`
+/// shards.
+fn missing_shards(pieces: &[Piece], n: usize) -> String {
+    // N comes from the files: only the first few missing shards are named (found among
+    // the files present, at most their number plus a few steps), so the line stays
+    // short and nothing of N's size is made.
+    const NAMED: usize = 5;
+    let mut present = pieces.iter().map(|p| p.header.shard).peekable();
+    let mut missing = Vec::new();
+    let mut k = 1;
+    while missing.len() < NAMED && k <= n {
+        if present.peek() == Some(&k) {
+            present.next();
+        } else {
+            missing.push(k.to_string());
+        }
+        k += 1;
+    }
+    let count = n - pieces.len();
+    let listed = if count > missing.len() {
+        format!("{}, ... ({count} in all)", missing.join(", "))
+    } else {
+        missing.join(", ")
+    };
+    match missing.as_slice() {
+        [k] if count == 1 => format!(
+            "shard {k} of {n} is missing: run `siloflow compare SCENE --shard {k}/{n} --out DIR`"
+        ),
+        _ => format!(
+            "shards {listed} of {n} are missing: run `siloflow compare SCENE --shard K/{n} --out DIR` for K = {listed}"
+        ),
+    }
 }
 
 #[cfg(test)]
