@@ -43,15 +43,15 @@ fn long_scene(dir: &Path) -> PathBuf {
     scene
 }
 
+/// `siloflow run SCENE --out OUT --quiet`, not yet started.
+fn run_command(scene: &Path, out: &Path) -> Command {
+    let mut c = siloflow();
+    c.arg("run").arg(scene).arg("--out").arg(out).arg("--quiet");
+    c
+}
+
 fn run(scene: &Path, out: &Path) -> (Option<i32>, String, String) {
-    let o = siloflow()
-        .arg("run")
-        .arg(scene)
-        .arg("--out")
-        .arg(out)
-        .arg("--quiet")
-        .output()
-        .unwrap();
+    let o = run_command(scene, out).output().unwrap();
     (
         o.status.code(),
         String::from_utf8_lossy(&o.stdout).into_owned(),
@@ -335,12 +335,7 @@ fn a_second_run_into_the_same_result_is_refused_while_the_first_works() {
     let dir = scratch("lock");
     let scene = long_scene(&dir);
     let out = dir.join("out");
-    let first = siloflow()
-        .arg("run")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&out)
-        .arg("--quiet")
+    let first = run_command(&scene, &out)
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
@@ -348,12 +343,7 @@ fn a_second_run_into_the_same_result_is_refused_while_the_first_works() {
     let locked = wait_for(&lock, Duration::from_secs(10));
     // The second run must refuse at once; on a build without the lock it would run for
     // minutes, so it is stopped after 20 s.
-    let mut second = siloflow()
-        .arg("run")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&out)
-        .arg("--quiet")
+    let mut second = run_command(&scene, &out)
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
@@ -391,12 +381,7 @@ fn sighup_stops_a_run_with_status_129_and_leaves_nothing() {
     let dir = scratch("hup");
     let scene = long_scene(&dir);
     let out = dir.join("out");
-    let child = siloflow()
-        .arg("run")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&out)
-        .arg("--quiet")
+    let child = run_command(&scene, &out)
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
@@ -480,14 +465,7 @@ fn a_staging_entry_changed_by_another_process_replaces_nothing() {
 fn the_lock_file_of_a_killed_run_is_taken_over() {
     let dir = scratch("killed");
     let out = dir.join("out");
-    let mut first = siloflow()
-        .arg("run")
-        .arg(long_scene(&dir))
-        .arg("--out")
-        .arg(&out)
-        .arg("--quiet")
-        .spawn()
-        .unwrap();
+    let mut first = run_command(&long_scene(&dir), &out).spawn().unwrap();
     let lock = out.join("s/.run.lock");
     assert!(wait_for(&lock, Duration::from_secs(10)));
     first.kill().unwrap();
