@@ -216,6 +216,123 @@ fn ckm_periodic_exact_conserves_and_a_rect_spanning_the_period_is_the_slot() {
     }
 }
 
+/// A disc of radius 1.5 d whose y-range 0.1..3.1 d nearly touches the seam on both sides.
+fn disc_by_the_seam() -> Orifice {
+    Orifice::Disc {
+        center_x: 8.0,
+        center_y: 1.6,
+        radius: 1.5,
+    }
+}
+
+/// The disc's exact solution (quadrature over chords), y periodic or not, after diffusion
+/// time `tau` (d^2) at the cell centres of `grid`.
+fn disc_exact_on(silo: &Silo, grid: Grid, tau: f64) -> Vec<f64> {
+    use siloflow::models::ckm::disc::DiscSource;
+    let disc = DiscSource {
+        cx: 8.0,
+        cy: 1.6,
+        radius: 1.5,
+        width: silo.width(),
+        thickness: silo.thickness().unwrap(),
+        periodic_y: silo.periodic_y(),
+    };
+    let xs: Vec<f64> = (0..grid.nx).map(|i| grid.x(i)).collect();
+    let ys: Vec<f64> = (0..grid.ny).map(|j| grid.y(j)).collect();
+    disc.on_grid(&xs, &ys, tau).unwrap().0
+}
+
+/// A CKM set up on `silo` with the velocity kept at `heights` (d).
+fn ckm_on(silo: &Silo, cfg: CkmConfig, heights: Vec<f64>) -> CkmModel {
+    let mut m = CkmModel::new(cfg);
+    let request = Request {
+        needs: Needs::VELOCITY,
+        top_of_interest: heights.iter().copied().fold(0.0, f64::max),
+        heights,
+        ..Request::default()
+    };
+    m.setup(silo, &request, &mut rng::stream(1, 0, 0)).unwrap();
+    m
+}
+
+/// The model's downward speed at the cell centres of `grid` at height `z` (d): at its own
+/// grid's centres the field's interpolation is exact.
+fn down_on_cells(m: &CkmModel, grid: Grid, z: f64) -> Vec<f64> {
+    let f = m.view().field.unwrap();
+    (0..grid.ny)
+        .flat_map(|j| (0..grid.nx).map(move |i| (i, j)))
+        .map(|(i, j)| f.sample(Point3::new(grid.x(i), grid.y(j), z)).down)
+        .collect()
+}
+
+#[test]
+fn ckm_compact_on_the_ring_converges_at_fourth_order_and_auto_takes_it_at_1e_6() {
+    // The compact scheme with cyclic y-solves above a disc next to the seam, against the
+    // periodic quadrature (an independent solution): halving dx and dz divides a fourth-order
+    // error by 16, so the observed order on the two finer pairs must be within 0.4 of 4. The
+    // walled solution is far from the periodic one here (the seam's image), so neither a
+    // reflecting y-line nor a wrong wrap can pass. Deterministic.
+    let slab8 = |periodic| {
+        Silo::new(16.0, Some(8.0), 40.0, disc_by_the_seam())
+            .unwrap()
+            .with_periodic_y(periodic)
+            .unwrap()
+    };
+    let (periodic, walled) = (slab8(true), slab8(false));
+    let z = 4.0;
+    let mut errors = Vec::new();
+    for n in [2usize, 4, 8, 16] {
+        let grid = Grid {
+            nx: 16 * n,
+            ny: 8 * n,
+            dx: 1.0 / n as f64,
+            dy: 1.0 / n as f64,
+        };
+        let cfg = CkmConfig {
+            cells_x: Some(grid.nx),
+            cells_y: Some(grid.ny),
+            ..ckm_config(CkmMethod::Compact)
+        };
+        let m = ckm_on(&periodic, cfg, vec![z]);
+        let v = down_on_cells(&m, grid, z);
+        errors.push(relative_l2(&v, &disc_exact_on(&periodic, grid, 1.3 * z)));
+        let walled_distance = relative_l2(&v, &disc_exact_on(&walled, grid, 1.3 * z));
+        assert!(
+            walled_distance > 0.05,
+            "walled exact only {walled_distance}"
+        );
+    }
+    eprintln!("periodic compact errors at 2, 4, 8, 16 cells per d: {errors:?}");
+    for pair in errors.windows(2).skip(1) {
+        let order = (pair[0] / pair[1]).log2();
+        assert!((order - 4.0).abs() < 0.4, "order {order:.3} ({errors:?})");
+    }
+    // auto at 1e-6 in the periodic slab: the compact scheme, its true error at its own cells
+    // within the tolerance (before, auto refined ADI to 512 cells and refused).
+    let m = ckm_on(&periodic, ckm_config(CkmMethod::Auto), vec![z]);
+    let text = m.describe();
+    assert!(text.starts_with("auto: compact-4"), "{text}");
+    let at = text.find(" on ").unwrap() + 4;
+    let cells: Vec<usize> = text[at..]
+        .split(' ')
+        .next()
+        .unwrap()
+        .split('x')
+        .map(|c| c.parse().unwrap())
+        .collect();
+    let grid = Grid {
+        nx: cells[0],
+        ny: cells[1],
+        dx: 16.0 / cells[0] as f64,
+        dy: 8.0 / cells[1] as f64,
+    };
+    let truth = relative_l2(
+        &down_on_cells(&m, grid, z),
+        &disc_exact_on(&periodic, grid, 1.3 * z),
+    );
+    assert!(truth < 1e-6, "{text}: true error {truth:e}");
+}
+
 use siloflow::models::void::lattice::{Lattice, LatticeKind};
 use siloflow::models::void::{Regime, VoidState};
 use statrs::distribution::{ChiSquared, ContinuousCDF};

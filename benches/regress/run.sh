@@ -30,6 +30,7 @@ if [ ${#cases[@]} -eq 0 ]; then
     comparisons/thesis-2d.toml              # the main job's models (run, not compare)
     comparisons/ckm-disc-3d.toml            # the 3D kinematic solver (tolerance 1e-4)
     benches/scenes/ckm-disc-3d-1e6.toml     # the same at 1e-6 (issue 35 item 3)
+    benches/scenes/ckm-disc-periodic-3d-1e6.toml # periodic in y at 1e-6 (cyclic compact)
     comparisons/ckm-slot-2d.toml            # the 2D kinematic solver, exact and grid
   )
 fi

@@ -91,7 +91,7 @@ pub fn run_case(method: FdMethod, grid: Grid, dz: f64) -> (Vec<f64>, u64) {
 pub fn run_compact(grid: Grid, dz: f64) -> (Vec<f64>, u64) {
     let mut v = exact_on(grid, &case_profile(grid.is_3d()), Z_START);
     let steps = ((Z_END - Z_START) / dz).ceil().max(1.0) as usize;
-    crate::models::ckm::compact::march(&mut v, grid, B * (Z_END - Z_START), steps);
+    crate::models::ckm::compact::march(&mut v, grid, false, B * (Z_END - Z_START), steps);
     (v, 3 * steps as u64)
 }
 

@@ -23,12 +23,24 @@
 //! solver (`solve.rs`) starts this scheme from the exact solution once the floor's edges
 //! have spread over the orifice (the product solutions of a slot or rectangle, the chord
 //! quadrature of `disc.rs` for a disc), exact levels below; `auto` uses it for disc
-//! orifices, `method = "compact"` anywhere but in a silo periodic in y (no cyclic form here).
+//! orifices, `method = "compact"` anywhere.
+//!
+//! A silo periodic in y makes the y-lines rings: `M` and `D` wrap, the y-solves are cyclic
+//! tridiagonal (Sherman-Morrison, see [`CompactLine`]), and fourth order needs no reflection
+//! argument there (periodic data are smooth across the seam).
 
 use super::fd::Grid;
 
-/// `M - c D` on `n` cells with reflecting ends, factorised for Thomas sweeps; also applies
-/// `M` and `D` to a line.
+/// `M - c D` on `n` cells with reflecting ends, or on a ring of `n` cells (a periodic
+/// direction), factorised for Thomas sweeps; also applies `M` and `D` to a line.
+///
+/// On a ring the matrix is cyclic tridiagonal (`a = 10/12 + 2c` on the diagonal, `o = 1/12 - c`
+/// beside it and in the corners), solved by Sherman-Morrison as
+/// [`CyclicImplicit1d`](super::tridiagonal::CyclicImplicit1d) does: `B + u w^T` with
+/// `u = (g, 0, ..., 0, o)`, `w = (1, 0, ..., 0, o / g)`, `g = -a`, so that `B` is tridiagonal
+/// with the corners absorbed into its first and last diagonal entries; a solve is a Thomas
+/// sweep of `B` and `x - z (w.x) / (1 + w.z)` with `z = B^-1 u` kept. `n = 2` holds too (the
+/// one off-diagonal is `2 o`, half of it `B`'s and half the corner's).
 #[derive(Debug, Clone)]
 pub struct CompactLine {
     /// `c`: half the step over `h^2`.
@@ -37,36 +49,86 @@ pub struct CompactLine {
     off: f64,
     upper: Vec<f64>,
     inv_pivot: Vec<f64>,
+    /// On a ring: the Sherman-Morrison correction.
+    ring: Option<RingCorrection>,
+}
+
+/// The Sherman-Morrison part of a cyclic [`CompactLine`] solve.
+#[derive(Debug, Clone)]
+struct RingCorrection {
+    /// `B^-1 u`.
+    z: Vec<f64>,
+    /// `o / g`, the last component of `w`.
+    w_last: f64,
+    /// `1 / (1 + w.z)`.
+    inv_denominator: f64,
 }
 
 impl CompactLine {
-    /// Factorises `M - coef D` on `n >= 2` cells.
+    /// Factorises `M - coef D` on `n >= 2` cells between reflecting walls.
     pub fn new(n: usize, coef: f64) -> Self {
+        Self::factorise(n, coef, false)
+    }
+
+    /// Factorises `M - coef D` on a ring of `n >= 2` cells (a periodic direction).
+    pub fn new_ring(n: usize, coef: f64) -> Self {
+        Self::factorise(n, coef, true)
+    }
+
+    fn factorise(n: usize, coef: f64, ring: bool) -> Self {
+        assert!(n >= 2, "a compact line needs at least 2 cells");
         let off = 1.0 / 12.0 - coef;
+        let centre = 10.0 / 12.0 + 2.0 * coef;
+        let g = -centre;
         let mut upper = vec![0.0; n];
         let mut inv_pivot = vec![0.0; n];
         let mut prev_upper = 0.0;
         for i in 0..n {
-            // A wall row reflects its missing neighbour onto itself.
-            let walls = usize::from(i == 0) + usize::from(i + 1 == n);
-            let diag = 10.0 / 12.0 + 2.0 * coef + walls as f64 * off;
-            let left = if i == 0 { 0.0 } else { off };
+            let (first, last) = (i == 0, i + 1 == n);
+            let diag = if ring {
+                // The corners absorbed into B's first and last diagonal entries.
+                centre - if first { g } else { 0.0 } - if last { off * off / g } else { 0.0 }
+            } else {
+                // A wall row reflects its missing neighbour onto itself.
+                centre + (usize::from(first) + usize::from(last)) as f64 * off
+            };
+            let left = if first { 0.0 } else { off };
             let pivot = diag - left * prev_upper;
             inv_pivot[i] = 1.0 / pivot;
-            upper[i] = if i + 1 == n { 0.0 } else { off / pivot };
+            upper[i] = if last { 0.0 } else { off / pivot };
             prev_upper = upper[i];
         }
-        Self {
+        let mut line = Self {
             coef,
             off,
             upper,
             inv_pivot,
+            ring: None,
+        };
+        if ring {
+            let mut z = vec![0.0; n];
+            z[0] = g;
+            z[n - 1] = off;
+            line.solve_b(&mut z);
+            let w_last = off / g;
+            line.ring = Some(RingCorrection {
+                inv_denominator: 1.0 / (1.0 + z[0] + w_last * z[n - 1]),
+                w_last,
+                z,
+            });
         }
+        line
+    }
+
+    /// Whether the line is a ring (a periodic direction).
+    fn is_ring(&self) -> bool {
+        self.ring.is_some()
     }
 
     /// `v <- v + (M - c D)^-1 (2 c D v)`: one Crank-Nicolson step of the compact scheme on a
     /// line. `scratch` holds `v.len()` values.
     pub fn step(&self, v: &mut [f64], scratch: &mut [f64]) {
+        debug_assert!(!self.is_ring(), "the line step reflects at both ends");
         let n = v.len();
         let scratch = &mut scratch[..n];
         let two_c = 2.0 * self.coef;
@@ -86,8 +148,26 @@ impl CompactLine {
     }
 
     /// Solves `(M - c D) x = d` in place along the slow index of a row-major `nx`-wide array
-    /// (all columns at once, row by row).
-    fn solve_columns(&self, d: &mut [f64], nx: usize) {
+    /// (all columns at once, row by row); `scratch` holds `nx` values (used on a ring).
+    fn solve_columns(&self, d: &mut [f64], nx: usize, scratch: &mut [f64]) {
+        self.solve_b_columns(d, nx);
+        if let Some(ring) = &self.ring {
+            let ny = d.len() / nx;
+            let f = &mut scratch[..nx];
+            for ((f, &first), &last) in f.iter_mut().zip(&d[..nx]).zip(&d[(ny - 1) * nx..]) {
+                *f = (first + ring.w_last * last) * ring.inv_denominator;
+            }
+            for (row, &z) in d.chunks_exact_mut(nx).zip(&ring.z) {
+                for (x, &f) in row.iter_mut().zip(f.iter()) {
+                    *x -= f * z;
+                }
+            }
+        }
+    }
+
+    /// Solves `B x = d` (the matrix itself between walls) along the slow index of a row-major
+    /// `nx`-wide array.
+    fn solve_b_columns(&self, d: &mut [f64], nx: usize) {
         let ny = d.len() / nx;
         for x in &mut d[..nx] {
             *x *= self.inv_pivot[0];
@@ -111,6 +191,18 @@ impl CompactLine {
 
     /// Solves `(M - c D) x = d` in place on one line.
     fn solve(&self, d: &mut [f64]) {
+        self.solve_b(d);
+        if let Some(ring) = &self.ring {
+            let n = d.len();
+            let f = (d[0] + ring.w_last * d[n - 1]) * ring.inv_denominator;
+            for (x, z) in d.iter_mut().zip(&ring.z) {
+                *x -= f * z;
+            }
+        }
+    }
+
+    /// Solves `B x = d` in place on one line (the matrix itself between walls).
+    fn solve_b(&self, d: &mut [f64]) {
         let n = d.len();
         let mut prev = 0.0;
         for (x, inv) in d.iter_mut().zip(&self.inv_pivot) {
@@ -158,15 +250,23 @@ pub struct CnStepper {
 }
 
 impl CnStepper {
-    /// Steps of diffusion time `dtau` (d^2) on `grid`.
-    pub fn new(grid: Grid, dtau: f64) -> Self {
+    /// Steps of diffusion time `dtau` (d^2) on `grid`, its y-direction a ring when
+    /// `periodic_y` (3D only).
+    pub fn new(grid: Grid, dtau: f64, periodic_y: bool) -> Self {
         let three_d = grid.is_3d();
         let longest = grid.nx.max(grid.ny);
+        let y_line = |coef| {
+            if periodic_y {
+                CompactLine::new_ring(grid.ny, coef)
+            } else {
+                CompactLine::new(grid.ny, coef)
+            }
+        };
         Self {
             grid,
             dtau,
             cx: CompactLine::new(grid.nx, 0.5 * dtau / (grid.dx * grid.dx)),
-            cy: three_d.then(|| CompactLine::new(grid.ny, 0.5 * dtau / (grid.dy * grid.dy))),
+            cy: three_d.then(|| y_line(0.5 * dtau / (grid.dy * grid.dy))),
             scratch: vec![0.0; grid.len()],
             a: if three_d {
                 vec![0.0; grid.len()]
@@ -198,14 +298,22 @@ impl CnStepper {
             &mut self.tmp,
         );
         let (two_cx, two_cy) = (2.0 * cx.coef, 2.0 * cy.coef);
+        // The rows beside row j: reflected at walls, wrapped on a ring.
+        let ring = cy.is_ring();
+        let beside = |j: usize| {
+            if ring {
+                ((j + ny - 1) % ny * nx, (j + 1) % ny * nx)
+            } else {
+                (j.saturating_sub(1) * nx, (j + 1).min(ny - 1) * nx)
+            }
+        };
         // Right-hand side 2 (cx My Dx + cy Mx Dy) v: `a` = My (Dx v) by rows then columns,
         // `scratch` = Mx (Dy v) row by row.
         for j in 0..ny {
             second_difference(&v[j * nx..(j + 1) * nx], &mut a[j * nx..(j + 1) * nx]);
         }
         for j in 0..ny {
-            let below = j.saturating_sub(1) * nx;
-            let above = (j + 1).min(ny - 1) * nx;
+            let (below, above) = beside(j);
             let here = j * nx;
             for i in 0..nx {
                 line[i] = v[below + i] - 2.0 * v[here + i] + v[above + i];
@@ -215,8 +323,7 @@ impl CnStepper {
         }
         // My on the columns of `a`, combined into the right-hand side in `scratch`.
         for j in 0..ny {
-            let below = j.saturating_sub(1) * nx;
-            let above = (j + 1).min(ny - 1) * nx;
+            let (below, above) = beside(j);
             let here = j * nx;
             for i in 0..nx {
                 let my = (a[below + i] + 10.0 * a[here + i] + a[above + i]) / 12.0;
@@ -228,7 +335,7 @@ impl CnStepper {
         for j in 0..ny {
             cx.solve(&mut scratch[j * nx..(j + 1) * nx]);
         }
-        cy.solve_columns(scratch, nx);
+        cy.solve_columns(scratch, nx, line);
         for (x, d) in v.iter_mut().zip(scratch.iter()) {
             *x += d;
         }
@@ -236,9 +343,10 @@ impl CnStepper {
 }
 
 /// Marches `v` (cell-centre values on `grid`, row-major) by `steps` compact Crank-Nicolson
-/// steps over diffusion time `tau` (d^2): second order in the step, fourth in space.
-pub fn march_cn(v: &mut [f64], grid: Grid, tau: f64, steps: usize) {
-    let mut stepper = CnStepper::new(grid, tau / steps as f64);
+/// steps over diffusion time `tau` (d^2), y a ring when `periodic_y`: second order in the
+/// step, fourth in space.
+pub fn march_cn(v: &mut [f64], grid: Grid, periodic_y: bool, tau: f64, steps: usize) {
+    let mut stepper = CnStepper::new(grid, tau / steps as f64, periodic_y);
     for _ in 0..steps {
         stepper.step(v);
     }
@@ -252,6 +360,8 @@ pub fn march_cn(v: &mut [f64], grid: Grid, tau: f64, steps: usize) {
 #[derive(Debug, Clone)]
 pub struct CompactMarcher {
     grid: Grid,
+    /// Whether the y-direction is a ring.
+    periodic_y: bool,
     coarse: Vec<f64>,
     fine: Vec<f64>,
     /// Steppers of the last step's diffusion time and of its half, kept while it repeats.
@@ -260,10 +370,11 @@ pub struct CompactMarcher {
 
 impl CompactMarcher {
     /// A march from `start` (cell-centre values on `grid`, row-major: smooth data, point
-    /// values of the solution).
-    pub fn new(grid: Grid, start: Vec<f64>) -> Self {
+    /// values of the solution), y a ring when `periodic_y`.
+    pub fn new(grid: Grid, periodic_y: bool, start: Vec<f64>) -> Self {
         Self {
             grid,
+            periodic_y,
             fine: start.clone(),
             coarse: start,
             steppers: None,
@@ -275,8 +386,8 @@ impl CompactMarcher {
     pub fn step(&mut self, dtau: f64) {
         if self.steppers.as_ref().is_none_or(|(c, _)| c.dtau() != dtau) {
             self.steppers = Some((
-                CnStepper::new(self.grid, dtau),
-                CnStepper::new(self.grid, 0.5 * dtau),
+                CnStepper::new(self.grid, dtau, self.periodic_y),
+                CnStepper::new(self.grid, 0.5 * dtau, self.periodic_y),
             ));
         }
         let (coarse, fine) = self.steppers.as_mut().expect("set just above");
@@ -293,13 +404,13 @@ impl CompactMarcher {
     }
 }
 
-/// Marches `v` over diffusion time `tau` (d^2) to fourth order in the step too: Richardson
-/// extrapolation `(4 u_{2 steps} - u_{steps}) / 3` of [`march_cn`]. Costs three marches of
-/// `steps`.
-pub fn march(v: &mut [f64], grid: Grid, tau: f64, steps: usize) {
+/// Marches `v` over diffusion time `tau` (d^2), y a ring when `periodic_y`, to fourth order
+/// in the step too: Richardson extrapolation `(4 u_{2 steps} - u_{steps}) / 3` of
+/// [`march_cn`]. Costs three marches of `steps`.
+pub fn march(v: &mut [f64], grid: Grid, periodic_y: bool, tau: f64, steps: usize) {
     let mut coarse = v.to_vec();
-    march_cn(&mut coarse, grid, tau, steps);
-    march_cn(v, grid, tau, 2 * steps);
+    march_cn(&mut coarse, grid, periodic_y, tau, steps);
+    march_cn(v, grid, periodic_y, tau, 2 * steps);
     for (f, c) in v.iter_mut().zip(&coarse) {
         *f = (4.0 * *f - c) / 3.0;
     }
@@ -324,7 +435,7 @@ mod tests {
         let mut d: Vec<f64> = mx.iter().zip(&dx).map(|(m, l)| m - c * l).collect();
         let mut cols = d.clone();
         line.solve(&mut d);
-        line.solve_columns(&mut cols, 1);
+        line.solve_columns(&mut cols, 1, &mut [0.0]);
         for i in 0..n {
             assert!(
                 (d[i] - x[i]).abs() < 1e-13,
@@ -334,6 +445,50 @@ mod tests {
             );
             assert!((cols[i] - x[i]).abs() < 1e-13);
         }
+    }
+
+    #[test]
+    fn the_ring_line_solves_its_circulant_matrix() {
+        // d = (M - c D) x with both operators wrapped, solved back by the Sherman-Morrison
+        // factorisation, for n = 2 (both neighbours the one other cell) and longer rings, on
+        // one line and as columns of a 3-wide array.
+        for n in [2usize, 3, 9] {
+            let c = 0.37;
+            let line = CompactLine::new_ring(n, c);
+            let x: Vec<f64> = (0..n)
+                .map(|i| (i as f64 * 0.7).sin() + 0.1 * i as f64)
+                .collect();
+            let d: Vec<f64> = (0..n)
+                .map(|i| {
+                    let (l, r) = (x[(i + n - 1) % n], x[(i + 1) % n]);
+                    (l + 10.0 * x[i] + r) / 12.0 - c * (l - 2.0 * x[i] + r)
+                })
+                .collect();
+            let mut one = d.clone();
+            line.solve(&mut one);
+            let mut cols: Vec<f64> = d.iter().flat_map(|&v| [v, 2.0 * v, -v]).collect();
+            line.solve_columns(&mut cols, 3, &mut [0.0; 3]);
+            for i in 0..n {
+                assert!((one[i] - x[i]).abs() < 1e-13, "n {n}, {i}: {}", one[i]);
+                for (k, scale) in [1.0, 2.0, -1.0].into_iter().enumerate() {
+                    assert!((cols[3 * i + k] - scale * x[i]).abs() < 1e-13);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn ring_steps_keep_the_flux() {
+        let grid = Grid {
+            nx: 30,
+            ny: 20,
+            dx: 0.5,
+            dy: 0.7,
+        };
+        let mut v: Vec<f64> = (0..grid.len()).map(|k| ((k * 7919) % 13) as f64).collect();
+        let before = grid.flux(&v);
+        march(&mut v, grid, true, 50.0, 300);
+        assert!((grid.flux(&v) / before - 1.0).abs() < 1e-13);
     }
 
     #[test]
@@ -348,8 +503,8 @@ mod tests {
             .map(|k| (k as f64 * 0.37).sin() + 2.0)
             .collect();
         let mut whole = start.clone();
-        march(&mut whole, grid, 12.0, 20);
-        let mut marcher = CompactMarcher::new(grid, start);
+        march(&mut whole, grid, false, 12.0, 20);
+        let mut marcher = CompactMarcher::new(grid, false, start);
         for _ in 0..20 {
             marcher.step(12.0 / 20.0);
         }
@@ -370,7 +525,7 @@ mod tests {
         };
         let mut v: Vec<f64> = (0..grid.len()).map(|k| ((k * 7919) % 13) as f64).collect();
         let before = grid.flux(&v);
-        march(&mut v, grid, 50.0, 300);
+        march(&mut v, grid, false, 50.0, 300);
         assert!((grid.flux(&v) / before - 1.0).abs() < 1e-13);
     }
 }

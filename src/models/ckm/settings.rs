@@ -115,12 +115,6 @@ impl ModelTable for CkmSpec {
                 ],
             )
         })?;
-        if method == CkmMethod::Compact && silo.periodic_y() {
-            return Err(bad(
-                field(path, "method"),
-                "compact has walls through the thickness; in a silo periodic in y use adi",
-            ));
-        }
         let source = choose(
             field(path, "source"),
             "source",

@@ -40,12 +40,6 @@ pub(super) fn solve(
             (Box::new(field), text, updates)
         }
         (CkmMethod::Compact, _) => {
-            if silo.periodic_y() {
-                return Err(cfg.invalid(
-                    "method",
-                    "compact has walls through the thickness; in a silo periodic in y use adi",
-                ));
-            }
             let grid = default_grid(cfg, silo);
             let dz = cfg.dz.unwrap_or(COMPACT_DZ * grid.dx);
             let (field, updates, z_exact) =
@@ -205,10 +199,11 @@ fn solve_fd(
 }
 
 /// `auto` without an exact solution (a disc orifice): ADI (3D) or Crank-Nicolson (2D) with
-/// dz = dx, the grid doubled from 16 cells until the Richardson estimate of the error at the
-/// requested heights is below the tolerance; between walls only the first pair (16 and 32
-/// cells) is tried, then the compact scheme ([`solve_auto_compact`]), which has no cyclic
-/// form for a silo periodic in y.
+/// dz = dx on 16 and 32 cells, kept if their Richardson estimate of the error at the requested
+/// heights is below the tolerance (the cheapest answer to a loose tolerance: 16^2 and 32^2 ADI
+/// cost 0.5 ms, the compact ladder's first pair tens of ms); else the compact scheme
+/// ([`solve_auto_compact`]), which reaches any tolerance on far fewer cells, between walls and
+/// in a silo periodic in y alike.
 fn solve_auto_fd(
     cfg: &CkmConfig,
     silo: &Silo,
@@ -216,7 +211,6 @@ fn solve_auto_fd(
     top: f64,
     every_step: bool,
 ) -> Result<(GridField, u64, String)> {
-    let walled = !silo.periodic_y();
     let method = if silo.is_3d() {
         FdMethod::Adi
     } else {
@@ -227,54 +221,34 @@ fn solve_auto_fd(
     } else {
         heights.to_vec()
     };
-    let mut cells = 16usize;
-    let mut previous: Option<GridField> = None;
-    let mut updates = 0;
-    const MAX_CELLS: usize = 4096;
-    loop {
+    let solve_on = |cells: usize, heights: &[f64], every_step: bool| {
         let grid = grid_with_cells(silo, cells);
-        let (field, work) = solve_fd(
-            cfg,
-            silo,
-            (method, grid, grid.dx),
-            &probe_heights,
-            top,
-            false,
-        )?;
-        updates += work;
-        if let Some(coarse) = &previous {
-            let estimate = richardson_estimate(coarse, &field, &probe_heights);
-            if estimate < cfg.tolerance {
-                let (field, work) = if every_step {
-                    solve_fd(cfg, silo, (method, grid, grid.dx), heights, top, true)?
-                } else {
-                    (field, 0)
-                };
-                updates += work;
-                let text = format!(
-                    "auto: {} on {}x{} cells, dz = {:.4} d, estimated error {estimate:.2e}",
-                    method.name(),
-                    grid.nx,
-                    grid.ny,
-                    grid.dx
-                );
-                return Ok((field, updates, text));
-            }
-            if walled {
-                // Between walls the first pair of second-order grids is tried only because it
-                // is cheapest where it suffices (a loose tolerance: 16^2 and 32^2 ADI cost
-                // 0.5 ms, the compact ladder's first pair tens of ms); beyond it the compact
-                // scheme reaches any tolerance on far fewer cells.
-                let (field, more, text) = solve_auto_compact(cfg, silo, heights, top, every_step)?;
-                return Ok((field, updates + more, text));
-            }
-            if cells * 2 > MAX_CELLS || (silo.is_3d() && cells * 2 > 512) {
-                return Err(tolerance_not_reached(cfg, estimate, cells));
-            }
-        }
-        previous = Some(field);
-        cells *= 2;
+        solve_fd(cfg, silo, (method, grid, grid.dx), heights, top, every_step)
+    };
+    let (coarse, coarse_work) = solve_on(16, &probe_heights, false)?;
+    let (fine, fine_work) = solve_on(32, &probe_heights, false)?;
+    let mut updates = coarse_work + fine_work;
+    let estimate = richardson_estimate(&coarse, &fine, &probe_heights);
+    if estimate >= cfg.tolerance {
+        let (field, more, text) = solve_auto_compact(cfg, silo, heights, top, every_step)?;
+        return Ok((field, updates + more, text));
     }
+    let field = if every_step {
+        let (field, work) = solve_on(32, heights, true)?;
+        updates += work;
+        field
+    } else {
+        fine
+    };
+    let grid = field.grid;
+    let text = format!(
+        "auto: {} on {}x{} cells, dz = {:.4} d, estimated error {estimate:.2e}",
+        method.name(),
+        grid.nx,
+        grid.ny,
+        grid.dx
+    );
+    Ok((field, updates, text))
 }
 
 /// A grid of square cells, `cells_across_shorter` across the shorter horizontal side.
@@ -512,7 +486,11 @@ fn solve_compact(
         data.push(exact(z)?);
         updates += grid.len() as u64;
     }
-    let mut marcher = CompactMarcher::new(grid, data.last().expect("z_exact is a level").clone());
+    let mut marcher = CompactMarcher::new(
+        grid,
+        silo.periodic_y(),
+        data.last().expect("z_exact is a level").clone(),
+    );
     let mut v = vec![0.0; grid.len()];
     let constant_b = cfg.b.is_constant().then(|| cfg.b.at(0.0));
     let mut z = z_exact;
