@@ -246,11 +246,40 @@ impl MoveFilter {
         self.bands.iter().any(|b| b[0] <= z && z <= b[1])
     }
 
-    /// Whether some band meets the heights `lo..=hi` (d).
+    /// The bands that meet the heights `lo..=hi` (d): none, exactly one (so that a move
+    /// within `lo..=hi` is tested against it alone), or several.
     #[inline]
-    pub fn meets(&self, lo: f64, hi: f64) -> bool {
-        self.bands.iter().any(|b| b[0] <= hi && lo <= b[1])
+    pub fn bands_meeting(&self, lo: f64, hi: f64) -> BandsMet {
+        let mut met = self.bands.iter().filter(|b| b[0] <= hi && lo <= b[1]);
+        match (met.next(), met.next()) {
+            (None, _) => BandsMet::None,
+            (Some(&band), None) => BandsMet::One(band),
+            (Some(_), Some(_)) => BandsMet::Several,
+        }
     }
+
+    /// Whether the bands `met` (from [`Self::bands_meeting`]) hold height `z` (d).
+    #[inline(always)]
+    pub fn in_met(&self, met: BandsMet, z: f64) -> bool {
+        match met {
+            BandsMet::None => false,
+            BandsMet::One(b) => b[0] <= z && z <= b[1],
+            BandsMet::Several => self.in_bands(z),
+        }
+    }
+}
+
+/// Which of a [`MoveFilter`]'s bands meet a range of heights (a shift's reach): testing a
+/// move against the one band its shift can reach, not against every band, is what keeps the
+/// recording of a profile's bands cheap per particle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BandsMet {
+    /// No band.
+    None,
+    /// Exactly this band `[lo, hi]` (d).
+    One([f64; 2]),
+    /// More than one band (or no bound asked for): test them all.
+    Several,
 }
 
 /// Whether step `n` (counted from 1) is one of every `p`-th from the first, for some period
@@ -561,4 +590,39 @@ pub fn clock_volume_per_particle(silo: &Silo, count: usize, top: f64) -> f64 {
         None => (2.0 / 3f64.sqrt(), silo.width()),
     };
     bulk_density * cross_section * top / count.max(1) as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_band_a_reach_meets_decides_as_every_band_would() {
+        // Bands about 5, 10 and 10.6 d (half 0.5): a reach meeting none, one, or the two
+        // overlapping ones; within the reach the met bands hold a height exactly when some
+        // band does.
+        let filter = MoveFilter::about_heights(&[5.0, 10.0, 10.6], 0.5);
+        assert_eq!(filter.bands_meeting(6.0, 9.0), BandsMet::None);
+        assert!(
+            matches!(filter.bands_meeting(3.0, 6.0), BandsMet::One(b) if b[0] < 4.5 && b[1] > 5.5)
+        );
+        assert_eq!(filter.bands_meeting(9.0, 10.2), BandsMet::Several);
+        for (lo, hi) in [
+            (6.0, 9.0),
+            (3.0, 6.0),
+            (9.0, 10.2),
+            (10.9, 12.0),
+            (0.0, 20.0),
+        ] {
+            let met = filter.bands_meeting(lo, hi);
+            for k in 0..=200 {
+                let z = lo + (hi - lo) * k as f64 / 200.0;
+                assert_eq!(
+                    filter.in_met(met, z),
+                    filter.in_bands(z),
+                    "{z} in {lo}..{hi}"
+                );
+            }
+        }
+    }
 }

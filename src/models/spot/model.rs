@@ -6,8 +6,8 @@ use super::sink::{ShiftSink, SplitSink};
 use super::state::SpotState;
 use crate::error::{Error, Result};
 use crate::model::{
-    Model, Move, MoveFilter, Needs, ParticleSet, Request, StepInfo, StepTotals, StopReason, Tracer,
-    View, WorkCounters,
+    BandsMet, Model, Move, MoveFilter, Needs, ParticleSet, Request, StepInfo, StepTotals,
+    StopReason, Tracer, View, WorkCounters,
 };
 use crate::rng::SimRng;
 use crate::silo::Silo;
@@ -149,7 +149,7 @@ impl Model for SpotModel {
                 filter: &self.filter,
                 all: self.filter.moves_on_step(n),
                 totals: self.totals_now.then_some(&mut self.totals),
-                meets_bands: true,
+                near: BandsMet::Several,
             };
             state.step_into(rng, &mut recorder);
             self.moves = recorder.moves;
@@ -283,9 +283,9 @@ struct Recorder<'a> {
     all: bool,
     /// Where this step's moves are summed, if its particle-steps are read.
     totals: Option<&'a mut StepTotals>,
-    /// Whether the shift (or relaxation) being recorded can reach a band, as `wants` last
-    /// said; true where no bound was asked for.
-    meets_bands: bool,
+    /// The bands the shift (or relaxation) being recorded can reach, as `wants` last said;
+    /// all of them where no bound was asked for.
+    near: BandsMet,
 }
 
 impl ShiftSink for Recorder<'_> {
@@ -293,18 +293,20 @@ impl ShiftSink for Recorder<'_> {
     fn wants(&mut self, lo: f64, hi: f64) -> bool {
         // The shift's moves need testing against the bands only if its reach meets one (on
         // a step whose particle-steps are summed, every shift is wanted).
-        self.meets_bands = self.filter.meets(lo, hi);
-        self.all || self.totals.is_some() || self.meets_bands
+        self.near = self.filter.bands_meeting(lo, hi);
+        self.all || self.totals.is_some() || self.near != BandsMet::None
     }
 
-    #[inline]
+    // Always inlined into the shift loop: it runs once a particle, and as a call its
+    // register saves cost as much as the test (issue 35 item 4).
+    #[inline(always)]
     fn record(&mut self, id: u32, from: [f64; 3], to: [f64; 3]) {
         let (from, to) = (Point3::from(from), Point3::from(to));
         if let Some(totals) = self.totals.as_deref_mut() {
             totals.add(id, &from, &to);
         }
         // The midpoint as the probes compute it (nalgebra::center).
-        if self.all || (self.meets_bands && self.filter.in_bands((from.z + to.z) * 0.5)) {
+        if self.all || self.filter.in_met(self.near, (from.z + to.z) * 0.5) {
             self.moves.push(Move { id, from, to });
         }
     }
@@ -321,7 +323,7 @@ impl<'a> SplitSink for Recorder<'a> {
             filter: self.filter,
             all: self.all || self.totals.is_some(),
             totals: None,
-            meets_bands: true,
+            near: BandsMet::Several,
         }
     }
 
@@ -332,7 +334,7 @@ impl<'a> SplitSink for Recorder<'a> {
             return;
         }
         // The part's moves, each tested against the bands as it is taken back.
-        self.meets_bands = true;
+        self.near = BandsMet::Several;
         for m in part.moves {
             self.record(
                 m.id,
