@@ -18,6 +18,8 @@ pub mod optimise;
 pub mod output;
 pub mod parameters;
 pub mod problem;
+pub mod residuals;
+pub mod sandwich;
 pub mod spec;
 pub mod uncertainty;
 
@@ -33,9 +35,10 @@ use crate::scene::Scene;
 use nalgebra::DMatrix;
 use optimise::{Ending, Objective};
 use problem::{Evaluation, Problem};
+use sandwich::curvature;
 use spec::{Method, deterministic};
 use std::cell::RefCell;
-use uncertainty::{bootstrap, curvature};
+use uncertainty::bootstrap;
 
 /// A fitted parameter's result.
 #[derive(Debug, Clone)]
@@ -56,6 +59,8 @@ pub struct Fitted {
     pub scale: &'static str,
     /// Whether the value lies at (within 1e-6 of the range from) a bound.
     pub at_bound: bool,
+    /// Whether the interval was clipped at a bound (it reached past it).
+    pub clipped: bool,
 }
 
 /// What a fit found.
@@ -88,6 +93,10 @@ pub struct FitResult {
     pub profiles: Vec<(f64, ProfileTriple)>,
     /// Replicas behind the best evaluation.
     pub confirm_replicas: usize,
+    /// A stochastic model's effective (long-run) b (d) at the fitted values, and its 95 %
+    /// interval from the refits' estimates when they give one: the walk's own parameters
+    /// are not b.
+    pub effective_b: Option<(f64, Option<(f64, f64)>)>,
 }
 
 /// The reference's, the start's and the fit's profile at one height.
@@ -242,7 +251,19 @@ pub fn fit(
     } else {
         bootstrap(&problem, &best_search, replicas)?
     };
-    let (values, intervals, correlation, how) = uncertainty;
+    let effective_b = if deterministic(kind) {
+        None
+    } else {
+        Some(effective_b(&problem, &uncertainty)?)
+    };
+    let uncertainty::Uncertainty {
+        values,
+        intervals,
+        clipped,
+        correlation,
+        how,
+        ..
+    } = uncertainty;
     let confirm_replicas = if deterministic(kind) {
         1
     } else {
@@ -277,7 +298,8 @@ pub fn fit(
                 unit: p.unit,
                 start: p.start,
                 value: values[i],
-                interval: intervals.as_ref().map(|iv| iv[i]),
+                interval: intervals[i],
+                clipped: clipped[i],
                 bounds: p.bounds,
                 scale: p.scale.name(),
                 at_bound: !(1e-6..=1.0 - 1e-6).contains(&x),
@@ -300,7 +322,29 @@ pub fn fit(
         fitted_scene: problem.text_at(&values, false)?,
         profiles,
         confirm_replicas,
+        effective_b,
     })
+}
+
+/// The fitted model's nominal b (d, a spot walk's long-run b, a void lattice's geometric b) at
+/// the fitted values, and its Student-t interval over the refits' estimates (three or more).
+fn effective_b(
+    problem: &Problem,
+    u: &uncertainty::Uncertainty,
+) -> Result<(f64, Option<(f64, f64)>)> {
+    let b_at = |values: &[f64]| -> Result<f64> {
+        Ok(problem.scene_at(values, 1)?.models[problem.fitted].nominal_b())
+    };
+    let b = b_at(&u.values)?;
+    if u.estimates.len() < 3 || u.intervals.iter().all(Option::is_none) {
+        return Ok((b, None));
+    }
+    let bs: Vec<f64> = u.estimates.iter().map(|e| b_at(e)).collect::<Result<_>>()?;
+    let k = bs.len() as f64;
+    let mean = bs.iter().sum::<f64>() / k;
+    let sd = (bs.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (k - 1.0)).sqrt();
+    let half = uncertainty::t_975(k - 1.0) * sd;
+    Ok((b, Some((b - half, b + half))))
 }
 
 /// The refusal of a fit whose objective is not finite at the start `start_values`, the

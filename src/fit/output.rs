@@ -300,9 +300,14 @@ fn report(scene: &Scene, fit: &FitResult, charts: &[(String, String)]) -> String
             sig(p.value, 6),
             if p.at_bound { " (at a bound)" } else { "" },
             p.interval.map_or("none".into(), |(l, h)| format!(
-                "[{}, {}]",
+                "[{}, {}]{}",
                 sig(l, 4),
-                sig(h, 4)
+                sig(h, 4),
+                if p.clipped {
+                    " (clipped at a bound)"
+                } else {
+                    ""
+                }
             )),
             sig(p.bounds.0, 4),
             sig(p.bounds.1, 4),
@@ -310,6 +315,18 @@ fn report(scene: &Scene, fit: &FitResult, charts: &[(String, String)]) -> String
         );
     }
     md += &format!("\n{}.\n\n", fit.uncertainty);
+    if let Some((b, interval)) = fit.effective_b {
+        md += &format!(
+            "Effective (long-run) b of the fitted {} at the fitted values: {} d{} (the parameters above are the model's own, not b).\n\n",
+            fit.model,
+            sig(b, 4),
+            interval.map_or(String::new(), |(l, h)| format!(
+                ", 95 % interval [{}, {}] d over the refits",
+                sig(l, 4),
+                sig(h, 4)
+            ))
+        );
+    }
     if let Some(c) = &fit.correlation {
         let mut strong = Vec::new();
         for i in 0..c.nrows() {

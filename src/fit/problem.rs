@@ -64,10 +64,20 @@ pub struct Evaluation {
     pub terms: Vec<f64>,
     /// Residuals entering the objective (bins of a profile count one each).
     pub residuals: usize,
+    /// The objective's residuals one by one, weighted (their squares sum to the objective
+    /// for a deterministic model): a per-height distance term's bins, a target term's one.
+    pub pieces: Vec<f64>,
+    /// The group of each piece (a term at one height): neighbours in a group are
+    /// neighbouring bins, whose errors may be correlated.
+    pub groups: Vec<usize>,
     /// Why the objective is infinite, if it is.
     pub note: String,
     /// The scores of the evaluation.
     pub scores: Vec<Score>,
+    /// Per piece, `(sigma, d dx / sigma)` of its bin ([`super::residuals::Bin`], both
+    /// weighted as the piece; zeros for a target term's piece): how the reference's
+    /// normalisation by its own flux moves it.
+    pub flux: Vec<(f64, f64)>,
 }
 
 /// The fit's problem: the scene, what each evaluation needs, and the log of evaluations.
@@ -103,6 +113,9 @@ pub struct Problem<'a> {
     /// Whether to print a line per evaluation.
     progress: bool,
 }
+
+/// The objective's pieces, their groups and their flux shares (as [`Evaluation`] holds them).
+type Pieces = (Vec<f64>, Vec<usize>, Vec<(f64, f64)>);
 
 /// The `[[model]]` array of tables of a scene document, mutable.
 fn model_tables(doc: &mut DocumentMut) -> Option<&mut toml_edit::ArrayOfTables> {
@@ -412,6 +425,9 @@ impl<'a> Problem<'a> {
                     objective: f64::INFINITY,
                     terms: vec![f64::NAN; self.spec.objective.len()],
                     residuals: 0,
+                    pieces: Vec::new(),
+                    groups: Vec::new(),
+                    flux: Vec::new(),
                     note: e.to_string(),
                     scores: Vec::new(),
                 },
@@ -491,7 +507,9 @@ impl<'a> Problem<'a> {
             o.profiles.iter().map(|(h, b)| (*h, b.len())).collect()
         });
         let squared = self.squared_distances(&outcomes);
-        let (terms, residuals, note) = self.objective(&scores, &squared, &bins);
+        let by_bin = self.bin_residuals(&outcomes);
+        let (terms, residuals, note, (pieces, groups, flux)) =
+            self.objective(&scores, &squared, &by_bin, &bins);
         let objective = if note.is_empty() {
             terms.iter().sum()
         } else {
@@ -505,6 +523,9 @@ impl<'a> Problem<'a> {
             residuals,
             note,
             scores,
+            pieces,
+            groups,
+            flux,
         }
     }
 
@@ -548,14 +569,16 @@ impl<'a> Problem<'a> {
     }
 
     /// Each term's weighted sum of squared residuals (for `mean_flow_l2` and `data_l2` the
-    /// unclipped debiased squared distances), the number of residuals, and what is missing
-    /// (empty when every score was there).
+    /// unclipped debiased squared distances), the number of residuals, what is missing
+    /// (empty when every score was there), and the weighted residuals one by one with their
+    /// groups (`by_bin`'s bins for a per-height term, else the term's one residual).
     fn objective(
         &self,
         scores: &[Score],
         squared: &[(&'static str, f64, f64)],
+        by_bin: &[(&'static str, f64, Vec<super::residuals::Bin>)],
         bins: &[(f64, usize)],
-    ) -> (Vec<f64>, usize, String) {
+    ) -> (Vec<f64>, usize, String, Pieces) {
         let model = self.spec.model.as_str();
         let reference_name = self
             .reference
@@ -572,6 +595,7 @@ impl<'a> Problem<'a> {
             })
         };
         let (mut terms, mut count, mut missing) = (Vec::new(), 0, Vec::new());
+        let (mut pieces, mut groups, mut flux) = (Vec::new(), Vec::new(), Vec::new());
         for t in &self.spec.objective {
             let residual = Residual::of(&t.score).expect("validated");
             let heights: Vec<Option<f64>> = if PER_HEIGHT.contains(&t.score.as_str()) {
@@ -619,6 +643,28 @@ impl<'a> Problem<'a> {
                     continue;
                 }
                 sum += t.weight * unclipped.filter(|d| d.is_finite()).unwrap_or(r * r);
+                let group = groups.last().map_or(0, |g| g + 1);
+                let own = h.and_then(|h| {
+                    by_bin
+                        .iter()
+                        .find(|(name, at, v)| {
+                            *name == t.score && (at - h).abs() < 1e-9 && !v.is_empty()
+                        })
+                        .map(|b| b.2.clone())
+                });
+                let root = t.weight.sqrt();
+                let own = own.unwrap_or_else(|| {
+                    vec![super::residuals::Bin {
+                        r,
+                        sigma: 0.0,
+                        flux: 0.0,
+                    }]
+                });
+                for b in own {
+                    pieces.push(root * b.r);
+                    groups.push(group);
+                    flux.push((b.sigma / root, b.flux * root));
+                }
                 count += match (residual, h) {
                     (Residual::Distance | Residual::ChiSquared, Some(h)) => bins
                         .iter()
@@ -634,7 +680,7 @@ impl<'a> Problem<'a> {
         } else {
             format!("not scored: {}", missing.join(", "))
         };
-        (terms, count, note)
+        (terms, count, note, (pieces, groups, flux))
     }
 
     /// The reference model's outcomes (empty when the reference is data).

@@ -38,6 +38,10 @@ pub struct FitSpec {
     /// with four or more replicas per evaluation).
     #[serde(default = "default_bootstrap")]
     pub bootstrap: usize,
+    /// Refits of the design about a stochastic optimum from fresh seeds, whose minima's
+    /// spread (with the search's own) gives the intervals (two or more for an interval).
+    #[serde(default = "default_refits")]
+    pub refits: usize,
     /// Relative step (of each parameter's range on its scale) of the design about a
     /// stochastic optimum, from which the bootstrap's quadratic surface is fitted.
     #[serde(default = "default_design_step")]
@@ -87,6 +91,9 @@ fn default_confirm() -> usize {
 }
 fn default_bootstrap() -> usize {
     200
+}
+fn default_refits() -> usize {
+    4
 }
 fn default_design_step() -> f64 {
     0.1
@@ -223,6 +230,12 @@ impl FitSpec {
             }
             if self.bootstrap > 10_000 {
                 return Err(bad("fit.bootstrap", "must lie in [0, 10000] resamples"));
+            }
+            if self.refits > 100 {
+                return Err(bad(
+                    "fit.refits",
+                    format!("must lie in [0, 100] refits (got {})", self.refits),
+                ));
             }
         }
         if !(self.design_step > 0.0 && self.design_step <= 0.25) {
