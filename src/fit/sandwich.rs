@@ -258,20 +258,26 @@ mod tests {
 
     #[test]
     fn correlated_neighbours_widen_the_interval() {
-        // Residuals in runs of equal sign (lag-one correlation high) in one group: the
-        // middle takes the neighbours' products, which for a constant gradient add up.
-        let r: Vec<f64> = (0..64)
-            .map(|k| if (k / 4) % 2 == 0 { 1.0 } else { -1.0 })
-            .collect();
-        let grads = vec![vec![1.0]; 64];
-        let hess = DMatrix::from_element(1, 1, 128.0);
-        let none = [(0.0, 0.0); 64];
-        let one = sandwich(&hess, &r, &grads, &[0; 64], &none).unwrap();
-        let apart = sandwich(&hess, &r, &grads, &(0..64).collect::<Vec<_>>(), &none).unwrap();
-        assert!(one.lags >= 2 && one.rho > 0.7, "{one:?}");
-        assert!(
-            one.cov[(0, 0)] > 2.0 * apart.cov[(0, 0)],
-            "{one:?} {apart:?}"
-        );
+        // Residuals r_k = (z_k + z_{k+1}) / sqrt 2 of 400 fixed standard normal draws: lag-one
+        // correlation 0.5, so the score's variance with a constant gradient is twice the
+        // independent one's; Bartlett weights over the chosen lags recover most of that
+        // (their lag-one weight is 1 - 1 / (lags + 1)); the estimate's own relative standard
+        // deviation over 10 lags of 400 points is about 0.2 (2 x 10 x 2/3 / 400, square-rooted,
+        // times the ratio), so the ratio is checked in [1.4, 3.0], 3 deviations about 2 and
+        // still apart from 1. In groups of one the lags vanish.
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = crate::rng::SimRng::seed_from_u64(3);
+        let z: Vec<f64> = (0..401).map(|_| StandardNormal.sample(&mut rng)).collect();
+        let r: Vec<f64> = (0..400).map(|k| (z[k] + z[k + 1]) / 2f64.sqrt()).collect();
+        let grads = vec![vec![1.0]; 400];
+        let hess = DMatrix::from_element(1, 1, 800.0);
+        let none = [(0.0, 0.0); 400];
+        let one = sandwich(&hess, &r, &grads, &[0; 400], &none).unwrap();
+        let apart = sandwich(&hess, &r, &grads, &(0..400).collect::<Vec<_>>(), &none).unwrap();
+        assert!(one.lags >= 2 && (one.rho - 0.5).abs() < 0.15, "{one:?}");
+        assert_eq!(apart.lags, 0);
+        let ratio = one.cov[(0, 0)] / apart.cov[(0, 0)];
+        assert!(ratio > 1.4 && ratio < 3.0, "{ratio} {one:?} {apart:?}");
     }
 }
