@@ -85,6 +85,8 @@ fn job(model: usize, replica: usize) -> JobOutcome {
         paths: Vec::new(),
         particles: Vec::new(),
         diffusion: Vec::new(),
+        passages: Vec::new(),
+        profile_steps: Vec::new(),
         interface_points: Vec::new(),
         predicts_particles: true,
         slab_columns: false,
@@ -519,7 +521,9 @@ fn b_p_of(jobs: &[JobOutcome]) -> (f64, f64) {
         j
     }));
     let scored = Diffusion.score(&Outcomes::new(&s, &all, None));
-    let b_p = find(&scored, "a", "b_p", None);
+    // The snapshots feed the cell rule (the first-passage b_p has its own test, in
+    // src/compare/scores/first_passage.rs).
+    let b_p = find(&scored, "a", "b_p_cell", None);
     (b_p.value, b_p.ci95.unwrap_or(f64::NAN))
 }
 

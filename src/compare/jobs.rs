@@ -7,9 +7,9 @@ use crate::driver::{self, ModelRun};
 use crate::error::{Error, Result};
 use crate::model::{Model, Needs, ParticleSet};
 use crate::models::spot::Packing;
-use crate::probe::diffusion::{Diffusion, DiffusionSample};
+use crate::probe::diffusion::{Diffusion, DiffusionSample, FirstPassages};
 use crate::probe::packing::{PackingBox, PackingProbe};
-use crate::probe::profile::VelocityProfile;
+use crate::probe::profile::{StepProfiles, VelocityProfile};
 use crate::probe::streamline::Streamlines;
 use crate::probe::tracers::Tracers;
 use crate::probe::velocity_map::{MapGrid, VelocityMap};
@@ -46,6 +46,13 @@ pub struct JobOutcome {
     pub particles: Vec<([f64; 3], [f64; 3])>,
     /// Diffusion snapshots of the window's particles.
     pub diffusion: Vec<Vec<DiffusionSample>>,
+    /// First passages of the window's particles through the ladder of drops (rung 0 is every
+    /// particle at its start): drop is the rung's (d), dx the displacement there (d).
+    pub passages: Vec<DiffusionSample>,
+    /// A one-run model's (a DEM's) profiles step by step: per step, per profile height, the
+    /// summed downward displacement per bin (d, unnormalised; the bins of `profiles`). Empty
+    /// for the other models.
+    pub profile_steps: Vec<Vec<Vec<f64>>>,
     /// CKM interface tracers at the end: (interface, x [d], z [d]).
     pub interface_points: Vec<(usize, f64, f64)>,
     /// Whether the model moves particles (so has particle diffusion and mixing).
@@ -304,6 +311,15 @@ fn plan_probes(scene: &Scene, model: usize, needs: Needs) -> ProbePlan {
             scene.silo.thickness(),
             bin,
         )));
+        // A DEM is one run: its steps, kept apart, give the reference's own noise.
+        if scene.models[model].kind() == "dem" {
+            probes.push(Box::new(StepProfiles::new(
+                heights(scene).0,
+                scene.silo.width(),
+                scene.silo.thickness(),
+                bin,
+            )));
+        }
     }
     let is_ckm = scene.models[model].kind() == "ckm";
     let seeds = streamline_seeds(scene);
@@ -344,6 +360,12 @@ fn plan_probes(scene: &Scene, model: usize, needs: Needs) -> ProbePlan {
             d.z,
             scene.drained,
             DIFFUSION_SNAPSHOTS,
+        )));
+        probes.push(Box::new(FirstPassages::new(
+            d.x,
+            d.z,
+            d.above,
+            d.fit_to.unwrap_or(f64::INFINITY),
         )));
     }
     if let (true, Some(p), false) = (
@@ -406,6 +428,9 @@ fn run_one(
     let paths = group_paths(&plan, &all_paths);
     let diffusion =
         table("diffusion_samples").map_or(vec![Vec::new(); DIFFUSION_SNAPSHOTS], parse_diffusion);
+    let passages = table("diffusion_passages").map_or(Vec::new(), parse_passages);
+    let profile_steps =
+        table("profile_steps").map_or(Vec::new(), |t| parse_profile_steps(t, &profiles));
     let packing = table("packing").map_or(Vec::new(), parse_packing);
     let rows = |name: &str| {
         table(name).map_or(Vec::new(), |t| {
@@ -453,6 +478,8 @@ fn run_one(
         paths,
         particles,
         diffusion,
+        passages,
+        profile_steps,
         interface_points,
         map,
         residence,
@@ -516,6 +543,44 @@ fn parse_diffusion(table: &Table) -> Vec<Vec<DiffusionSample>> {
         }
     }
     diffusion
+}
+
+/// The rows of `profile_steps` by step, height and bin of `profiles`.
+fn parse_profile_steps(table: &Table, profiles: &[(f64, Vec<(f64, f64)>)]) -> Vec<Vec<Vec<f64>>> {
+    let mut steps: Vec<Vec<Vec<f64>>> = Vec::new();
+    let empty: Vec<Vec<f64>> = profiles.iter().map(|p| vec![0.0; p.1.len()]).collect();
+    for row in &table.rows {
+        let v = numbers(row);
+        let step = v[0] as usize;
+        while steps.len() <= step {
+            steps.push(empty.clone());
+        }
+        let Some(k) = profiles.iter().position(|p| p.0 == v[1]) else {
+            continue;
+        };
+        let width = profiles[k].1.get(1).map_or(1.0, |b| b.0) - profiles[k].1[0].0;
+        let i = ((v[2] - profiles[k].1[0].0) / width).round() as usize;
+        if let Some(bin) = steps[step][k].get_mut(i) {
+            *bin = v[3];
+        }
+    }
+    steps
+}
+
+fn parse_passages(table: &Table) -> Vec<DiffusionSample> {
+    table
+        .rows
+        .iter()
+        .map(|row| {
+            let v = numbers(row);
+            DiffusionSample {
+                x0: v[0],
+                z0: v[1],
+                drop: v[2],
+                dx: v[3],
+            }
+        })
+        .collect()
 }
 
 fn parse_packing(table: &Table) -> Vec<PackingRow> {

@@ -14,6 +14,7 @@
 pub mod bands;
 pub mod jobs;
 pub mod reference;
+pub mod reference_noise;
 pub mod report;
 pub mod scores;
 pub mod shard;

@@ -180,6 +180,8 @@ impl Codec for JobOutcome {
             paths,
             particles,
             diffusion,
+            passages,
+            profile_steps,
             interface_points,
             predicts_particles,
             slab_columns,
@@ -194,6 +196,8 @@ impl Codec for JobOutcome {
         paths.put(out);
         particles.put(out);
         diffusion.put(out);
+        passages.put(out);
+        profile_steps.put(out);
         interface_points.put(out);
         predicts_particles.put(out);
         slab_columns.put(out);
@@ -210,6 +214,8 @@ impl Codec for JobOutcome {
             paths: Codec::take(r)?,
             particles: Codec::take(r)?,
             diffusion: Codec::take(r)?,
+            passages: Codec::take(r)?,
+            profile_steps: Codec::take(r)?,
             interface_points: Codec::take(r)?,
             predicts_particles: Codec::take(r)?,
             slab_columns: Codec::take(r)?,

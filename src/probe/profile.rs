@@ -167,6 +167,62 @@ impl Probe for VelocityProfile {
     }
 }
 
+/// Each step's profile sums kept apart (a one-run reference, a DEM replay, whose noise the
+/// comparison estimates by a block bootstrap over its steps): per step, height and bin the
+/// summed downward displacement (d), unnormalised, so that any set of steps sums and
+/// normalises to the profile of those steps.
+#[derive(Debug, Clone)]
+pub struct StepProfiles {
+    inner: VelocityProfile,
+    step: usize,
+    /// (step, height index, bin, summed downward displacement [d]) of the non-empty bins.
+    rows: Vec<(usize, usize, usize, f64)>,
+}
+
+impl StepProfiles {
+    /// As [`VelocityProfile::new`]: `heights` (d), `width` (d), `thickness` (d, 3D), `bin` (d).
+    pub fn new(heights: Vec<f64>, width: f64, thickness: Option<f64>, bin: f64) -> Self {
+        Self {
+            inner: VelocityProfile::new(heights, width, thickness, bin),
+            step: 0,
+            rows: Vec::new(),
+        }
+    }
+}
+
+impl Probe for StepProfiles {
+    fn request(&self) -> Request {
+        self.inner.request()
+    }
+
+    fn observe(&mut self, view: &View<'_>) {
+        for sums in &mut self.inner.sums {
+            sums.fill([0.0; 2]);
+        }
+        self.inner.observe(view);
+        for (k, sums) in self.inner.sums.iter().enumerate() {
+            for (i, b) in sums.iter().enumerate() {
+                if b[0] != 0.0 {
+                    self.rows.push((self.step, k, i, b[0]));
+                }
+            }
+        }
+        self.step += 1;
+    }
+
+    fn finish(&mut self, _view: &View<'_>) -> Table {
+        let h = self.inner.bin_width();
+        let mut table = Table::new(
+            "profile_steps",
+            &["step", "height [d]", "x [d]", "summed v_z [d]"],
+        );
+        for &(step, k, i, v) in &self.rows {
+            table.push(&[step as f64, self.inner.heights[k], (i as f64 + 0.5) * h, v]);
+        }
+        table
+    }
+}
+
 /// Adds `add` to `bins` (of width `h`, d, across `[0, width]`) spread evenly over the
 /// interval of length `spread` (d) centred on `x` (d), that interval kept inside the silo so
 /// that nothing is lost at the walls.

@@ -47,7 +47,7 @@ pub const FAMILY_ORDER: [&str; 8] = [
 ];
 
 /// Every score the families write.
-pub const GLOSSARY: [Entry; 23] = [
+pub const GLOSSARY: [Entry; 24] = [
     Entry {
         score: "mean_flow_l2",
         family: "Mean flow",
@@ -86,7 +86,15 @@ pub const GLOSSARY: [Entry; 23] = [
         unit: "d",
         judge: Judge::NearTarget,
         direction: "nearer the data is better",
-        meaning: "Particle diffusion length: half the slope of the drift-free lateral variance against distance dropped",
+        meaning: "Particle diffusion length by the literature's rule (Choi et al. 2004): half the slope of the lateral variance of displacement against the drop at which each particle first reaches it, the mean of its start cell removed",
+    },
+    Entry {
+        score: "b_p_cell",
+        family: "Diffusion",
+        unit: "d",
+        judge: Judge::NearTarget,
+        direction: "nearer the data is better",
+        meaning: "Particle diffusion length by the cell rule: half the slope of the lateral variance of fixed-time snapshots, regressed within each start cell on start x and drop, against distance dropped (removes the part of the diffusion that correlates with the drop: lower than b_p in a DEM)",
     },
     Entry {
         score: "b_p_ratio",
@@ -94,7 +102,7 @@ pub const GLOSSARY: [Entry; 23] = [
         unit: "",
         judge: Judge::NearTarget,
         direction: "nearer the literature's 0.0024 to 0.0025 is better",
-        meaning: "b_p over the model's b: how much particles diffuse compared with how wide the mean flow spreads (DEM and experiments: about 1/400)",
+        meaning: "First-passage b_p over the model's b: how much particles diffuse compared with how wide the mean flow spreads (DEM and experiments: about 1/400)",
     },
     Entry {
         score: "interface_thickness",

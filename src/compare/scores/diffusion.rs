@@ -1,13 +1,17 @@
 //! Particle diffusion: the lateral variance of the window's particles against distance
-//! dropped, `b_p` (half its slope) with a jackknife interval over replicas, and `b_p_ratio`
-//! (b_p over the model's b), with the diffusion chart.
+//! dropped, `b_p` (half its slope, by the literature's first-passage rule, see
+//! [`super::first_passage`]) with a jackknife interval over replicas, `b_p_ratio` (that b_p
+//! over the model's b, what the literature rows are read against), and `b_p_cell` (the
+//! within-cell regression on drop of fixed-time snapshots, [`diffusion`]), with the diffusion
+//! chart.
 
+use super::first_passage::first_passage;
 use super::{Outcomes, ScoreFamily, Scored};
 use crate::compare::jobs::{DIFFUSION_SNAPSHOTS, JobOutcome};
 use crate::compare::stats::jackknife_ci;
 use crate::model::Needs;
 use crate::probe::Table;
-use crate::probe::diffusion::DiffusionSample;
+use crate::probe::diffusion::{DiffusionSample, PASSAGE_STEP};
 use crate::report::number;
 use crate::report::svg::{Chart, STYLES, Series, stacked};
 use crate::scene::{DiffusionSpec, Scene};
@@ -118,7 +122,7 @@ pub fn diffusion(
 
 /// Slope of the weighted least-squares line through `(x, y, weight)` points; NaN when the
 /// xs do not spread.
-fn weighted_slope(points: &[(f64, f64, f64)]) -> f64 {
+pub(super) fn weighted_slope(points: &[(f64, f64, f64)]) -> f64 {
     let w: f64 = points.iter().map(|p| p.2).sum();
     let mx = points.iter().map(|p| p.2 * p.0).sum::<f64>() / w;
     let my = points.iter().map(|p| p.2 * p.1).sum::<f64>() / w;
@@ -143,7 +147,7 @@ fn plug_flow(scene: &Scene) -> bool {
 
 impl ScoreFamily for Diffusion {
     fn names(&self) -> &'static [&'static str] {
-        &["b_p", "b_p_ratio"]
+        &["b_p", "b_p_ratio", "b_p_cell"]
     }
 
     fn needs(&self, scene: &Scene) -> Needs {
@@ -163,7 +167,7 @@ impl ScoreFamily for Diffusion {
             "diffusion",
             &[
                 "model",
-                "replica",
+                "rule",
                 "drop [d]",
                 "drift-free var x [d^2]",
                 "degrees of freedom",
@@ -200,7 +204,7 @@ impl ScoreFamily for Diffusion {
             out.captions.push((
                 "diffusion.svg".into(),
                 format!(
-                    "Drift-free lateral variance of the particles that started in the window (x {} to {} d, z {} to {} d) against the distance they have dropped, all replicas of each model pooled: markers are start-cell groups, the line has the fitted slope 2 b_p (drawn through the origin, the fit's intercept left out; drops from {} d{} fitted). Each model has its own panel and y scale, so compare the slopes by their b_p values, not by how steep they look. The CKM is absent: a continuum has no particles to diffuse.",
+                    "Drift-free lateral variance of the particles that started in the window (x {} to {} d, z {} to {} d) against the distance they have dropped, all replicas of each model pooled. Series labelled first passage: the literature's b_p (each particle's displacement when it first reaches each drop, its start cell's mean removed; one marker per drop). Series labelled cell rule: b_p_cell (start-cell groups of fixed-time snapshots, dx regressed on start x and drop; one marker per group). Lines have the fitted slope 2 b_p (drawn through the origin, the fit's intercept left out; drops from {} d{} fitted). Each model has its own panel and y scale, so compare the slopes by their b_p values, not by how steep they look. The CKM is absent: a continuum has no particles to diffuse.",
                     number::plain(d.x[0]),
                     number::plain(d.x[1]),
                     number::plain(d.z[0]),
@@ -236,56 +240,88 @@ fn model(
             "not predicted (no particle diffusion in a continuum model)",
         );
         out.push_value(name, "b_p_ratio", None, f64::NAN, None, "not predicted");
+        out.push_value(name, "b_p_cell", None, f64::NAN, None, "not predicted");
         return;
     }
     // Pool the replicas (statistically identical, same starting packing) for the fit; the
     // interval is the jackknife's over replicas.
-    let pooled = |skip: Option<usize>| pool(&jobs, skip);
     let removal = drift_removal(d);
-    let (bins, b_p) = diffusion(&pooled(None), &removal);
-    for b in &bins {
-        table.rows.push(vec![
-            name.clone(),
-            "all".into(),
-            b.0.to_string(),
-            b.1.to_string(),
-            b.2.to_string(),
-        ]);
+    let leave_out = |rule: &dyn Fn(Option<usize>) -> f64| {
+        (jobs.len() > 1).then(|| {
+            let leave_one_out: Vec<f64> = jobs.iter().map(|j| rule(Some(j.replica))).collect();
+            jackknife_ci(&leave_one_out)
+        })
+    };
+    let passages = |skip: Option<usize>| -> Vec<DiffusionSample> {
+        jobs.iter()
+            .filter(|j| Some(j.replica) != skip)
+            .flat_map(|j| j.passages.iter().copied())
+            .collect()
+    };
+    let (levels, b_p) = first_passage(&passages(None), &removal);
+    let ci = leave_out(&|skip| first_passage(&passages(skip), &removal).1);
+    let (bins, b_p_cell) = diffusion(&pool(&jobs, None), &removal);
+    let ci_cell = leave_out(&|skip| diffusion(&pool(&jobs, skip), &removal).1);
+    for (rule, points, slope) in [("first passage", &levels, b_p), ("cell", &bins, b_p_cell)] {
+        for b in points {
+            table.rows.push(vec![
+                name.clone(),
+                rule.into(),
+                b.0.to_string(),
+                b.1.to_string(),
+                b.2.to_string(),
+            ]);
+        }
+        let style = STYLES[(2 * m + usize::from(rule == "cell")) % STYLES.len()];
+        series.push(Series {
+            label: format!("{name} {rule}"),
+            points: points.iter().map(|b| (b.0, b.1)).collect(),
+            style,
+            markers_only: true,
+        });
+        series.push(Series {
+            label: format!("{name} {rule} fit, b_p = {} d", number::sig(slope, 3)),
+            points: points
+                .iter()
+                .filter(|b| (removal.fit[0]..=removal.fit[1]).contains(&b.0))
+                .map(|b| (b.0, 2.0 * slope * b.0))
+                .collect(),
+            style,
+            markers_only: false,
+        });
     }
-    series.push(Series {
-        label: name.clone(),
-        points: bins.iter().map(|b| (b.0, b.1)).collect(),
-        style: STYLES[m % STYLES.len()],
-        markers_only: true,
-    });
-    series.push(Series {
-        label: format!("{name} fit, b_p = {} d", number::sig(b_p, 3)),
-        points: bins
-            .iter()
-            .filter(|b| (removal.fit[0]..=removal.fit[1]).contains(&b.0))
-            .map(|b| (b.0, 2.0 * b_p * b.0))
-            .collect(),
-        style: STYLES[m % STYLES.len()],
-        markers_only: false,
-    });
-    let ci = (jobs.len() > 1).then(|| {
-        let leave_one_out: Vec<f64> = jobs
-            .iter()
-            .map(|j| diffusion(&pooled(Some(j.replica)), &removal).1)
-            .collect();
-        jackknife_ci(&leave_one_out)
-    });
-    let window = format!(
-        "d; particles from x in {:?}, z in {:?} d, all replicas pooled; drift removed per {} x {} d start cell (linear in start x and drop), particles above z = {} d; fit of var x = 2 b_p drop + c for drops from {} d{}; 95 % jackknife interval (Student t)",
-        d.x,
-        d.z,
-        removal.cell[0],
-        removal.cell[1],
-        removal.above,
+    let fit = format!(
+        "fit of var x = 2 b_p drop + c for drops from {} d{}; 95 % jackknife interval over replicas (Student t)",
         removal.fit[0],
         d.fit_to.map_or(String::new(), |to| format!(" to {to} d"))
     );
-    out.push_value(name, "b_p", None, b_p, ci, &window);
+    out.push_value(
+        name,
+        "b_p",
+        None,
+        b_p,
+        ci,
+        &format!(
+            "d; first passage (Choi et al. 2004): particles from x in {:?}, z in {:?} d, all replicas pooled; each particle's dx when it first reaches each drop (every {PASSAGE_STEP} d), the mean of its {} x {} d start cell removed, cells holding at least {} % of their particles, passages above z = {} d; {fit}",
+            d.x,
+            d.z,
+            removal.cell[0],
+            removal.cell[1],
+            super::first_passage::COMPLETE * 100.0,
+            removal.above,
+        ),
+    );
+    out.push_value(
+        name,
+        "b_p_cell",
+        None,
+        b_p_cell,
+        ci_cell,
+        &format!(
+            "d; cell rule: particles from x in {:?}, z in {:?} d, all replicas pooled, {DIFFUSION_SNAPSHOTS} fixed-time snapshots; drift removed per {} x {} d start cell (linear in start x and drop), particles above z = {} d; {fit}",
+            d.x, d.z, removal.cell[0], removal.cell[1], removal.above,
+        ),
+    );
     // b from the mean flow where it can be fitted; in plug flow (no profile to fit) the
     // model's own parameter.
     let fitted = super::b_fit::overall(o, m);
@@ -304,7 +340,7 @@ fn model(
         None,
         b_p / b,
         ci.map(|c| c / b),
-        &format!("b_p over {which}, {b:.4} d"),
+        &format!("first-passage b_p over {which}, {b:.4} d"),
     );
 }
 

@@ -4,6 +4,9 @@
 //! against them (`data_chi2`), with the profile charts.
 
 use super::{Outcomes, ScoreFamily, Scored};
+use crate::compare::reference_noise::{
+    DRAWS, NoisyReference, block_bootstrap, block_length, distance_to_noisy,
+};
 use crate::compare::stats::{mean_ci, profile_distance_estimate};
 use crate::model::Needs;
 use crate::probe::Table;
@@ -74,18 +77,26 @@ fn height(o: &Outcomes, k: usize, table: &mut Table, out: &mut Scored) -> (Strin
         let replicas: Vec<&[(f64, f64)]> =
             jobs.iter().map(|j| j.profiles[k].1.as_slice()).collect();
         if let Some(r) = o.reference_of(m) {
+            let jobs_r = o.of(r);
             let reference: Vec<&[(f64, f64)]> =
-                o.of(r).iter().map(|j| j.profiles[k].1.as_slice()).collect();
-            out.push_estimate(
-                name,
-                "mean_flow_l2",
-                Some(h),
-                profile_distance_estimate(&replicas, &reference),
-                &format!(
-                    "relative L2 of the expected v_z / Q from {}'s, replica noise subtracted",
-                    o.names[r]
+                jobs_r.iter().map(|j| j.profiles[k].1.as_slice()).collect();
+            let (estimate, note) = match one_run(&jobs_r, k) {
+                Some(noisy) => (
+                    distance_to_noisy(&replicas, &noisy),
+                    format!(
+                        "relative L2 of the expected v_z / Q from {}'s, replica noise and the reference's own noise subtracted; the interval holds both (the reference's from a circular block bootstrap over its {} steps, blocks of {}, {} draws)",
+                        o.names[r], noisy.steps, noisy.block, DRAWS
+                    ),
                 ),
-            );
+                None => (
+                    profile_distance_estimate(&replicas, &reference),
+                    format!(
+                        "relative L2 of the expected v_z / Q from {}'s, replica noise subtracted",
+                        o.names[r]
+                    ),
+                ),
+            };
+            out.push_estimate(name, "mean_flow_l2", Some(h), estimate, &note);
         }
         if let Some(reference) = o.data.and_then(|d| d.profile_on(h, &mean)) {
             out.push_estimate(
@@ -149,6 +160,30 @@ fn height(o: &Outcomes, k: usize, table: &mut Table, out: &mut Scored) -> (Strin
         }
         .to_svg(),
     )
+}
+
+/// The block bootstrap of a one-run reference (a DEM: one job that kept its profiles step
+/// by step) at height index `k`; `None` for a reference with replicas or without steps.
+fn one_run(jobs: &[&crate::compare::jobs::JobOutcome], k: usize) -> Option<NoisyReference> {
+    let [job] = jobs else { return None };
+    if job.profile_steps.len() < 2 {
+        return None;
+    }
+    let bins = &job.profiles.get(k)?.1;
+    let width = bins.get(1).map_or(1.0, |b| b.0) - bins.first()?.0;
+    let steps: Vec<&[f64]> = job
+        .profile_steps
+        .iter()
+        .filter_map(|s| s.get(k).map(|b| b.as_slice()))
+        .collect();
+    // A fixed stream per height: the same comparison gives the same intervals.
+    Some(block_bootstrap(
+        &steps,
+        width,
+        block_length(steps.len()),
+        DRAWS,
+        0x5eed_0000 + k as u64,
+    ))
 }
 
 /// The reduced chi-squared of the replica-mean profile of `replicas` against the data `bins`
