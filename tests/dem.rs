@@ -886,3 +886,39 @@ mod random_damage {
         }
     }
 }
+
+/// The shipped LAMMPS run as the reference of a copy of itself and of the CKM: the copy is at
+/// `mean_flow_l2` 0 with an interval from 0 up to the DEM's own noise floor (the null case of
+/// the block bootstrap over its snapshots), and the CKM, deterministic, gets an interval from
+/// the DEM's noise alone, which holds its value. Without the bootstrap neither had one.
+#[test]
+fn a_dem_reference_gives_every_distance_from_it_an_interval_with_its_own_noise() {
+    let dir = scratch("noise");
+    let dump = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/dem-silo/dump.*.gz");
+    let dem = |name: &str| {
+        format!(
+            "[[model]]\ntype = \"dem\"\nname = \"{name}\"\ndump = \"{}\"\ntimestep = 4e-4\ndiameter = 1.0\norigin = [0.0, 0.0, 0.0]\n",
+            dump.display()
+        )
+    };
+    let text = format!(
+        "version = 1\nseed = 1\n[silo]\nwidth = 40.0\nthickness = 4.0\nheight = 50.0\norifice = {{ type = \"slot\", width = 6.0 }}\n{}{}[[model]]\npreset = \"ckm\"\n[[probe]]\ntype = \"velocity_profile\"\nheights = [5.0, 10.0, 20.0]\n[run]\ndrained = 5500.0\n[compare]\nreference = \"dem\"\n",
+        dem("dem"),
+        dem("copy")
+    );
+    let c = compare::compare(&load(&dir, &text), 1, 1, false).unwrap();
+    for h in [5.0, 10.0, 20.0] {
+        let copy = c.get("copy", "mean_flow_l2", Some(h)).unwrap();
+        let (lo, hi) = copy.interval.expect("an interval from the DEM's noise");
+        assert_eq!((copy.value, lo), (0.0, 0.0), "{h}: {copy:?}");
+        // The noise floor: of order the 0.03-0.06 by which runs of 40 and 341 snapshots differ.
+        assert!(hi > 0.005 && hi < 0.2, "{h}: noise floor {hi}");
+        let ckm = c.get("ckm", "mean_flow_l2", Some(h)).unwrap();
+        let (lo, hi) = ckm.interval.expect("an interval from the DEM's noise");
+        assert!(
+            lo <= ckm.value && ckm.value <= hi && hi > lo,
+            "{h}: {ckm:?}"
+        );
+        assert!(ckm.note.contains("block bootstrap"), "{}", ckm.note);
+    }
+}
