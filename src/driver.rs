@@ -12,8 +12,8 @@
 use crate::error::{Error, Result};
 use crate::model::{Model, MoveFilter, Needs, Request, StopReason, View, WorkCounters};
 use crate::probe::{Probe, Table};
-use crate::rng;
-use crate::scene::{ModelConfig, Scene};
+use crate::rng::{self, SimRng};
+use crate::scene::{ModelConfig, Scene, WarmUp};
 use std::time::Instant;
 
 mod output;
@@ -49,6 +49,11 @@ pub struct ModelRun {
     pub work: WorkCounters,
     /// Wall-clock seconds of setup.
     pub setup_seconds: f64,
+    /// The warm start: steps taken and volume drained (particle volumes) before the clock
+    /// started.
+    pub warm_up: (u64, f64),
+    /// Wall-clock seconds of the warm start.
+    pub warm_up_seconds: f64,
     /// Wall-clock seconds of stepping and observing.
     pub run_seconds: f64,
     /// CPU seconds of the whole job (setup, run, probes) on its thread.
@@ -108,6 +113,39 @@ fn probe_view<'a>(
     }
 }
 
+/// Runs `model` unobserved by `warm_up` (its transit, or to a drained volume), then starts
+/// its clock; returns the steps taken and the volume drained meanwhile (particle volumes).
+/// A model that stops during its warm start (jammed, emptied) starts its clock there.
+fn warm_start(model: &mut dyn Model, warm_up: WarmUp, rng: &mut SimRng) -> Result<(u64, f64)> {
+    let transit = model.transit_steps();
+    if transit == 0 {
+        return Ok((0, 0.0));
+    }
+    let mut steps = 0u64;
+    let mut drained = 0.0;
+    loop {
+        let done = match warm_up {
+            WarmUp::Transit => steps >= transit,
+            WarmUp::Volume(v) => drained >= v,
+        };
+        if done {
+            break;
+        }
+        let info = model.step(rng)?;
+        steps += 1;
+        drained = info.drained;
+        if info.stop.is_some() {
+            // Nothing more can move (jammed, emptied): the clock starts here, and the run's
+            // first step reports the same stop; the manifest's warm_up_steps shows it short.
+            break;
+        }
+    }
+    if steps > 0 {
+        model.start_clock();
+    }
+    Ok((steps, drained))
+}
+
 /// Runs model `index` of `scene` as replica `replica` of `seed`, observed by `probes`, and
 /// returns its run and the model in its final state (for observables read at the end).
 pub fn run_job(
@@ -141,6 +179,9 @@ pub fn run_job(
         .setup(&scene.silo, &request, &mut rng)
         .map_err(|e| scene.attribute(e))?;
     let setup_seconds = started.elapsed().as_secs_f64();
+    let started = Instant::now();
+    let warm_up = warm_start(model.as_mut(), scene.warm_up, &mut rng)?;
+    let warm_up_seconds = started.elapsed().as_secs_f64();
     let mut scratch = Vec::new();
     let started = Instant::now();
     {
@@ -190,6 +231,8 @@ pub fn run_job(
         files,
         work: model.work(),
         setup_seconds,
+        warm_up,
+        warm_up_seconds,
         run_seconds: started.elapsed().as_secs_f64(),
         cpu_seconds: cpu.elapsed().as_secs_f64(),
         drained: view.drained,

@@ -568,6 +568,17 @@ pub trait Model: Send {
     fn work(&self) -> WorkCounters;
     /// Brings everything probes read at the end up to date (after the last step).
     fn finish(&mut self) {}
+    /// Steps the model takes from rest to steady flow: the transit of its carriers (voids,
+    /// spots) through the silo, for the warm start (`[run] warm_up`). 0 for a model that is
+    /// steady from its first step (the CKM, replayed data).
+    fn transit_steps(&self) -> u64 {
+        0
+    }
+    /// Starts the clock now, after a warm start: the drained volume, the step count (as the
+    /// move filters see it), the particles' origins and returns, and the tracers' particles
+    /// (the nearest to their seeds now) all count from here. Nothing for a model without a
+    /// warm start.
+    fn start_clock(&mut self) {}
     /// How the model was set up (method, grid, lattice), for manifests; empty by default.
     fn describe(&self) -> String {
         String::new()

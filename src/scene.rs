@@ -225,6 +225,53 @@ pub struct RunSpec {
     pub drained: f64,
     /// Safety cap on steps per model; none by default.
     pub max_steps: Option<u64>,
+    /// The warm start before the clock starts: `"transit"` (the default), `"none"`, or a
+    /// drained volume (particle volumes).
+    pub warm_up: Option<toml::Value>,
+}
+
+/// How a particle model reaches steady flow before the clock starts (`[run] warm_up`).
+///
+/// Models start at rest: no void or spot is in flight, so the material high in the silo does
+/// not move until the first carriers reach it, and a drained volume counted from rest is a
+/// smaller mean drop there than near the orifice (issue 33). A warm start runs the model
+/// unobserved until the carriers' population is steady, then starts the clock: drained
+/// volume, steps, particles' origins and the tracers' particles all count from there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum WarmUp {
+    /// The model's own transit: the steps its carriers take to cross the silo
+    /// ([`crate::model::Model::transit_steps`]); nothing for the CKM and replayed data.
+    Transit,
+    /// Until this drained volume (particle volumes; 0: no warm start).
+    Volume(f64),
+}
+
+impl WarmUp {
+    /// `[run] warm_up` as written, or the default.
+    fn parse(value: Option<&toml::Value>) -> std::result::Result<Self, InvalidField> {
+        let wrong = || {
+            bad(
+                "run.warm_up",
+                "must be \"transit\", \"none\" or a drained volume in particle volumes (0 or more)",
+            )
+        };
+        match value {
+            None => Ok(WarmUp::Transit),
+            Some(toml::Value::String(s)) if s == "transit" => Ok(WarmUp::Transit),
+            Some(toml::Value::String(s)) if s == "none" => Ok(WarmUp::Volume(0.0)),
+            Some(v) => {
+                let volume = v
+                    .as_float()
+                    .or_else(|| v.as_integer().map(|i| i as f64))
+                    .ok_or_else(wrong)?;
+                if volume.is_finite() && volume >= 0.0 {
+                    Ok(WarmUp::Volume(volume))
+                } else {
+                    Err(wrong())
+                }
+            }
+        }
+    }
 }
 
 /// Model presets shipped in `models/`, by name (`preset = "void-triangular"` in a scene).
@@ -300,6 +347,8 @@ pub struct Scene {
     pub drained: f64,
     /// Step cap per model.
     pub max_steps: Option<u64>,
+    /// The warm start before each particle model's clock starts.
+    pub warm_up: WarmUp,
     /// The scene's text as read, for the manifest.
     pub text: String,
     /// The file it was read from, as given (names it in errors).
@@ -460,6 +509,7 @@ impl Scene {
         if raw.run.max_steps == Some(0) {
             return Err(bad("run.max_steps", "must be at least 1 (got 0)"));
         }
+        let warm_up = WarmUp::parse(raw.run.warm_up.as_ref())?;
         let plan = estimate::plan(
             &silo,
             &raw.probes,
@@ -478,6 +528,7 @@ impl Scene {
             probes: raw.probes,
             drained: raw.run.drained,
             max_steps: raw.run.max_steps,
+            warm_up,
             text: text.to_string(),
             file: file.to_string(),
             reference_dir: compare

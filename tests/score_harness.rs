@@ -69,6 +69,8 @@ fn run() -> ModelRun {
         files: Vec::new(),
         work: WorkCounters::default(),
         setup_seconds: 0.0,
+        warm_up: (0, 0.0),
+        warm_up_seconds: 0.0,
         run_seconds: 0.0,
         cpu_seconds: 0.0,
         drained: 100.0,

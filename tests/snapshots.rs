@@ -69,7 +69,8 @@ fn a_spot_drainage_round_trips_through_the_dump_reader_and_vtk_files() {
     let steps: Vec<u64> = table.rows.iter().map(|r| r[1].parse().unwrap()).collect();
     assert!(steps.len() >= 3, "start, every 40 steps, end: {steps:?}");
     assert_eq!(steps[0], 0);
-    assert_eq!(*steps.last().unwrap(), run.work.steps);
+    // The snapshots count the clock's steps; the work counters the warm start's too.
+    assert_eq!(*steps.last().unwrap(), run.work.steps - run.warm_up.0);
 
     let mut reader = DumpReader::open(&dir.join("snapshots.dump")).unwrap();
     let mut snapshots = Vec::new();

@@ -229,6 +229,8 @@ impl Codec for ModelRun {
             tables,
             work,
             setup_seconds,
+            warm_up,
+            warm_up_seconds,
             run_seconds,
             cpu_seconds,
             drained,
@@ -241,6 +243,9 @@ impl Codec for ModelRun {
         tables.put(out);
         work.put(out);
         setup_seconds.put(out);
+        warm_up.0.put(out);
+        warm_up.1.put(out);
+        warm_up_seconds.put(out);
         run_seconds.put(out);
         cpu_seconds.put(out);
         drained.put(out);
@@ -255,6 +260,8 @@ impl Codec for ModelRun {
             tables: Codec::take(r)?,
             work: Codec::take(r)?,
             setup_seconds: Codec::take(r)?,
+            warm_up: (Codec::take(r)?, Codec::take(r)?),
+            warm_up_seconds: Codec::take(r)?,
             run_seconds: Codec::take(r)?,
             cpu_seconds: Codec::take(r)?,
             drained: Codec::take(r)?,

@@ -3,7 +3,8 @@
 //! the same files (the golden tests, shards merged against one machine, the Slurm check)
 //! masks exactly these and nothing else:
 //!
-//! - `manifest.toml`: `setup_wall_seconds`, `run_wall_seconds`, `cpu_seconds` of every job;
+//! - `manifest.toml`: `setup_wall_seconds`, `warm_up_wall_seconds`, `run_wall_seconds`,
+//!   `cpu_seconds` of every job;
 //! - `scores.csv`: the value of each model's `cpu_seconds` row;
 //! - `report.md` and `report.html`: that score's value in the score table, and the
 //!   "N CPU s" of each model's line under the models.
@@ -11,10 +12,11 @@
 use std::path::{Path, PathBuf};
 
 /// Manifest keys whose values are measured.
-const TIMING_KEYS: [&str; 4] = [
+const TIMING_KEYS: [&str; 5] = [
     "cpu_seconds = ",
     "run_wall_seconds = ",
     "setup_wall_seconds = ",
+    "warm_up_wall_seconds = ",
     "wall_seconds = ",
 ];
 

@@ -43,6 +43,12 @@ pub fn manifest(scene: &Scene, seed: u64, runs: &[ModelRun], files: &[String]) -
             m.insert("kind".into(), r.kind.clone().into());
             m.insert("setup".into(), r.description.clone().into());
             m.insert("setup_wall_seconds".into(), r.setup_seconds.into());
+            m.insert(
+                "warm_up_steps".into(),
+                toml::Value::Integer(r.warm_up.0 as i64),
+            );
+            m.insert("warm_up_drained".into(), r.warm_up.1.into());
+            m.insert("warm_up_wall_seconds".into(), r.warm_up_seconds.into());
             m.insert("run_wall_seconds".into(), r.run_seconds.into());
             m.insert("cpu_seconds".into(), r.cpu_seconds.into());
             m.insert("drained".into(), r.drained.into());

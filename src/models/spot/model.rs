@@ -18,9 +18,13 @@ pub struct SpotModel {
     config: SpotConfig,
     state: Option<SpotState>,
     needs: Needs,
+    /// The tracers' seeds (d), kept to pick their particles again when the clock starts.
+    tracer_seeds: Vec<Point3<f64>>,
     tracer_ids: Vec<u32>,
     tracers: Vec<Tracer>,
     moves: Vec<Move>,
+    /// The state's counters when the clock started (all 0 without a warm start).
+    clock_start: ClockStart,
     /// This step's particle-steps, valid when `totals_now`.
     totals: StepTotals,
     /// Whether this step's moves were summed into `totals` (the probes read them).
@@ -44,9 +48,11 @@ impl SpotModel {
             config,
             state: None,
             needs: Needs::NONE,
+            tracer_seeds: Vec::new(),
             tracer_ids: Vec::new(),
             tracers: Vec::new(),
             moves: Vec::new(),
+            clock_start: ClockStart::default(),
             totals: StepTotals::default(),
             totals_now: false,
             filter: MoveFilter::all(),
@@ -61,6 +67,50 @@ impl SpotModel {
     pub fn state(&self) -> Option<&SpotState> {
         self.state.as_ref()
     }
+
+    /// Each tracer's particle: the one nearest its seed now.
+    fn pick_tracers(&mut self) {
+        let state = self.state.as_ref().expect("set up");
+        let far = [f64::INFINITY; 3];
+        let at = |id: usize| Point3::from(state.position(id as u32).unwrap_or(far));
+        self.tracer_ids = self
+            .tracer_seeds
+            .iter()
+            .map(|seed| {
+                crate::model::nearest(state.origins.len(), at, seed)
+                    .expect("a packing has particles") as u32
+            })
+            .collect();
+        self.tracers = self
+            .tracer_ids
+            .iter()
+            .enumerate()
+            .map(|(seed, &id)| Tracer {
+                seed,
+                position: at(id as usize),
+                drained: false,
+            })
+            .collect();
+    }
+}
+
+/// Drained volume on the clock (particle volumes) of `s` run with `config`: by the spots
+/// inserted in a frozen packing, else by the particles drained, since the clock started.
+fn clock_drained(config: &SpotConfig, clock: ClockStart, s: &SpotState) -> f64 {
+    s.clock_volume
+        * if config.frozen {
+            config.alpha * (s.spots_inserted - clock.spots_inserted) as f64
+        } else {
+            (s.drained - clock.drained) as f64
+        }
+}
+
+/// A spot state's counters when the clock started.
+#[derive(Debug, Clone, Copy, Default)]
+struct ClockStart {
+    steps: u64,
+    drained: u64,
+    spots_inserted: u64,
 }
 
 impl Model for SpotModel {
@@ -90,28 +140,6 @@ impl Model for SpotModel {
         // A new run's steps count from 1 again: no sums of an earlier run may pass for its.
         self.totals = StepTotals::default();
         self.totals_now = false;
-        self.tracer_ids = request
-            .tracer_seeds
-            .iter()
-            .map(|seed| {
-                crate::model::nearest(
-                    state.origins.len(),
-                    |id| Point3::from(state.origins[id]),
-                    seed,
-                )
-                .expect("a packing has particles") as u32
-            })
-            .collect();
-        self.tracers = self
-            .tracer_ids
-            .iter()
-            .enumerate()
-            .map(|(seed, &id)| Tracer {
-                seed,
-                position: Point3::from(state.origins[id as usize]),
-                drained: false,
-            })
-            .collect();
         self.needs = request.needs;
         self.transit_steps = match self.config.walk {
             SpotWalk::Free(w) => (silo.height() / w.dz).ceil() as u64,
@@ -127,6 +155,9 @@ impl Model for SpotModel {
         // A profile counts a lattice move by its cell's share of a band: half a cell beyond.
         self.filter = request.moves.widened(0.5 * self.move_cell[1]);
         self.state = Some(state);
+        self.clock_start = ClockStart::default();
+        self.tracer_seeds = request.tracer_seeds.clone();
+        self.pick_tracers();
         Ok(())
     }
 
@@ -138,8 +169,9 @@ impl Model for SpotModel {
         self.moves.clear();
         self.totals_now = false;
         if self.needs.contains(Needs::VELOCITY) {
-            // The driver observes after every step, so this is the probes' step number.
-            let n = state.steps + 1;
+            // The driver observes after every step of the clock, so this is the probes' step
+            // number.
+            let n = state.steps - self.clock_start.steps + 1;
             self.totals_now = self.filter.totals_on_step(n);
             if self.totals_now {
                 self.totals.begin(n, state.count());
@@ -162,12 +194,7 @@ impl Model for SpotModel {
                 _ => tracer.drained = true,
             }
         }
-        let drained = state.clock_volume
-            * if self.config.frozen {
-                self.config.alpha * state.spots_inserted as f64
-            } else {
-                state.drained as f64
-            };
+        let drained = clock_drained(&self.config, self.clock_start, state);
         let stalled = state.spots.is_empty()
             && state.steps > self.config.kappa
             && matches!(self.config.walk, SpotWalk::Lattice)
@@ -195,14 +222,10 @@ impl Model for SpotModel {
     }
 
     fn view(&self) -> View<'_> {
-        let drained = self.state.as_ref().map_or(0.0, |s| {
-            s.clock_volume
-                * if self.config.frozen {
-                    self.config.alpha * s.spots_inserted as f64
-                } else {
-                    s.drained as f64
-                }
-        });
+        let drained = self
+            .state
+            .as_ref()
+            .map_or(0.0, |s| clock_drained(&self.config, self.clock_start, s));
         View {
             drained,
             field: None,
@@ -225,6 +248,21 @@ impl Model for SpotModel {
             window_spills: s.map_or(0, |s| s.spill_count),
             ..WorkCounters::default()
         }
+    }
+
+    fn transit_steps(&self) -> u64 {
+        self.transit_steps
+    }
+
+    fn start_clock(&mut self) {
+        let state = self.state.as_mut().expect("set up");
+        state.start_clock();
+        self.clock_start = ClockStart {
+            steps: state.steps,
+            drained: state.drained,
+            spots_inserted: state.spots_inserted,
+        };
+        self.pick_tracers();
     }
 
     fn describe(&self) -> String {

@@ -364,6 +364,17 @@ impl SpotState {
         self.cells.position(id)
     }
 
+    /// Starts the clock's origins now (the warm start): every particle in the packing has
+    /// its origin where it is, and none has returned yet.
+    pub fn start_clock(&mut self) {
+        for id in 0..self.origins.len() {
+            if let Some(p) = self.cells.position(id as u32) {
+                self.origins[id] = p;
+            }
+        }
+        self.returns.fill(0);
+    }
+
     /// Whether particle `id` is in the packing.
     pub fn present(&self, id: u32) -> bool {
         self.cells.position(id).is_some()

@@ -128,6 +128,9 @@ pub struct VoidState {
     waiting: VecDeque<u32>,
     /// The lattice's orifice sites, in its order, as working sites.
     orifice: Vec<u32>,
+    /// After a warm start, each particle's lattice site when the clock started ([`EMPTY`]
+    /// if it was out of the packing then); before one, particle `i` started on site `i`.
+    origin_sites: Option<Vec<u32>>,
     /// The occupied orifice sites of an insertion, as indices into `orifice`.
     scratch: Vec<usize>,
 }
@@ -153,6 +156,7 @@ impl VoidState {
             voids: Vec::new(),
             waiting: VecDeque::new(),
             orifice,
+            origin_sites: None,
             layout,
             lattice,
             regime,
@@ -217,6 +221,13 @@ impl VoidState {
         }
     }
 
+    /// Starts the clock's origins now (the warm start): every particle's origin is where it
+    /// is, and none has returned yet.
+    pub fn start_clock(&mut self) {
+        self.origin_sites = Some(self.particle_sites());
+        self.returns.fill(0);
+    }
+
     /// The site of every particle by id ([`EMPTY`] while drained): a snapshot for checks.
     pub fn particle_sites(&self) -> Vec<u32> {
         (0..self.returns.len() as u32)
@@ -231,6 +242,11 @@ impl VoidState {
 
     /// Number of voids in flight.
     pub fn void_count(&self) -> usize {
+        self.voids.len()
+    }
+
+    /// Voids in flight.
+    pub fn voids_in_flight(&self) -> usize {
         self.voids.len()
     }
 
@@ -430,7 +446,7 @@ impl VoidState {
     }
 }
 
-/// Particle `i` starts on site `i`, so origins cost nothing to keep.
+/// Particle `i` starts on site `i`, so origins cost nothing to keep until a warm start.
 impl ParticleSet for VoidState {
     fn count(&self) -> usize {
         self.returns.len()
@@ -440,7 +456,10 @@ impl ParticleSet for VoidState {
         (site != EMPTY).then(|| self.position(site))
     }
     fn origin(&self, id: usize) -> Point3<f64> {
-        self.position(id as u32)
+        match self.origin_sites.as_ref().map(|sites| sites[id]) {
+            Some(site) if site != EMPTY => self.position(site),
+            _ => self.position(id as u32),
+        }
     }
     fn returns(&self, id: usize) -> u32 {
         self.returns[id]
@@ -452,12 +471,18 @@ pub struct VoidModel {
     config: VoidConfig,
     state: Option<VoidState>,
     needs: Needs,
+    /// The tracers' seeds (d), kept to pick their particles again when the clock starts.
+    tracer_seeds: Vec<Point3<f64>>,
     /// Particle ids followed as tracers, with the seed each belongs to.
     tracer_ids: Vec<(usize, u32)>,
     tracers: Vec<Tracer>,
     moves: Vec<Move>,
     /// This step's drops as (particle, from site, to site), reused between steps.
     events: Vec<(u32, u32, u32)>,
+    /// Particles drained before the clock started (the warm start).
+    drained_before_clock: u64,
+    /// The packing's top (d): its highest site plus half a spacing.
+    top: f64,
     /// Particle volumes one site stands for on the common clock
     /// ([`crate::model::clock_volume_per_particle`]): about 1, or for a 2D lattice in a 3D
     /// slab about the slab's column behind it, `T (sqrt 3 / 2) sqrt 2`, so that the same
@@ -475,10 +500,13 @@ impl VoidModel {
             config,
             state: None,
             needs: Needs::NONE,
+            tracer_seeds: Vec::new(),
             tracer_ids: Vec::new(),
             tracers: Vec::new(),
             moves: Vec::new(),
             events: Vec::new(),
+            drained_before_clock: 0,
+            top: 0.0,
             volume_per_site: 1.0,
             move_cell: [0.0; 2],
         }
@@ -487,6 +515,41 @@ impl VoidModel {
     /// The state, once set up.
     pub fn state(&self) -> Option<&VoidState> {
         self.state.as_ref()
+    }
+
+    /// Each tracer's particle: the one nearest its seed now (on a full lattice, the
+    /// particle on the site nearest it).
+    fn pick_tracers(&mut self) {
+        let state = self.state.as_ref().expect("set up");
+        let far = Point3::new(f64::INFINITY, f64::INFINITY, f64::INFINITY);
+        let count = state.returns.len();
+        let at = |id: usize| match state.site_of(id as u32) {
+            EMPTY => far,
+            site => state.position(site),
+        };
+        self.tracer_ids = self
+            .tracer_seeds
+            .iter()
+            .enumerate()
+            .map(|(seed, p)| {
+                let id = crate::model::nearest(count, at, p).expect("a lattice has particles");
+                (seed, id as u32)
+            })
+            .collect();
+        self.tracers = self
+            .tracer_ids
+            .iter()
+            .map(|&(seed, id)| Tracer {
+                seed,
+                position: at(id as usize),
+                drained: false,
+            })
+            .collect();
+    }
+
+    /// Drained volume on the clock (particle volumes).
+    fn clock_drained(&self, state: &VoidState) -> f64 {
+        (state.drained - self.drained_before_clock) as f64 * self.volume_per_site
     }
 }
 
@@ -513,27 +576,6 @@ impl Model for VoidModel {
         .map_err(Error::Invalid)?;
         self.move_cell = lattice.cell();
         let mut state = VoidState::full(lattice, self.config.regime);
-        // Each tracer is the particle on the site nearest its seed.
-        self.tracer_ids = request
-            .tracer_seeds
-            .iter()
-            .enumerate()
-            .map(|(seed, p)| {
-                let nearest =
-                    crate::model::nearest(state.lattice.len(), |s| state.position(s as u32), p)
-                        .expect("a built lattice has sites");
-                (seed, state.occupant(nearest as u32))
-            })
-            .collect();
-        self.tracers = self
-            .tracer_ids
-            .iter()
-            .map(|&(seed, id)| Tracer {
-                seed,
-                position: state.position(state.site_of(id)),
-                drained: false,
-            })
-            .collect();
         self.needs = request.needs;
         // Positions are read every step only by tracers (and paths, residence), layers,
         // diffusion and packing; velocity, maps and fluctuations use the recorded moves. The
@@ -555,7 +597,11 @@ impl Model for VoidModel {
             + 0.5 * self.config.spacing;
         self.volume_per_site =
             crate::model::clock_volume_per_particle(silo, state.lattice.len(), top);
+        self.top = top;
+        self.drained_before_clock = 0;
         self.state = Some(state);
+        self.tracer_seeds = request.tracer_seeds.clone();
+        self.pick_tracers();
         Ok(())
     }
 
@@ -588,18 +634,16 @@ impl Model for VoidModel {
                 tracer.position = state.position(site);
             }
         }
+        let state = self.state.as_ref().expect("stepped above");
         Ok(StepInfo {
-            drained: state.drained as f64 * self.volume_per_site,
+            drained: self.clock_drained(state),
             stop: (!active).then_some(StopReason::Drained),
         })
     }
 
     fn view(&self) -> View<'_> {
         View {
-            drained: self
-                .state
-                .as_ref()
-                .map_or(0.0, |s| s.drained as f64 * self.volume_per_site),
+            drained: self.state.as_ref().map_or(0.0, |s| self.clock_drained(s)),
             field: None,
             tracers: &self.tracers,
             moves: &self.moves,
@@ -618,6 +662,31 @@ impl Model for VoidModel {
             particle_updates: s.map_or(0, |s| s.void_moves),
             ..WorkCounters::default()
         }
+    }
+
+    fn transit_steps(&self) -> u64 {
+        // A void rises one layer a step (or waits), so after one step per layer the voids in
+        // flight are steady at every height.
+        self.state
+            .as_ref()
+            .map_or(0, |s| s.lattice.layer_start.len().saturating_sub(1) as u64)
+    }
+
+    fn start_clock(&mut self) {
+        let state = self.state.as_mut().expect("set up");
+        state.start_clock();
+        self.drained_before_clock = state.drained;
+        // In steady flow every void crosses every layer, one a step, so a drained particle
+        // drops each layer's particles by one layer spacing over the particles a layer holds:
+        // the layers' sites less the voids in flight (one a layer and step inserted). The
+        // clock's volume per drained particle becomes that drop's bulk volume, where from
+        // rest it was the full packing's (top / sites), about 1 % (one void a layer) short.
+        let sites = state.lattice.len() as f64;
+        let layers = state.lattice.layer_start.len().saturating_sub(1) as f64;
+        let in_flight = state.voids_in_flight() as f64;
+        let steady = layers * self.move_cell[1] / (sites - in_flight);
+        self.volume_per_site *= steady / (self.top / sites);
+        self.pick_tracers();
     }
 
     fn describe(&self) -> String {
