@@ -620,6 +620,75 @@ fn exact_parabolas_have_zero_spread_and_identical_paths_zero_distance() {
     assert_eq!(find(&scored, "a", "streamline_distance", None).value, 0.0);
 }
 
+/// A parabola `x = x_h + side sqrt(c0 z)` from a seed at (x0, 50 d), shifted by `dx` (d),
+/// followed down to `bottom` (d) in 0.1 d steps.
+fn parabola_path(x0: f64, dx: f64, bottom: f64) -> Vec<nalgebra::Point3<f64>> {
+    let xh = 30.0;
+    let (side, c0) = ((x0 - xh).signum(), (x0 - xh).powi(2) / 50.0);
+    (0..)
+        .map(|k| 50.0 - 0.1 * k as f64)
+        .take_while(|&z| z >= bottom)
+        .map(|z| nalgebra::Point3::new(xh + side * (c0 * z).sqrt() + dx, 0.0, z))
+        .collect()
+}
+
+#[test]
+fn mean_paths_stop_where_most_tracers_have_not_arrived() {
+    // Model a: four tracers per seed on the reference's parabola down to 40 d, one of them
+    // going on to 10 d shifted 1 d sideways. Below 40 d only one tracer in four has crossed,
+    // so the mean path ends at 40 d and the distance is 0 (taken down to 10 d it would be the
+    // lone tracer's 1 d over 30 of the 40 heights, 0.75).
+    let s = scene(&[20.0], "streamline_seeds = [[20.0, 50.0]]");
+    let mut a = job(0, 0);
+    let mut long = parabola_path(20.0, 0.0, 40.0);
+    long.extend(
+        parabola_path(20.0, 1.0, 10.0)
+            .into_iter()
+            .filter(|p| p.z < 40.0),
+    );
+    a.paths = vec![vec![
+        long,
+        parabola_path(20.0, 0.0, 40.0),
+        parabola_path(20.0, 0.0, 40.0),
+        parabola_path(20.0, 0.0, 40.0),
+    ]];
+    let mut b = job(1, 0);
+    b.paths = vec![vec![parabola_path(20.0, 0.0, 0.5)]];
+    let scored = StreamlineScores.score(&Outcomes::new(&s, &[a, b], None));
+    let d = find(&scored, "a", "streamline_distance", None).value;
+    assert!(d.abs() < 1e-12, "distance {d}");
+}
+
+#[test]
+fn the_streamline_distance_has_the_jackknife_interval_of_its_replicas() {
+    // Three replicas of model a, each one tracer on the reference's parabola shifted by 0.1,
+    // 0.2 and 0.3 d: the mean path is 0.2 d off (distance 0.2), the leave-one-out distances
+    // 0.25, 0.2 and 0.15, whose jackknife variance is (2/3)(0.05^2 + 0 + 0.05^2) = 1/300 and
+    // 95 % half-width t(2) sqrt(1/300) = 4.3027 x 0.057735 = 0.24841. With one replica, none.
+    let s = scene(&[20.0], "streamline_seeds = [[20.0, 50.0]]");
+    let mut jobs: Vec<JobOutcome> = (0..3)
+        .map(|r| {
+            let mut j = job(0, r);
+            j.paths = vec![vec![parabola_path(20.0, 0.1 * (r + 1) as f64, 0.5)]];
+            j
+        })
+        .collect();
+    let mut b = job(1, 0);
+    b.paths = vec![vec![parabola_path(20.0, 0.0, 0.5)]];
+    jobs.push(b);
+    let scored = StreamlineScores.score(&Outcomes::new(&s, &jobs, None));
+    let d = find(&scored, "a", "streamline_distance", None);
+    assert!((d.value - 0.2).abs() < 1e-9, "distance {}", d.value);
+    let ci = d.ci95.expect("three replicas give an interval");
+    assert!((ci - 0.248_41).abs() < 1e-4, "half-width {ci}");
+    let single = StreamlineScores.score(&Outcomes::new(&s, &jobs[2..], None));
+    assert!(
+        find(&single, "a", "streamline_distance", None)
+            .ci95
+            .is_none()
+    );
+}
+
 /// A velocity map whose cells have std(v_x) = 0.3 v_z^0.7 exactly (d per step), v_z from
 /// 0.001 to 1 across the cells: the log-log fit recovers the slope 0.7 whatever the unit, in
 /// every replica (so the jackknife interval has zero width), and a model against an

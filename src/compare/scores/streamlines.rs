@@ -3,13 +3,17 @@
 //! (`parabola_spread`, 0 for the CKM's parabolas) and its mean distance from the reference
 //! model's path (`streamline_distance`), with the chart.
 //!
-//! Every model's path from a seed is cut to the common length, the shortest drop any model's
-//! path reaches from it (a particle model's tracers go only as far as its run takes them,
-//! the CKM's to the orifice), so that all of them are drawn and scored over the same heights;
-//! the caption gives the length per seed.
+//! A model's mean path from a seed goes down only while most of its tracers (over all
+//! replicas) have crossed the height: below that the mean would be of the fastest few alone
+//! (those nearest the axis), biased towards the centre. Every model's path is then cut to the
+//! common length, the shortest drop any model's path reaches from the seed (a particle
+//! model's tracers go only as far as its run takes them, the CKM's to the orifice), so that
+//! all of them are drawn and scored over the same heights; the caption gives the length per
+//! seed. `streamline_distance` has a delete-one jackknife interval over the model's replicas
+//! (the reference's paths held fixed).
 
 use super::{Outcomes, ScoreFamily, Scored};
-use crate::compare::stats::mean_ci;
+use crate::compare::stats::{jackknife_ci, mean_ci};
 use crate::model::Needs;
 use crate::probe::Table;
 use crate::report::svg::{Chart, STYLES, Series};
@@ -47,7 +51,8 @@ impl ScoreFamily for StreamlineScores {
             .collect();
         let (paths, common) = common_paths(o, &seed_heights);
         for m in 0..o.names.len() {
-            model(o, m, &paths, &mut table, &mut series, &mut out);
+            let cuts = (seed_heights.as_slice(), common.as_slice());
+            model(o, m, (&paths, cuts), &mut table, &mut series, &mut out);
         }
         series.retain(|s| !s.points.is_empty());
         out.captions
@@ -77,33 +82,80 @@ fn crossing(path: &[Point3<f64>], z: f64) -> Option<f64> {
         .map(|w| w[0].x + (w[1].x - w[0].x) * (w[0].z - z) / (w[0].z - w[1].z))
 }
 
-/// Model `m`'s mean path per seed, seeds starting at `seed_heights` (d).
-fn mean_paths(o: &Outcomes, m: usize, seed_heights: &[f64]) -> Vec<MeanPath> {
-    let jobs = o.of(m);
+/// Model `m`'s mean path per seed, seeds starting at `seed_heights` (d), from every replica
+/// but `leave_out` (an index into the model's jobs): down each whole height while more than
+/// half of those replicas' tracers from the seed have crossed it.
+fn mean_paths(
+    o: &Outcomes,
+    m: usize,
+    seed_heights: &[f64],
+    leave_out: Option<usize>,
+) -> Vec<MeanPath> {
+    let jobs: Vec<_> = o
+        .of(m)
+        .into_iter()
+        .enumerate()
+        .filter(|&(r, _)| Some(r) != leave_out)
+        .map(|(_, j)| j)
+        .collect();
     seed_heights
         .iter()
         .enumerate()
         .map(|(s, &z0)| {
+            let tracers: usize = jobs.iter().map(|j| j.paths[s].len()).sum();
             (1..)
                 .map(|k| z0 - k as f64)
                 .take_while(|&z| z >= 1.0)
-                .filter_map(|z| {
+                .map(|z| {
                     let xs: Vec<f64> = jobs
                         .iter()
                         .flat_map(|j| j.paths[s].iter().filter_map(|p| crossing(p, z)))
                         .collect();
-                    (!xs.is_empty()).then(|| (z, xs.iter().sum::<f64>() / xs.len() as f64))
+                    (z, xs)
                 })
+                .take_while(|(_, xs)| 2 * xs.len() > tracers)
+                .map(|(z, xs)| (z, xs.iter().sum::<f64>() / xs.len() as f64))
                 .collect()
         })
         .collect()
+}
+
+/// `paths` (one per seed) cut to the `common` drop (d) below their seeds at `seed_heights`.
+fn cut(paths: &mut [MeanPath], seed_heights: &[f64], common: &[Option<f64>]) {
+    for (s, path) in paths.iter_mut().enumerate() {
+        if let Some(length) = common[s] {
+            path.retain(|&(z, _)| seed_heights[s] - z <= length + 1e-9);
+        }
+    }
+}
+
+/// The mean over seeds of the mean `|x - x_ref|` (d) along `paths` at the heights the
+/// reference's `refs` share; none where no seed has a common height.
+fn distance(paths: &[MeanPath], refs: &[MeanPath]) -> Option<f64> {
+    let per_seed: Vec<f64> = paths
+        .iter()
+        .zip(refs)
+        .filter_map(|(path, reference)| {
+            let d: Vec<f64> = path
+                .iter()
+                .filter_map(|&(z, x)| {
+                    reference
+                        .iter()
+                        .find(|p| (p.0 - z).abs() < 1e-9)
+                        .map(|p| (x - p.1).abs())
+                })
+                .collect();
+            (!d.is_empty()).then(|| d.iter().sum::<f64>() / d.len() as f64)
+        })
+        .collect();
+    (!per_seed.is_empty()).then(|| per_seed.iter().sum::<f64>() / per_seed.len() as f64)
 }
 
 /// Every model's mean paths cut to the common length per seed, and that length (d of drop
 /// below the seed; none where no model has a path).
 fn common_paths(o: &Outcomes, seed_heights: &[f64]) -> (Vec<Vec<MeanPath>>, Vec<Option<f64>>) {
     let mut paths: Vec<Vec<MeanPath>> = (0..o.names.len())
-        .map(|m| mean_paths(o, m, seed_heights))
+        .map(|m| mean_paths(o, m, seed_heights, None))
         .collect();
     let common: Vec<Option<f64>> = seed_heights
         .iter()
@@ -116,20 +168,17 @@ fn common_paths(o: &Outcomes, seed_heights: &[f64]) -> (Vec<Vec<MeanPath>>, Vec<
         })
         .collect();
     for model in &mut paths {
-        for (s, path) in model.iter_mut().enumerate() {
-            if let Some(length) = common[s] {
-                path.retain(|&(z, _)| seed_heights[s] - z <= length + 1e-9);
-            }
-        }
+        cut(model, seed_heights, &common);
     }
     (paths, common)
 }
 
-/// Model `m`'s rows, series and scores, from every model's cut mean paths.
+/// Model `m`'s rows, series and scores, from every model's cut mean paths and the seeds'
+/// heights and common lengths (d) they were cut to.
 fn model(
     o: &Outcomes,
     m: usize,
-    all: &[Vec<MeanPath>],
+    (all, (seed_heights, common)): (&[Vec<MeanPath>], (&[f64], &[Option<f64>])),
     table: &mut Table,
     series: &mut Vec<Series>,
     out: &mut Scored,
@@ -139,7 +188,7 @@ fn model(
     let paths = &all[m];
     let reference_index = o.reference_of(m);
     let reference_paths = reference_index.map(|r| &all[r]);
-    let (mut distance, mut parabola) = (Vec::new(), Vec::new());
+    let mut parabola = Vec::new();
     for (s, path) in paths.iter().enumerate() {
         for &(z, x) in path {
             table.rows.push(vec![
@@ -157,20 +206,6 @@ fn model(
             let sd = (consts.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / consts.len() as f64)
                 .sqrt();
             parabola.push(sd / mean);
-        }
-        if let Some(refs) = &reference_paths {
-            let d: Vec<f64> = path
-                .iter()
-                .filter_map(|&(z, x)| {
-                    refs[s]
-                        .iter()
-                        .find(|p| (p.0 - z).abs() < 1e-9)
-                        .map(|p| (x - p.1).abs())
-                })
-                .collect();
-            if !d.is_empty() {
-                distance.push(d.iter().sum::<f64>() / d.len() as f64);
-            }
         }
         series.push(Series {
             label: if s == 0 { name.clone() } else { String::new() },
@@ -190,14 +225,29 @@ fn model(
             "relative spread of (x - x_h)^2 / z along the mean paths (0 for a parabola)",
         );
     }
-    if !distance.is_empty() {
-        let (v, _) = mean_ci(&distance);
+    if let Some(v) = reference_paths.and_then(|refs| distance(paths, refs)) {
+        // Delete-one jackknife over the model's replicas, each left-out mean path cut to the
+        // same common lengths; the reference's paths held fixed.
+        let replicas = o.of(m).len();
+        let ci = (replicas >= 2 && reference_index != Some(m))
+            .then(|| {
+                let refs = reference_paths.expect("checked above");
+                (0..replicas)
+                    .map(|r| {
+                        let mut left = mean_paths(o, m, seed_heights, Some(r));
+                        cut(&mut left, seed_heights, common);
+                        distance(&left, refs)
+                    })
+                    .collect::<Option<Vec<f64>>>()
+                    .map(|loo| jackknife_ci(&loo))
+            })
+            .flatten();
         out.push_value(
             name,
             "streamline_distance",
             None,
             v,
-            None,
+            ci,
             &format!(
                 "d, mean |x - x_ref| along the paths cut to the common length, reference {}",
                 reference_index.map_or(String::new(), |r| o.names[r].clone())
@@ -211,7 +261,7 @@ fn model(
 fn caption(o: &Outcomes, seed_heights: &[f64], common: &[Option<f64>]) -> String {
     let reach: Vec<String> = (0..o.names.len())
         .filter_map(|m| {
-            let drops: Vec<f64> = mean_paths(o, m, seed_heights)
+            let drops: Vec<f64> = mean_paths(o, m, seed_heights, None)
                 .iter()
                 .zip(seed_heights)
                 .filter_map(|(p, z0)| p.last().map(|l| z0 - l.0))
@@ -254,7 +304,7 @@ fn caption(o: &Outcomes, seed_heights: &[f64], common: &[Option<f64>]) -> String
         })
         .collect();
     format!(
-        "Mean tracer paths from the common seeds: for each whole height below a seed, the mean x at which the model's tracers (all replicas) cross it. A particle model's tracers get only as far as its run takes them (the CKM's reach the orifice), so every model's path is cut to the common length, the shortest drop any model's path reaches from that seed, and drawn and scored (`streamline_distance`, `parabola_spread`) over it alone: {}. Uncut, the drops reached below the seeds are: {}.",
+        "Mean tracer paths from the common seeds: for each whole height below a seed, the mean x at which the model's tracers (all replicas) cross it, down to the last height more than half of them have crossed. A particle model's tracers get only as far as its run takes them (the CKM's reach the orifice), so every model's path is cut to the common length, the shortest drop any model's path reaches from that seed, and drawn and scored (`streamline_distance`, `parabola_spread`) over it alone: {}. Uncut, the drops reached below the seeds are: {}.",
         cut.join(", "),
         reach.join(", ")
     )
