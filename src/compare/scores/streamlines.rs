@@ -51,8 +51,11 @@ impl ScoreFamily for StreamlineScores {
             .collect();
         let (paths, common) = common_paths(o, &seed_heights);
         for m in 0..o.names.len() {
-            let cuts = (seed_heights.as_slice(), common.as_slice());
-            model(o, m, (&paths, cuts), &mut table, &mut series, &mut out);
+            let cuts = Cuts {
+                seed_heights: &seed_heights,
+                common: &common,
+            };
+            model(o, m, &paths, cuts, &mut table, &mut series, &mut out);
         }
         series.retain(|s| !s.points.is_empty());
         out.captions
@@ -173,12 +176,23 @@ fn common_paths(o: &Outcomes, seed_heights: &[f64]) -> (Vec<Vec<MeanPath>>, Vec<
     (paths, common)
 }
 
-/// Model `m`'s rows, series and scores, from every model's cut mean paths and the seeds'
-/// heights and common lengths (d) they were cut to.
+/// What the mean paths were cut to: the seeds' heights (d) and their common lengths (d of
+/// drop; none where no model has a path).
+#[derive(Clone, Copy)]
+struct Cuts<'a> {
+    seed_heights: &'a [f64],
+    common: &'a [Option<f64>],
+}
+
+/// Model `m`'s rows, series and scores, from every model's mean paths cut by `cuts`.
 fn model(
     o: &Outcomes,
     m: usize,
-    (all, (seed_heights, common)): (&[Vec<MeanPath>], (&[f64], &[Option<f64>])),
+    all: &[Vec<MeanPath>],
+    Cuts {
+        seed_heights,
+        common,
+    }: Cuts,
     table: &mut Table,
     series: &mut Vec<Series>,
     out: &mut Scored,
