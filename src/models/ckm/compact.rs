@@ -478,20 +478,6 @@ mod tests {
     }
 
     #[test]
-    fn ring_steps_keep_the_flux() {
-        let grid = Grid {
-            nx: 30,
-            ny: 20,
-            dx: 0.5,
-            dy: 0.7,
-        };
-        let mut v: Vec<f64> = (0..grid.len()).map(|k| ((k * 7919) % 13) as f64).collect();
-        let before = grid.flux(&v);
-        march(&mut v, grid, true, 50.0, 300);
-        assert!((grid.flux(&v) / before - 1.0).abs() < 1e-13);
-    }
-
-    #[test]
     fn the_step_by_step_march_is_the_whole_march_bit_for_bit() {
         let grid = Grid {
             nx: 17,
@@ -523,9 +509,12 @@ mod tests {
             dx: 0.5,
             dy: 0.7,
         };
-        let mut v: Vec<f64> = (0..grid.len()).map(|k| ((k * 7919) % 13) as f64).collect();
-        let before = grid.flux(&v);
-        march(&mut v, grid, false, 50.0, 300);
-        assert!((grid.flux(&v) / before - 1.0).abs() < 1e-13);
+        // Between walls and on a ring in y alike.
+        for ring in [false, true] {
+            let mut v: Vec<f64> = (0..grid.len()).map(|k| ((k * 7919) % 13) as f64).collect();
+            let before = grid.flux(&v);
+            march(&mut v, grid, ring, 50.0, 300);
+            assert!((grid.flux(&v) / before - 1.0).abs() < 1e-13, "ring {ring}");
+        }
     }
 }
