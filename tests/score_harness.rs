@@ -660,6 +660,28 @@ fn mean_paths_stop_where_most_tracers_have_not_arrived() {
 }
 
 #[test]
+fn a_mean_path_needs_more_than_half_of_its_tracers() {
+    // Of 10 tracers 6 go on below 40 d to 10 d: a majority, so the path reaches the last
+    // height they cross, 11 d (39 heights, 49 to 11). Of 4 tracers 2 go on: exactly half, so
+    // the path ends at the last height all four cross, 41 d (9 heights). Counted from the
+    // table's rows for the model.
+    let s = scene(&[20.0], "streamline_seeds = [[20.0, 50.0]]");
+    for (tracers, long, heights) in [(10, 6, 39), (4, 2, 9)] {
+        let mut a = job(0, 0);
+        a.paths = vec![
+            (0..tracers)
+                .map(|k| parabola_path(20.0, 0.0, if k < long { 10.0 } else { 40.0 }))
+                .collect(),
+        ];
+        let mut b = job(1, 0);
+        b.paths = vec![vec![parabola_path(20.0, 0.0, 0.5)]];
+        let scored = StreamlineScores.score(&Outcomes::new(&s, &[a, b], None));
+        let rows = scored.tables[0].rows.iter().filter(|r| r[0] == "a").count();
+        assert_eq!(rows, heights, "{long} of {tracers} tracers");
+    }
+}
+
+#[test]
 fn the_streamline_distance_has_the_jackknife_interval_of_its_replicas() {
     // Three replicas of model a, each one tracer on the reference's parabola shifted by 0.1,
     // 0.2 and 0.3 d: the mean path is 0.2 d off (distance 0.2), the leave-one-out distances
