@@ -93,7 +93,7 @@ pub struct Estimate {
 
 /// Per bin: mean and, with two or more replicas, the variance of that mean (sample variance
 /// over n); zero with one replica (a deterministic model, or noise that cannot be estimated).
-fn bin_means(profiles: &[&[(f64, f64)]]) -> Vec<(f64, f64)> {
+pub fn bin_means(profiles: &[&[(f64, f64)]]) -> Vec<(f64, f64)> {
     let n = profiles.len() as f64;
     (0..profiles[0].len())
         .map(|i| {

@@ -8,6 +8,7 @@
 
 use super::problem::Problem;
 use crate::compare::scores::Outcomes;
+use crate::compare::stats::bin_means;
 
 /// One bin's residual `r = (m - d) / sigma` and its share of the reference's flux.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -21,32 +22,11 @@ pub struct Bin {
     pub flux: f64,
 }
 
-/// Per bin: the replica mean and the variance of that mean (zero with one replica).
-fn means(profiles: &[&[(f64, f64)]]) -> Vec<(f64, f64)> {
-    let n = profiles.len() as f64;
-    (0..profiles[0].len())
-        .map(|i| {
-            let mean = profiles.iter().map(|p| p[i].1).sum::<f64>() / n;
-            let var = if profiles.len() > 1 {
-                profiles
-                    .iter()
-                    .map(|p| (p[i].1 - mean).powi(2))
-                    .sum::<f64>()
-                    / (n - 1.0)
-                    / n
-            } else {
-                0.0
-            };
-            (mean, var)
-        })
-        .collect()
-}
-
 /// The bins' relative residuals `(m_i - r_i) / sqrt(sum (r^2 - var r))` of the replica means
 /// of `model` from those of `reference`: their squares sum to the squared relative L2
 /// distance (the debiased one when neither set has replica noise).
 fn relative(model: &[&[(f64, f64)]], reference: &[&[(f64, f64)]]) -> Vec<Bin> {
-    let (m, r) = (means(model), means(reference));
+    let (m, r) = (bin_means(model), bin_means(reference));
     let den: f64 = r.iter().map(|q| q.0 * q.0 - q.1).sum();
     if den.is_nan() || den <= 0.0 {
         return Vec::new();
@@ -75,7 +55,7 @@ fn width(bins: &[(f64, f64)]) -> f64 {
 /// over the n bins where the data give a positive error (their squares sum to the reduced
 /// chi-squared, as `mean_flow`'s `chi_squared` makes it).
 fn weighted(model: &[&[(f64, f64)]], data: &[(f64, f64)], se: &[f64]) -> Vec<Bin> {
-    let m = means(model);
+    let m = bin_means(model);
     let dx = width(data);
     let kept: Vec<(f64, f64, f64)> = m
         .iter()
