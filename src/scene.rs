@@ -30,7 +30,7 @@ use crate::models::spot::SpotConfig;
 use crate::models::void::VoidConfig;
 use crate::probe::Probe;
 use crate::settings::{ModelSettings, ModelTable, bad, positive_as};
-use crate::silo::{Orifice, Silo};
+use crate::silo::{Orifice, ShapeKeys, Silo};
 use serde::Deserialize;
 use std::path::Path;
 
@@ -60,12 +60,28 @@ pub struct SceneFile {
     pub fit: Option<crate::fit::FitSpec>,
 }
 
-/// `[silo]`: the box, in particle diameters d.
+/// `[silo]`: the walls and the orifice, in particle diameters d.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SiloSpec {
-    /// Width across x (d).
-    pub width: f64,
+    /// The walls: `box` (the default), `wedge`, `cone`, `cylinder` or `funnel`.
+    pub shape: Option<String>,
+    /// Width across x (d): a box's or a wedge's (above its incline); a round silo has
+    /// `radius` instead.
+    pub width: Option<f64>,
+    /// A cone's, cylinder's or funnel's radius (d).
+    pub radius: Option<f64>,
+    /// A wedge's, cone's or funnel's wall angle to the vertical (degrees).
+    pub half_angle: Option<f64>,
+    /// The height (d) above which a wedge's or cone's walls are vertical; by default the
+    /// inclined walls end at the orifice's edge.
+    pub hopper_height: Option<f64>,
+    /// A funnel's outlet tube radius (d).
+    pub outlet_radius: Option<f64>,
+    /// A funnel's outlet tube length (d), 0 by default.
+    pub outlet_length: Option<f64>,
+    /// A funnel's cone height (d), instead of its `half_angle`.
+    pub cone_height: Option<f64>,
     /// Height of the fill (d).
     pub height: f64,
     /// Thickness across y (d); present for a 3D silo.
@@ -588,10 +604,20 @@ impl SiloSpec {
     /// The silo, its orifice centred on the floor unless the scene places it.
     fn to_silo(&self) -> Result<Silo, InvalidField> {
         let s = self;
-        let mid_y = s.thickness.unwrap_or(0.0) / 2.0;
+        let keys = ShapeKeys {
+            shape: s.shape.clone(),
+            radius: s.radius,
+            half_angle: s.half_angle,
+            hopper_height: s.hopper_height,
+            outlet_radius: s.outlet_radius,
+            outlet_length: s.outlet_length,
+            cone_height: s.cone_height,
+        };
+        let (box_width, thickness) = keys.bounding_box(s.width, s.thickness)?;
+        let mid_y = thickness.unwrap_or(0.0) / 2.0;
         let orifice = match s.orifice {
             OrificeSpec::Slot { width, center } => Orifice::Slot {
-                center_x: center.unwrap_or(s.width / 2.0),
+                center_x: center.unwrap_or(box_width / 2.0),
                 half_width: width / 2.0,
             },
             OrificeSpec::Rect {
@@ -599,7 +625,7 @@ impl SiloSpec {
                 depth,
                 center,
             } => {
-                let [cx, cy] = center.unwrap_or([s.width / 2.0, mid_y]);
+                let [cx, cy] = center.unwrap_or([box_width / 2.0, mid_y]);
                 Orifice::Rect {
                     center_x: cx,
                     center_y: cy,
@@ -608,7 +634,7 @@ impl SiloSpec {
                 }
             }
             OrificeSpec::Disc { radius, center } => {
-                let [cx, cy] = center.unwrap_or([s.width / 2.0, mid_y]);
+                let [cx, cy] = center.unwrap_or([box_width / 2.0, mid_y]);
                 Orifice::Disc {
                     center_x: cx,
                     center_y: cy,
@@ -616,7 +642,9 @@ impl SiloSpec {
                 }
             }
         };
-        Silo::new(s.width, s.thickness, s.height, orifice)?.with_periodic_y(s.periodic_y)
+        Silo::new(box_width, thickness, s.height, orifice)?
+            .with_shape(&keys)?
+            .with_periodic_y(s.periodic_y)
     }
 }
 

@@ -1,8 +1,18 @@
-//! Silo geometry: a rectangular box with its floor at `z = 0` and an orifice in the floor.
+//! Silo geometry: the walls (a box, a wedge or conical hopper, a round silo, a reactor's
+//! funnel), the floor at `z = 0` and an orifice in the floor.
 //!
 //! Lengths are in particle diameters `d`. `x` runs across the width, `y` through the thickness
 //! (3D only) and `z` up from the floor. A 2D silo has no thickness; a 3D silo with a slot orifice
-//! is quasi-2D (the slot spans the whole thickness).
+//! is quasi-2D (the slot spans the whole thickness). Every silo has a bounding box `0..width`,
+//! `0..thickness`, which is the silo itself for a box.
+//!
+//! This file is the only one that knows the shapes by kind (`[silo] shape`). Everything else
+//! asks the geometry: [`Silo::contains`], [`Silo::nearest_wall`], the cross-section at a
+//! height ([`Silo::section`]: a band across x, or a disc about the axis, with the walls'
+//! slopes), the heights where the walls bend and whether they are vertical everywhere
+//! ([`Silo::is_prismatic`]). The walls are described by one half-width profile `h(z)`,
+//! piecewise linear: the distance from the axis (a round silo's) or the mid-plane `x = width /
+//! 2` (a band's) to the wall.
 //!
 //! A 3D silo may be periodic through its thickness (`[silo] periodic_y = true`), as DEM silos
 //! usually are: `y` then lives on a circle of circumference `T`, the front and back walls are
@@ -69,7 +79,8 @@ impl Orifice {
     }
 }
 
-/// A validated silo. Construct with [`Silo::new`]; the fields cannot be made inconsistent.
+/// A validated silo. Construct with [`Silo::new`] (a box) and [`Silo::with_shape`]; the
+/// fields cannot be made inconsistent.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Silo {
     width: f64,
@@ -78,6 +89,195 @@ pub struct Silo {
     orifice: Orifice,
     /// Whether `y` is periodic with period `thickness` (3D only).
     periodic_y: bool,
+    /// The walls' form and profile.
+    walls: Walls,
+}
+
+/// Whether the cross-sections are bands across x (the whole thickness in y) or discs about
+/// the vertical axis through the middle of the bounding box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Form {
+    Band,
+    Round,
+}
+
+/// The walls: their form and the half-width profile `h(z)`, piecewise linear through `knots`
+/// `(z, h)` (d), increasing in `z`, the first at the floor, constant above the last.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Walls {
+    form: Form,
+    knots: [(f64, f64); 3],
+    count: usize,
+    /// The shape's name, for messages.
+    name: &'static str,
+}
+
+impl Walls {
+    fn vertical(form: Form, half: f64, name: &'static str) -> Self {
+        Self {
+            form,
+            knots: [(0.0, half); 3],
+            count: 1,
+            name,
+        }
+    }
+
+    fn knots(&self) -> &[(f64, f64)] {
+        &self.knots[..self.count]
+    }
+
+    /// The segment holding `z`: the index `k` of its lower knot (the last knot for the
+    /// vertical wall above). A `z` on a knot belongs to the segment above it when `above`.
+    fn segment(&self, z: f64, above: bool) -> usize {
+        let knots = self.knots();
+        let mut k = 0;
+        while k + 1 < knots.len() && (z > knots[k + 1].0 || (above && z == knots[k + 1].0)) {
+            k += 1;
+        }
+        k
+    }
+
+    /// `h(z)` and `dh/dz` (the slope of the segment above `z` when `above`, below it
+    /// otherwise).
+    fn half_width(&self, z: f64, above: bool) -> (f64, f64) {
+        let knots = self.knots();
+        let k = self.segment(z, above);
+        if k + 1 == knots.len() {
+            return (knots[k].1, 0.0);
+        }
+        let ((z0, h0), (z1, h1)) = (knots[k], knots[k + 1]);
+        let slope = (h1 - h0) / (z1 - z0);
+        (h0 + slope * (z - z0), slope)
+    }
+}
+
+/// A horizontal cross-section of the silo at one height, with the walls' slopes there
+/// (their outward displacement per unit height, dimensionless).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Section {
+    /// `lo <= x <= hi`, through the whole thickness (if any).
+    Band {
+        /// The left wall's x (d).
+        lo: f64,
+        /// The right wall's x (d).
+        hi: f64,
+        /// `d lo / dz`.
+        lo_slope: f64,
+        /// `d hi / dz`.
+        hi_slope: f64,
+    },
+    /// The disc of `radius` about `(cx, cy)`.
+    Disc {
+        /// The axis's x (d).
+        cx: f64,
+        /// The axis's y (d).
+        cy: f64,
+        /// The radius (d).
+        radius: f64,
+        /// `d radius / dz`.
+        slope: f64,
+    },
+}
+
+/// The wall nearest a point: its signed distance (d; positive inside the silo) and the
+/// wall's inward unit normal there `(x, y, z)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wall {
+    /// Distance to the wall (d), negative outside the silo.
+    pub distance: f64,
+    /// Inward unit normal.
+    pub normal: [f64; 3],
+}
+
+/// The keys of `[silo]` that shape the walls, as the scene gives them (lengths in d,
+/// angles in degrees); [`Silo::shaped`] checks and applies them.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ShapeKeys {
+    /// `box` (the default), `wedge`, `cone`, `cylinder` or `funnel`.
+    pub shape: Option<String>,
+    /// A round silo's radius (d).
+    pub radius: Option<f64>,
+    /// A hopper's or funnel's wall angle to the vertical (degrees).
+    pub half_angle: Option<f64>,
+    /// The height (d) above which a hopper's walls are vertical.
+    pub hopper_height: Option<f64>,
+    /// A funnel's outlet tube radius (d).
+    pub outlet_radius: Option<f64>,
+    /// A funnel's outlet tube length (d), from the floor to the cone.
+    pub outlet_length: Option<f64>,
+    /// A funnel's cone height (d), from the tube to the cylinder (instead of `half_angle`).
+    pub cone_height: Option<f64>,
+}
+
+/// The shapes `[silo] shape` accepts.
+pub const SHAPES: [&str; 5] = ["box", "wedge", "cone", "cylinder", "funnel"];
+
+impl ShapeKeys {
+    /// The shape's name (a box when none is given), one of [`SHAPES`].
+    fn name(&self) -> Result<&'static str, InvalidField> {
+        let given = self.shape.as_deref().unwrap_or("box");
+        SHAPES.iter().copied().find(|s| *s == given).ok_or_else(|| {
+            InvalidField::new(
+                "silo.shape",
+                format!(
+                    "unknown shape {given:?} (choose one of {})",
+                    SHAPES.join(", ")
+                ),
+            )
+        })
+    }
+
+    /// Whether the shape is round (its cross-sections discs).
+    fn is_round(&self) -> bool {
+        matches!(self.shape.as_deref(), Some("cone" | "cylinder" | "funnel"))
+    }
+
+    /// The shape's own keys, with the value the scene gave each.
+    fn given(&self) -> [(&'static str, Option<f64>); 6] {
+        [
+            ("radius", self.radius),
+            ("half_angle", self.half_angle),
+            ("hopper_height", self.hopper_height),
+            ("outlet_radius", self.outlet_radius),
+            ("outlet_length", self.outlet_length),
+            ("cone_height", self.cone_height),
+        ]
+    }
+
+    /// The bounding box's width and thickness (d) from the scene's `width`, `thickness` and
+    /// these keys: a box's and a wedge's as given, a round silo's its diameter in both.
+    pub fn bounding_box(
+        &self,
+        width: Option<f64>,
+        thickness: Option<f64>,
+    ) -> Result<(f64, Option<f64>), InvalidField> {
+        let name = self.name()?;
+        if !self.is_round() {
+            let width = width.ok_or_else(|| {
+                InvalidField::new(
+                    "silo.width",
+                    format!("missing: a {name} needs its width in d"),
+                )
+            })?;
+            return Ok((width, thickness));
+        }
+        for (field, given) in [("width", width), ("thickness", thickness)] {
+            if given.is_some() {
+                return Err(InvalidField::new(
+                    format!("silo.{field}"),
+                    format!("a {name}'s {field} is its diameter: give silo.radius instead"),
+                ));
+            }
+        }
+        let radius = self.radius.ok_or_else(|| {
+            InvalidField::new(
+                "silo.radius",
+                format!("missing: a {name} needs its radius in d"),
+            )
+        })?;
+        positive("silo.radius", radius)?;
+        Ok((2.0 * radius, Some(2.0 * radius)))
+    }
 }
 
 /// The smallest periodic thickness (d): with `T >= 2 d` a particle overlaps at most one image
@@ -200,6 +400,7 @@ impl Silo {
             height,
             orifice,
             periodic_y: false,
+            walls: Walls::vertical(Form::Band, width / 2.0, "box"),
         })
     }
 
@@ -207,6 +408,12 @@ impl Silo {
     /// Errors: a 2D silo (no `y`), a period below [`MIN_PERIODIC_THICKNESS`].
     pub fn with_periodic_y(mut self, periodic: bool) -> Result<Self, InvalidField> {
         if periodic {
+            if self.walls.form == Form::Round {
+                return Err(InvalidField::new(
+                    "silo.periodic_y",
+                    format!("a {} has no flat front and back to join", self.walls.name),
+                ));
+            }
             let Some(t) = self.thickness else {
                 return Err(InvalidField::new(
                     "silo.periodic_y",
@@ -225,6 +432,320 @@ impl Silo {
         }
         self.periodic_y = periodic;
         Ok(self)
+    }
+
+    /// A silo of `keys`' shape `height` (d) high draining through `orifice`: the bounding
+    /// box from `width` and `thickness` (d; a box's or a wedge's) or from `keys.radius`.
+    pub fn shaped(
+        width: Option<f64>,
+        thickness: Option<f64>,
+        height: f64,
+        orifice: Orifice,
+        keys: &ShapeKeys,
+    ) -> Result<Self, InvalidField> {
+        let (width, thickness) = keys.bounding_box(width, thickness)?;
+        Silo::new(width, thickness, height, orifice)?.with_shape(keys)
+    }
+
+    /// The same silo with the walls `keys` give it (`[silo] shape` and its keys); a box
+    /// (no `shape`, or `box`) is this silo unchanged. Errors name the field: a key the shape
+    /// does not take, a half-angle outside (0, 90) degrees, walls that meet above the floor,
+    /// a funnel whose cone cannot meet its cylinder, an orifice beyond the shape's floor.
+    pub fn with_shape(mut self, keys: &ShapeKeys) -> Result<Self, InvalidField> {
+        let name = keys.name()?;
+        let takes: &[&str] = match name {
+            "box" => &[],
+            "cylinder" => &["radius"],
+            "wedge" => &["half_angle", "hopper_height"],
+            "cone" => &["radius", "half_angle", "hopper_height"],
+            _ => &[
+                "radius",
+                "half_angle",
+                "outlet_radius",
+                "outlet_length",
+                "cone_height",
+            ],
+        };
+        for (key, value) in keys.given() {
+            if value.is_some() && !takes.contains(&key) {
+                return Err(InvalidField::new(
+                    format!("silo.{key}"),
+                    format!("a {name} has no {key}"),
+                ));
+            }
+        }
+        let half = self.width / 2.0;
+        self.walls = match name {
+            "box" => return Ok(self),
+            "cylinder" => Walls::vertical(Form::Round, half, name),
+            "wedge" | "cone" => {
+                let form = if name == "cone" {
+                    Form::Round
+                } else {
+                    Form::Band
+                };
+                let tan = half_angle_tan(keys.half_angle)?;
+                let floor = match keys.hopper_height {
+                    Some(h) => {
+                        positive("silo.hopper_height", h)?;
+                        let floor = half - h * tan;
+                        if floor <= 0.0 {
+                            return Err(InvalidField::new(
+                                "silo.hopper_height",
+                                format!(
+                                    "walls at {} degrees from a half-width of {} d meet at z = {} d, above the floor; lower the hopper or the angle",
+                                    crate::settings::num(keys.half_angle.unwrap_or(0.0)),
+                                    crate::settings::num(half),
+                                    shown(h - half / tan)
+                                ),
+                            ));
+                        }
+                        floor
+                    }
+                    // Down to the orifice: the floor's edge at the orifice's farthest point.
+                    None => self.orifice_reach(form),
+                };
+                let top = (half - floor) / tan;
+                if top.is_nan() || top <= 0.0 {
+                    return Err(InvalidField::new(
+                        "silo.half_angle",
+                        format!(
+                            "the orifice spans the {name}'s whole width: no wall is left to incline"
+                        ),
+                    ));
+                }
+                Walls {
+                    form,
+                    knots: [(0.0, floor), (top, half), (top, half)],
+                    count: 2,
+                    name,
+                }
+            }
+            _ => {
+                let outlet = keys.outlet_radius.ok_or_else(|| {
+                    InvalidField::new(
+                        "silo.outlet_radius",
+                        "missing: a funnel needs its outlet tube's radius",
+                    )
+                })?;
+                positive("silo.outlet_radius", outlet)?;
+                if outlet >= half {
+                    return Err(InvalidField::new(
+                        "silo.outlet_radius",
+                        format!(
+                            "{} d is not below silo.radius ({} d): the funnel's cone cannot widen to meet its cylinder",
+                            crate::settings::num(outlet),
+                            crate::settings::num(half)
+                        ),
+                    ));
+                }
+                let tube = keys.outlet_length.unwrap_or(0.0);
+                if !(tube.is_finite() && tube >= 0.0) {
+                    return Err(InvalidField::new(
+                        "silo.outlet_length",
+                        format!(
+                            "must be a non-negative finite length in d (got {})",
+                            crate::settings::num(tube)
+                        ),
+                    ));
+                }
+                let cone = match (keys.half_angle, keys.cone_height) {
+                    (Some(_), Some(_)) => {
+                        return Err(InvalidField::new(
+                            "silo.cone_height",
+                            "give half_angle or cone_height, not both: each sets where the cone meets the cylinder",
+                        ));
+                    }
+                    (None, None) => {
+                        return Err(InvalidField::new(
+                            "silo.half_angle",
+                            "missing: a funnel needs its cone's half_angle (or cone_height)",
+                        ));
+                    }
+                    (None, Some(h)) => {
+                        positive("silo.cone_height", h)?;
+                        h
+                    }
+                    (angle, None) => (half - outlet) / half_angle_tan(angle)?,
+                };
+                let mut knots = [(0.0, outlet), (tube, outlet), (tube + cone, half)];
+                let count = if tube > 0.0 {
+                    3
+                } else {
+                    knots[1] = knots[2];
+                    2
+                };
+                Walls {
+                    form: Form::Round,
+                    knots,
+                    count,
+                    name,
+                }
+            }
+        };
+        self.check_orifice_on_floor()?;
+        Ok(self)
+    }
+
+    /// How far the orifice reaches from the mid-plane (a band) or the axis (round), d.
+    fn orifice_reach(&self, form: Form) -> f64 {
+        let mid = self.width / 2.0;
+        let axis_y = self.thickness.unwrap_or(0.0) / 2.0;
+        let (cx, cy) = self.orifice.center();
+        match (form, self.orifice) {
+            (Form::Band, o) => (cx - mid).abs() + o.half_x(),
+            (Form::Round, Orifice::Disc { radius, .. }) => (cx - mid).hypot(cy - axis_y) + radius,
+            (Form::Round, Orifice::Rect { half_x, half_y, .. }) => {
+                ((cx - mid).abs() + half_x).hypot((cy - axis_y).abs() + half_y)
+            }
+            // A slot spans the thickness: as far as the bounding box's corner.
+            (Form::Round, Orifice::Slot { half_width, .. }) => {
+                ((cx - mid).abs() + half_width).hypot(axis_y)
+            }
+        }
+    }
+
+    /// Refuses an orifice that does not lie on the shape's floor.
+    fn check_orifice_on_floor(&self) -> Result<(), InvalidField> {
+        let floor = self.walls.knots[0].1;
+        let name = self.walls.name;
+        let field = match self.orifice {
+            Orifice::Disc { .. } => "silo.orifice.radius",
+            _ => "silo.orifice.width",
+        };
+        // Rounding of lengths derived from angles: a floor meant to end at the orifice's
+        // edge may fall short of it by an ulp or two.
+        let slack = 1e-9 * self.width;
+        let reach = self.orifice_reach(self.walls.form);
+        match self.walls.form {
+            Form::Round if matches!(self.orifice, Orifice::Slot { .. }) => Err(InvalidField::new(
+                "silo.orifice.type",
+                format!("a {name}'s floor is a disc: give a disc or rect orifice"),
+            )),
+            Form::Round if reach > floor + slack => Err(InvalidField::new(
+                field,
+                format!(
+                    "the orifice reaches {} d from the axis, beyond the {name}'s floor of radius {} d",
+                    shown(reach),
+                    shown(floor)
+                ),
+            )),
+            Form::Band if reach > floor + slack => {
+                let (cx, _) = self.orifice.center();
+                let mid = self.width / 2.0;
+                let half = self.orifice.half_x();
+                Err(InvalidField::new(
+                    field,
+                    format!(
+                        "the orifice spans x = {}..{} d, beyond the {name}'s floor x = {}..{} d",
+                        shown(cx - half),
+                        shown(cx + half),
+                        shown(mid - floor),
+                        shown(mid + floor)
+                    ),
+                ))
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// The cross-section at height `z` (d), with the slopes of the wall segments above `z`
+    /// (at a bend, the segment it starts).
+    pub fn section(&self, z: f64) -> Section {
+        self.section_on(z, true)
+    }
+
+    /// The cross-section at height `z` (d), with the slopes of the wall segments below `z`
+    /// (at a bend, the segment it ends): a march in z that ends a step on a bend uses these.
+    pub fn section_below(&self, z: f64) -> Section {
+        self.section_on(z, false)
+    }
+
+    fn section_on(&self, z: f64, above: bool) -> Section {
+        let (h, slope) = self.walls.half_width(z, above);
+        let mid = self.width / 2.0;
+        match self.walls.form {
+            Form::Band => Section::Band {
+                lo: mid - h,
+                hi: mid + h,
+                lo_slope: -slope,
+                hi_slope: slope,
+            },
+            Form::Round => Section::Disc {
+                cx: mid,
+                cy: self.thickness.unwrap_or(0.0) / 2.0,
+                radius: h,
+                slope,
+            },
+        }
+    }
+
+    /// The cross-section's measure at `z` (d): d in 2D, d^2 in 3D.
+    pub fn section_measure(&self, z: f64) -> f64 {
+        match self.section(z) {
+            Section::Band { lo, hi, .. } => (hi - lo) * self.thickness.unwrap_or(1.0),
+            Section::Disc { radius, .. } => std::f64::consts::PI * radius * radius,
+        }
+    }
+
+    /// Heights (d) above the floor where the walls bend, increasing; empty for vertical walls.
+    pub fn wall_bends(&self) -> Vec<f64> {
+        self.walls.knots().iter().skip(1).map(|k| k.0).collect()
+    }
+
+    /// Whether every cross-section is the same (the walls are vertical everywhere).
+    pub fn is_prismatic(&self) -> bool {
+        self.walls.count == 1
+    }
+
+    /// Whether the silo is the rectangular box its bounding box is (vertical flat walls),
+    /// as every model was first written for.
+    pub fn is_box(&self) -> bool {
+        self.is_prismatic() && self.walls.form == Form::Band
+    }
+
+    /// The shape's name as scenes write it (`box`, `wedge`, ...), for messages.
+    pub fn shape_name(&self) -> &'static str {
+        self.walls.name
+    }
+
+    /// The wall nearest `(x, y, z)` (d): the side walls (and the front and back of a walled
+    /// 3D band), not the floor. Its distance is negative outside the silo.
+    pub fn nearest_wall(&self, x: f64, y: f64, z: f64) -> Wall {
+        let mid = self.width / 2.0;
+        // The horizontal unit vector away from the mid-plane or the axis, and the distance
+        // along it.
+        let (s, away) = match self.walls.form {
+            Form::Band => ((x - mid).abs(), [if x >= mid { 1.0 } else { -1.0 }, 0.0]),
+            Form::Round => {
+                let (dx, dy) = (x - mid, y - self.thickness.unwrap_or(0.0) / 2.0);
+                let s = dx.hypot(dy);
+                (
+                    s,
+                    if s > 0.0 {
+                        [dx / s, dy / s]
+                    } else {
+                        [1.0, 0.0]
+                    },
+                )
+            }
+        };
+        let (distance, [ns, nz]) = profile_distance(self.walls.knots(), s, z);
+        let mut wall = Wall {
+            distance,
+            normal: [ns * away[0], ns * away[1], nz],
+        };
+        if let (Form::Band, Some(t), false) = (self.walls.form, self.thickness, self.periodic_y) {
+            for (d, n) in [(y, 1.0), (t - y, -1.0)] {
+                if d < wall.distance {
+                    wall = Wall {
+                        distance: d,
+                        normal: [0.0, n, 0.0],
+                    };
+                }
+            }
+        }
+        wall
     }
 
     /// Width across `x` (d).
@@ -313,6 +834,9 @@ impl Silo {
         out.width /= unit;
         out.thickness = self.thickness.map(|t| t / unit);
         out.height /= unit;
+        for knot in &mut out.walls.knots {
+            *knot = (knot.0 / unit, knot.1 / unit);
+        }
         out.orifice = match self.orifice {
             Orifice::Slot {
                 center_x,
@@ -345,14 +869,90 @@ impl Silo {
         out
     }
 
-    /// Whether the point `(x, y, z)` (d) is inside the box (walls and floor included).
+    /// Whether the point `(x, y, z)` (d) is inside the silo (walls and floor included).
     pub fn contains(&self, x: f64, y: f64, z: f64) -> bool {
-        let inside_y = match self.thickness {
-            Some(t) => (0.0..=t).contains(&y),
-            None => true,
-        };
-        (0.0..=self.width).contains(&x) && inside_y && z >= 0.0
+        if z.is_nan() || z < 0.0 {
+            return false;
+        }
+        match self.section(z) {
+            Section::Band { lo, hi, .. } => {
+                let inside_y = match self.thickness {
+                    Some(t) => (0.0..=t).contains(&y),
+                    None => true,
+                };
+                (lo..=hi).contains(&x) && inside_y
+            }
+            Section::Disc { cx, cy, radius, .. } => (x - cx).hypot(y - cy) <= radius,
+        }
     }
+}
+
+/// A length derived through angles (d), for messages: rounded to 1e-9 d so that a wall
+/// meant to meet at 2 d does not show as 1.9999999999999982 d.
+fn shown(x: f64) -> String {
+    crate::settings::num((x * 1e9).round() / 1e9)
+}
+
+/// The tangent of a half-angle given in degrees, checked to lie in (0, 90).
+fn half_angle_tan(degrees: Option<f64>) -> Result<f64, InvalidField> {
+    let field = "silo.half_angle";
+    let Some(a) = degrees else {
+        return Err(InvalidField::new(
+            field,
+            "missing: the walls' angle to the vertical, in degrees",
+        ));
+    };
+    if !(a.is_finite() && a > 0.0 && a < 90.0) {
+        return Err(InvalidField::new(
+            field,
+            format!(
+                "must lie in (0, 90) degrees from the vertical (got {})",
+                crate::settings::num(a)
+            ),
+        ));
+    }
+    Ok(a.to_radians().tan())
+}
+
+/// The signed distance (positive inside, `s` below the profile) from the point `(s, z)` of
+/// the half-plane to the wall profile through `knots`, vertical above the last, and the
+/// wall's inward unit normal `(n_s, n_z)` there.
+fn profile_distance(knots: &[(f64, f64)], s: f64, z: f64) -> (f64, [f64; 2]) {
+    // The segments (h0, z0) -> (h1, z1), the last one running straight up.
+    let last = knots[knots.len() - 1];
+    let top = last.0.max(z) + 1.0;
+    let mut best = (f64::INFINITY, [-1.0, 0.0]);
+    for k in 0..knots.len() {
+        let (z0, h0) = knots[k];
+        let (z1, h1) = if k + 1 < knots.len() {
+            knots[k + 1]
+        } else {
+            (top, last.1)
+        };
+        let (ds, dz) = (h1 - h0, z1 - z0);
+        let len2 = ds * ds + dz * dz;
+        if len2 == 0.0 {
+            continue;
+        }
+        let t = (((s - h0) * ds + (z - z0) * dz) / len2).clamp(0.0, 1.0);
+        let (qs, qz) = (h0 + t * ds, z0 + t * dz);
+        let dist = (s - qs).hypot(z - qz);
+        if dist < best.0.abs() {
+            // The segment's own inward normal (towards smaller s), which is also the
+            // direction from the nearest point to an inside point off the segment's ends.
+            let len = len2.sqrt();
+            let inward = [-dz / len, ds / len];
+            let side = (s - qs) * inward[0] + (z - qz) * inward[1];
+            let normal = if dist > 0.0 && (t == 0.0 || t == 1.0) {
+                let sign = if side >= 0.0 { 1.0 } else { -1.0 };
+                [sign * (s - qs) / dist, sign * (z - qz) / dist]
+            } else {
+                inward
+            };
+            best = (if side >= 0.0 { dist } else { -dist }, normal);
+        }
+    }
+    best
 }
 
 /// `v` (d) brought into `[0, period)`: `rem_euclid`, with the one value it can round up to
@@ -433,6 +1033,236 @@ mod tests {
         )
         .unwrap_err();
         assert_eq!(err.field, "silo.orifice.type");
+    }
+
+    fn keys(shape: &str) -> ShapeKeys {
+        ShapeKeys {
+            shape: Some(shape.to_string()),
+            ..Default::default()
+        }
+    }
+
+    fn wedge(half_angle: f64, hopper_height: Option<f64>) -> Result<Silo, InvalidField> {
+        let k = ShapeKeys {
+            half_angle: Some(half_angle),
+            hopper_height,
+            ..keys("wedge")
+        };
+        Silo::shaped(Some(20.0), None, 40.0, slot(20.0), &k)
+    }
+
+    fn disc(center: f64, radius: f64) -> Orifice {
+        Orifice::Disc {
+            center_x: center,
+            center_y: center,
+            radius,
+        }
+    }
+
+    #[test]
+    fn a_wedge_narrows_to_the_orifice_and_its_walls_face_inwards() {
+        // 45 degrees from a half-width of 10 d down to the orifice's edge at 1 d: vertical
+        // above 9 d.
+        let w = wedge(45.0, None).unwrap();
+        assert!((w.wall_bends()[0] - 9.0).abs() < 1e-12);
+        assert!(!w.is_prismatic() && !w.is_box());
+        let Section::Band {
+            lo,
+            hi,
+            lo_slope,
+            hi_slope,
+        } = w.section(4.0)
+        else {
+            panic!("a band")
+        };
+        assert!((lo - 5.0).abs() < 1e-12 && (hi - 15.0).abs() < 1e-12);
+        assert!((hi_slope - 1.0).abs() < 1e-12 && (lo_slope + 1.0).abs() < 1e-12);
+        // At the bend the slope of the segment above (vertical) or below (the incline).
+        let bend = w.wall_bends()[0];
+        assert!(matches!(w.section(bend), Section::Band { hi_slope, .. } if hi_slope == 0.0));
+        assert!(
+            matches!(w.section_below(bend), Section::Band { hi_slope, .. } if (hi_slope - 1.0).abs() < 1e-12)
+        );
+        assert!(
+            w.contains(10.0, 0.0, 0.5) && !w.contains(3.0, 0.0, 0.5) && w.contains(3.0, 0.0, 30.0)
+        );
+        assert!((w.section_measure(4.0) - 10.0).abs() < 1e-12);
+        // From (13, 2): the right incline x = 11 + z is 2 / sqrt 2 away, facing (-1, 1) / sqrt 2.
+        let wall = w.nearest_wall(13.0, 0.0, 4.0);
+        let r = std::f64::consts::FRAC_1_SQRT_2;
+        assert!((wall.distance - 2.0 * r).abs() < 1e-12, "{wall:?}");
+        assert!((wall.normal[0] + r).abs() < 1e-12 && (wall.normal[2] - r).abs() < 1e-12);
+        // The mirror image on the left, and outside a negative distance.
+        let left = w.nearest_wall(7.0, 0.0, 4.0);
+        assert!((left.normal[0] - r).abs() < 1e-12 && (left.distance - 2.0 * r).abs() < 1e-12);
+        assert!(w.nearest_wall(17.0, 0.0, 4.0).distance < 0.0);
+        // High up the vertical wall at x = 20.
+        let top = w.nearest_wall(19.5, 0.0, 30.0);
+        assert!((top.distance - 0.5).abs() < 1e-12 && top.normal == [-1.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn a_funnel_is_a_tube_a_cone_and_a_cylinder() {
+        let k = ShapeKeys {
+            radius: Some(10.0),
+            half_angle: Some(45.0),
+            outlet_radius: Some(2.0),
+            outlet_length: Some(3.0),
+            ..keys("funnel")
+        };
+        let f = Silo::shaped(None, None, 40.0, disc(10.0, 2.0), &k).unwrap();
+        assert_eq!((f.width(), f.thickness()), (20.0, Some(20.0)));
+        let bends = f.wall_bends();
+        assert!(bends.len() == 2 && bends[0] == 3.0 && (bends[1] - 11.0).abs() < 1e-12);
+        let radius = |z| match f.section(z) {
+            Section::Disc { radius, .. } => radius,
+            Section::Band { .. } => panic!("a disc"),
+        };
+        assert!((radius(1.0) - 2.0).abs() < 1e-12);
+        assert!((radius(7.0) - 6.0).abs() < 1e-12);
+        assert!((radius(20.0) - 10.0).abs() < 1e-12);
+        assert!((f.section_measure(20.0) - std::f64::consts::PI * 100.0).abs() < 1e-9);
+        assert!(f.contains(11.0, 11.0, 1.0) && !f.contains(13.0, 10.0, 1.0));
+        // Radially outwards along y from the axis: in the cylinder 1 d from the wall.
+        let wall = f.nearest_wall(10.0, 19.0, 30.0);
+        assert!((wall.distance - 1.0).abs() < 1e-12 && (wall.normal[1] + 1.0).abs() < 1e-12);
+        // The same with cone_height instead of the angle.
+        let by_height = ShapeKeys {
+            half_angle: None,
+            cone_height: Some(8.0),
+            ..k
+        };
+        let g = Silo::shaped(None, None, 40.0, disc(10.0, 2.0), &by_height).unwrap();
+        assert_eq!(g.wall_bends(), vec![3.0, 11.0]);
+    }
+
+    #[test]
+    fn bad_shapes_are_named() {
+        let field = |r: Result<Silo, InvalidField>| r.unwrap_err().field;
+        assert_eq!(field(wedge(90.0, None)), "silo.half_angle");
+        assert_eq!(field(wedge(0.0, None)), "silo.half_angle");
+        assert_eq!(field(wedge(f64::NAN, None)), "silo.half_angle");
+        // Walls at 45 degrees from 10 d meet at 10 d: a hopper 12 d high cannot have a floor.
+        let err = wedge(45.0, Some(12.0)).unwrap_err();
+        assert_eq!(err.field, "silo.hopper_height");
+        assert!(
+            err.problem.contains("meet at z = 2 d, above"),
+            "{}",
+            err.problem
+        );
+        // A floor 2 d wide under a 4 d slot.
+        let k = ShapeKeys {
+            half_angle: Some(45.0),
+            hopper_height: Some(9.5),
+            ..keys("wedge")
+        };
+        let slot4 = Orifice::Slot {
+            center_x: 10.0,
+            half_width: 2.0,
+        };
+        let err = Silo::shaped(Some(20.0), None, 40.0, slot4, &k).unwrap_err();
+        assert_eq!(err.field, "silo.orifice.width");
+        assert_eq!(
+            err.problem,
+            "the orifice spans x = 8..12 d, beyond the wedge's floor x = 9.5..10.5 d"
+        );
+        let cone = ShapeKeys {
+            radius: Some(10.0),
+            half_angle: Some(30.0),
+            hopper_height: Some(10.0),
+            ..keys("cone")
+        };
+        let err = Silo::shaped(None, None, 40.0, disc(10.0, 5.0), &cone).unwrap_err();
+        assert_eq!(err.field, "silo.orifice.radius");
+        assert!(
+            err.problem.contains("beyond the cone's floor"),
+            "{}",
+            err.problem
+        );
+        let slab = Orifice::Slot {
+            center_x: 10.0,
+            half_width: 1.0,
+        };
+        assert_eq!(
+            field(Silo::shaped(None, None, 40.0, slab, &cone)),
+            "silo.orifice.type"
+        );
+        // A funnel whose outlet is as wide as the cylinder, or given two ways.
+        let funnel = ShapeKeys {
+            radius: Some(10.0),
+            half_angle: Some(30.0),
+            outlet_radius: Some(10.0),
+            ..keys("funnel")
+        };
+        assert_eq!(
+            field(Silo::shaped(None, None, 40.0, disc(10.0, 1.0), &funnel)),
+            "silo.outlet_radius"
+        );
+        let both = ShapeKeys {
+            outlet_radius: Some(2.0),
+            cone_height: Some(3.0),
+            ..funnel.clone()
+        };
+        assert_eq!(
+            field(Silo::shaped(None, None, 40.0, disc(10.0, 1.0), &both)),
+            "silo.cone_height"
+        );
+        // Keys a shape does not take; a round silo's width; an unknown shape.
+        let boxy = ShapeKeys {
+            half_angle: Some(30.0),
+            ..Default::default()
+        };
+        assert_eq!(
+            field(Silo::shaped(Some(20.0), None, 40.0, slot(20.0), &boxy)),
+            "silo.half_angle"
+        );
+        let cyl = ShapeKeys {
+            radius: Some(10.0),
+            ..keys("cylinder")
+        };
+        assert_eq!(
+            field(Silo::shaped(Some(20.0), None, 40.0, disc(10.0, 1.0), &cyl)),
+            "silo.width"
+        );
+        assert_eq!(
+            field(Silo::shaped(
+                None,
+                None,
+                40.0,
+                disc(10.0, 1.0),
+                &keys("cylinder")
+            )),
+            "silo.radius"
+        );
+        assert_eq!(
+            field(Silo::shaped(
+                Some(20.0),
+                None,
+                40.0,
+                slot(20.0),
+                &keys("hourglass")
+            )),
+            "silo.shape"
+        );
+        let round = Silo::shaped(None, None, 40.0, disc(10.0, 1.0), &cyl).unwrap();
+        assert_eq!(
+            round.with_periodic_y(true).unwrap_err().field,
+            "silo.periodic_y"
+        );
+    }
+
+    #[test]
+    fn a_box_is_unchanged_by_the_shape_keys() {
+        let plain = Silo::new(20.0, Some(6.0), 40.0, slot(20.0)).unwrap();
+        let boxed = Silo::shaped(Some(20.0), Some(6.0), 40.0, slot(20.0), &keys("box")).unwrap();
+        assert_eq!(plain, boxed);
+        assert!(boxed.is_box() && boxed.wall_bends().is_empty());
+        // Its walls: x at 0 and 20, y at 0 and 6 (the front, 1 d away, is nearest).
+        let wall = boxed.nearest_wall(5.0, 1.0, 3.0);
+        assert_eq!((wall.distance, wall.normal), (1.0, [0.0, 1.0, 0.0]));
+        // Periodic in y, the front and back are gone.
+        let periodic = boxed.with_periodic_y(true).unwrap();
+        assert_eq!(periodic.nearest_wall(5.0, 1.0, 3.0).distance, 5.0);
     }
 
     #[test]

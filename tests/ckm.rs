@@ -71,6 +71,24 @@ fn convergence_orders_conservation_positivity_and_refusal() {
         fig.adi_order
     );
     assert!(fig.flux_drift < 1e-12, "flux drift {}", fig.flux_drift);
+    // The shapes (check::ckm_shapes): second order against the cylinder's series and the
+    // hoppers' similarity solution, the discharge kept to round-off in every shape. A
+    // mapped flux without its moving-face term converges to the wrong hopper flow (order 0).
+    assert!(
+        (fig.cylinder_order - 2.0).abs() < 0.1,
+        "cylinder order {}",
+        fig.cylinder_order
+    );
+    assert!(
+        (fig.hopper_order - 2.0).abs() < 0.1,
+        "hopper order {}",
+        fig.hopper_order
+    );
+    assert!(
+        fig.shape_flux_drift < 1e-12,
+        "shapes' discharge drift {}",
+        fig.shape_flux_drift
+    );
     assert!(
         fig.be_min >= 0.0,
         "backward Euler went negative: {}",

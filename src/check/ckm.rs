@@ -140,6 +140,14 @@ pub struct CkmFigures {
     pub cn_undershoot: [f64; 2],
     /// Whether the explicit method refused an unstable step, naming the limit.
     pub explicit_refused: bool,
+    /// Observed order of the mapped finite volumes in the cylinder against the series
+    /// (finest pair).
+    pub cylinder_order: f64,
+    /// Observed order against the hoppers' similarity solution (the cone's finest pair, the
+    /// wedge's before it).
+    pub hopper_order: f64,
+    /// Largest relative discharge drift of the mapped finite volumes, any shape.
+    pub shape_flux_drift: f64,
 }
 
 /// Runs the whole check. `quick` skips the timing table (for tests).
@@ -153,6 +161,7 @@ pub fn run(quick: bool) -> (CheckReport, CkmFigures) {
     top_hats(&mut out, &mut fig);
     explicit_refusal(&mut out, &mut fig);
     adi_3d(&mut out, &mut fig, quick);
+    super::ckm_shapes::run(&mut out, &mut fig);
     if !quick {
         timing_table(&mut out);
     }
@@ -444,18 +453,33 @@ fn verdict(out: &mut String, fig: &CkmFigures) -> bool {
             fig.cn_undershoot[1] < 1e-6,
         ),
         ("explicit refuses an unstable step", fig.explicit_refused),
+        (
+            "cylinder order 2 against the series",
+            (fig.cylinder_order - 2.0).abs() < 0.1,
+        ),
+        (
+            "hoppers' order 2 against the similarity solution",
+            (fig.hopper_order - 2.0).abs() < 0.1,
+        ),
+        (
+            "discharge kept to 1e-12 in every shape",
+            fig.shape_flux_drift < 1e-12,
+        ),
     ];
     let failed: Vec<&str> = checks.iter().filter(|c| !c.1).map(|c| c.0).collect();
     let passed = failed.is_empty();
     let _ = writeln!(
         out,
-        "\n{} ckm space order {:.3}, BE {:.3}, CN {:.3}, ADI {:.3}, flux drift {:.1e}{}",
+        "\n{} ckm space order {:.3}, BE {:.3}, CN {:.3}, ADI {:.3}, flux drift {:.1e}, cylinder order {:.3}, hoppers {:.3}, shapes' discharge drift {:.1e}{}",
         if passed { "PASS" } else { "FAIL" },
         fig.space_order,
         fig.be_order,
         fig.cn_order,
         fig.adi_order,
         fig.flux_drift,
+        fig.cylinder_order,
+        fig.hopper_order,
+        fig.shape_flux_drift,
         if passed {
             String::new()
         } else {

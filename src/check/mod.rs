@@ -2,6 +2,7 @@
 //! one line `PASS name ...` or `FAIL name ...`.
 
 pub mod ckm;
+pub mod ckm_shapes;
 pub mod lattices;
 pub mod stress;
 pub mod vm_limit;

@@ -171,7 +171,7 @@ pub struct GridField {
 }
 
 /// Catmull-Rom weights and their derivatives at `t` in `[0, 1)`.
-fn catmull_rom(t: f64) -> ([f64; 4], [f64; 4]) {
+pub(super) fn catmull_rom(t: f64) -> ([f64; 4], [f64; 4]) {
     let (t2, t3) = (t * t, t * t * t);
     (
         [

@@ -10,6 +10,7 @@
 //! (including `auto`'s choice) in `solve.rs` and the [`Model`](crate::model::Model) in
 //! `model.rs`; their items are re-exported here.
 
+pub mod bessel;
 pub mod blaw;
 pub mod compact;
 mod config;
@@ -17,6 +18,7 @@ pub mod disc;
 pub mod exact;
 pub mod fd;
 mod field;
+pub mod mapped;
 mod model;
 pub mod settings;
 mod solve;

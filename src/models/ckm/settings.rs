@@ -10,7 +10,7 @@ use crate::model::Model;
 use crate::settings::{
     ModelSettings, ModelTable, bad, choose, field, num, positive, positive_as, unknown, within,
 };
-use crate::silo::{Orifice, Silo};
+use crate::silo::{Orifice, Section, Silo};
 use serde::Deserialize;
 
 /// `[[model]] type = "ckm"`.
@@ -122,6 +122,9 @@ impl ModelTable for CkmSpec {
             &[("orifice", CkmSource::Orifice), ("point", CkmSource::Point)],
         )?;
         let (source_width, source_depth) = source_shape(c, path, silo, source)?;
+        if !silo.is_box() {
+            check_shaped(c, path, silo, method, source)?;
+        }
         // Close packing of discs (2D) or spheres (3D) unless the scene says otherwise.
         let packing_fraction = c.packing_fraction.unwrap_or(if silo.is_3d() {
             std::f64::consts::PI / (3.0 * 2f64.sqrt())
@@ -154,6 +157,73 @@ impl ModelTable for CkmSpec {
             drain_per_step: c.drain_per_step,
         })
     }
+}
+
+/// What the CKM solves in a silo other than a box (`mapped.rs`, `bessel.rs`): a flow
+/// independent of y in a band (the orifice a slot) or of the angle in a disc (a disc
+/// orifice on the axis), from the orifice at the floor, by `auto` (the mapped grid refined
+/// to the tolerance, or exactly in a cylinder) or `exact` (a cylinder only).
+fn check_shaped(
+    c: &CkmSpec,
+    path: &str,
+    silo: &Silo,
+    method: CkmMethod,
+    source: CkmSource,
+) -> Result<(), InvalidField> {
+    let shape = silo.shape_name();
+    match (method, silo.is_prismatic()) {
+        (CkmMethod::Auto, _) | (CkmMethod::Exact, true) => {}
+        (CkmMethod::Exact, false) => {
+            return Err(bad(
+                field(path, "method"),
+                format!("a {shape} has no exact solution (a cylinder has); use auto"),
+            ));
+        }
+        _ => {
+            return Err(bad(
+                field(path, "method"),
+                format!(
+                    "a {shape} is solved by auto (finite volumes on a grid mapped to its walls, the series in a cylinder) or exact (a cylinder), not by {}",
+                    c.method
+                ),
+            ));
+        }
+    }
+    let unsupported = [
+        ("source", source != CkmSource::Orifice),
+        ("source_width", c.source_width.is_some()),
+        ("source_depth", c.source_depth != 0.0),
+        ("start_height", c.start_height != 0.0),
+        ("cells_y", c.cells_y.is_some()),
+    ];
+    if let Some((key, _)) = unsupported.iter().find(|u| u.1) {
+        return Err(bad(
+            field(path, key),
+            format!(
+                "not available in a {shape} (the CKM there starts from the orifice at the floor)"
+            ),
+        ));
+    }
+    let along_walls = match (silo.section(0.0), silo.orifice()) {
+        (Section::Band { .. }, Orifice::Slot { .. }) => true,
+        (Section::Band { .. }, _) => false,
+        (
+            Section::Disc { cx, cy, radius, .. },
+            Orifice::Disc {
+                center_x, center_y, ..
+            },
+        ) => (center_x - cx).hypot(center_y - cy) <= 1e-9 * radius,
+        (Section::Disc { .. }, _) => false,
+    };
+    if !along_walls {
+        return Err(bad(
+            format!("{path}.type"),
+            format!(
+                "the CKM in a {shape} needs a slot (a wedge) or a disc on the axis (a round silo): it solves a flow with the walls' symmetry"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// The source's width (d) and depth below the floor (d), checked: a width only for an

@@ -2,14 +2,16 @@
 //! applies), finite differences marched from the floor data, and `auto`'s grid refinement
 //! until the Richardson estimate meets the tolerance.
 
+use super::bessel::CylinderField;
 use super::compact::CompactMarcher;
 use super::config::{CkmConfig, CkmMethod, CkmSource};
 use super::disc::DiscSource;
 use super::fd::{FdMethod, Grid, Marcher};
 use super::field::{ExactField, GridField, source_profile};
+use super::mapped::{self, MappedGrid};
 use crate::error::{Error, Result};
 use crate::model::SteadyField;
-use crate::silo::{Orifice, Silo};
+use crate::silo::{Orifice, Section, Silo};
 
 /// The field for `cfg` on `silo`, how it was computed (for the manifest) and the grid-point
 /// updates that took: the exact solution where the method allows it and the orifice has one,
@@ -22,6 +24,9 @@ pub(super) fn solve(
     top: f64,
     every_step: bool,
 ) -> Result<(Box<dyn SteadyField>, String, u64)> {
+    if !silo.is_box() {
+        return solve_shaped(cfg, silo, heights, top, every_step);
+    }
     let exact = ExactField::of_config(cfg, silo);
     let solved: (Box<dyn SteadyField>, String, u64) = match (cfg.method, exact) {
         (CkmMethod::Auto | CkmMethod::Exact, Some(field)) => (
@@ -74,6 +79,81 @@ pub(super) fn solve(
         }
     };
     Ok(solved)
+}
+
+/// The field in a silo other than a box (the settings checked what applies): the
+/// Fourier-Bessel series in a cylinder, else finite volumes on the mapped grid, doubled from
+/// 16 cells across until the Richardson estimate at `heights` (or `top`) meets the tolerance,
+/// or on the configured cells.
+fn solve_shaped(
+    cfg: &CkmConfig,
+    silo: &Silo,
+    heights: &[f64],
+    top: f64,
+    every_step: bool,
+) -> Result<(Box<dyn SteadyField>, String, u64)> {
+    if let Some(field) = CylinderField::of_silo(silo, cfg.b.clone()) {
+        return Ok((
+            Box::new(field),
+            "exact (Fourier-Bessel series in the cylinder)".to_string(),
+            0,
+        ));
+    }
+    let floor_width = match silo.section(0.0) {
+        Section::Band { lo, hi, .. } => hi - lo,
+        Section::Disc { radius, .. } => radius,
+    };
+    let run = |cells: usize, keep: &[f64], every_step: bool| {
+        let grid = MappedGrid::for_silo(silo, cells);
+        let dz = cfg.dz.unwrap_or(floor_width / grid.cells as f64);
+        let (field, updates, _) = mapped::march(
+            silo,
+            &cfg.b,
+            grid,
+            (top, dz, cfg.rannacher_steps),
+            keep,
+            every_step,
+        );
+        (field, updates)
+    };
+    let probe_heights: Vec<f64> = if heights.is_empty() {
+        vec![top]
+    } else {
+        heights.iter().copied().filter(|&h| h > 0.0).collect()
+    };
+    if let Some(cells) = cfg.cells_x {
+        let (field, updates) = run(cells, heights, every_step);
+        let text = format!(
+            "finite volumes on a mapped grid of {} cells",
+            field.grid().cells
+        );
+        return Ok((Box::new(field), text, updates));
+    }
+    // Doubling 16 -> 4096 cells; the last pair's estimate is reported if never met.
+    let (mut coarse, mut updates) = run(16, &probe_heights, false);
+    loop {
+        let cells = 2 * coarse.grid().cells;
+        let (fine, more) = run(cells, &probe_heights, false);
+        updates += more;
+        let estimate = probe_heights
+            .iter()
+            .filter_map(|&z| fine.richardson(&coarse, z))
+            .fold(0.0, f64::max);
+        if estimate < cfg.tolerance || cells >= 4096 {
+            let field = if every_step {
+                let (field, more) = run(cells, heights, true);
+                updates += more;
+                field
+            } else {
+                fine
+            };
+            let text = format!(
+                "auto: finite volumes on a mapped grid of {cells} cells, estimated error {estimate:.2e}"
+            );
+            return Ok((Box::new(field), text, updates));
+        }
+        coarse = fine;
+    }
 }
 
 /// Cell averages of the orifice's indicator: exact overlaps for slots and rectangles, 16 x 16

@@ -99,6 +99,7 @@ impl ModelTable for VoidSpec {
         silo: &Silo,
         default_name: String,
     ) -> Result<VoidConfig, InvalidField> {
+        crate::settings::box_only(path, silo, "void model")?;
         // The orifice is checked against the lattice's sites when the model is set up.
         let lattice = LatticeKind::parse(&self.lattice).ok_or_else(|| {
             unknown(
