@@ -600,7 +600,13 @@ pub fn clock_volume_per_particle(silo: &Silo, count: usize, top: f64) -> f64 {
         Some(t) => (2f64.sqrt(), silo.width() * t),
         None => (2.0 / 3f64.sqrt(), silo.width()),
     };
-    bulk_density * cross_section * top / count.max(1) as f64
+    // A box's as it always was, bit for bit (the product in this order); other walls' from
+    // the volume their cross-sections enclose.
+    if silo.is_box() {
+        bulk_density * cross_section * top / count.max(1) as f64
+    } else {
+        bulk_density * silo.volume_below(top) / count.max(1) as f64
+    }
 }
 
 #[cfg(test)]

@@ -688,6 +688,30 @@ impl Silo {
         }
     }
 
+    /// The silo's volume from the floor up to `z` (d): d^2 in 2D, d^3 in 3D; exact for the
+    /// piecewise-linear walls (the trapezoid rule on a band, Simpson's on a disc, segment by
+    /// segment).
+    pub fn volume_below(&self, z: f64) -> f64 {
+        let mut cuts: Vec<f64> = self.wall_bends().into_iter().filter(|&b| b < z).collect();
+        cuts.insert(0, 0.0);
+        cuts.push(z.max(0.0));
+        cuts.windows(2)
+            .map(|w| {
+                let (a, b) = (w[0], w[1]);
+                let (lo, mid, hi) = (
+                    self.section(a),
+                    self.section_measure(0.5 * (a + b)),
+                    self.section_below(b),
+                );
+                let measure = |s: Section| match s {
+                    Section::Band { lo, hi, .. } => (hi - lo) * self.thickness.unwrap_or(1.0),
+                    Section::Disc { radius, .. } => std::f64::consts::PI * radius * radius,
+                };
+                (b - a) * (measure(lo) + 4.0 * mid + measure(hi)) / 6.0
+            })
+            .sum()
+    }
+
     /// Heights (d) above the floor where the walls bend, increasing; empty for vertical walls.
     pub fn wall_bends(&self) -> Vec<f64> {
         self.walls.knots().iter().skip(1).map(|k| k.0).collect()
@@ -1134,6 +1158,34 @@ mod tests {
         };
         let g = Silo::shaped(None, None, 40.0, disc(10.0, 2.0), &by_height).unwrap();
         assert_eq!(g.wall_bends(), vec![3.0, 11.0]);
+    }
+
+    #[test]
+    fn volumes_are_the_solids_of_elementary_geometry() {
+        use std::f64::consts::PI;
+        // A 2D wedge at 45 degrees from a 2 d floor (half-width 1) to 20 d: a trapezoid 9 d
+        // high, then a rectangle.
+        let w = wedge(45.0, None).unwrap();
+        let bend = w.wall_bends()[0];
+        let want = 0.5 * (2.0 + 20.0) * bend + 20.0 * (30.0 - bend);
+        assert!((w.volume_below(30.0) - want).abs() < 1e-9 * want);
+        // A cone frustum (radii 2 and 10 over 8 d at 45 degrees) under a cylinder.
+        let k = ShapeKeys {
+            radius: Some(10.0),
+            half_angle: Some(45.0),
+            hopper_height: Some(8.0),
+            ..keys("cone")
+        };
+        let c = Silo::shaped(None, None, 40.0, disc(10.0, 2.0), &k).unwrap();
+        let frustum = PI * 8.0 / 3.0 * (4.0 + 20.0 + 100.0);
+        assert!((c.volume_below(8.0) - frustum).abs() < 1e-9 * frustum);
+        let half_frustum = PI * 4.0 / 3.0 * (4.0 + 12.0 + 36.0);
+        assert!((c.volume_below(4.0) - half_frustum).abs() < 1e-9 * half_frustum);
+        let total = frustum + PI * 100.0 * 12.0;
+        assert!((c.volume_below(20.0) - total).abs() < 1e-9 * total);
+        // A box: width x thickness x height.
+        let b = Silo::new(20.0, Some(6.0), 40.0, slot(20.0)).unwrap();
+        assert_eq!(b.volume_below(10.0), 1200.0);
     }
 
     #[test]

@@ -593,3 +593,43 @@ fn the_striped_schedule_has_the_serial_schedules_mean_flow_and_b_p() {
     );
     assert!(z.abs() < t(1.0 - 5e-7), "b_p: t = {z}");
 }
+
+/// b_fit in a wedge hopper fits against the CKM on the hopper's own walls: a CKM run at b
+/// reports b (within 1e-3: the run's grid meets its tolerance, the fit's has 128 cells
+/// across). Fitted against a box's exact solution instead, as before the shapes, the same
+/// runs read 0.61 for 0.8 and 0.97 for 2.0.
+#[test]
+fn b_fit_recovers_a_ckms_b_on_a_wedge_hoppers_walls() {
+    let text = r#"
+version = 1
+seed = 1
+[silo]
+shape = "wedge"
+width = 30.0
+height = 40.0
+half_angle = 30.0
+orifice = { type = "slot", width = 6.0 }
+[[model]]
+type = "ckm"
+name = "slow"
+b = 0.8
+[[model]]
+type = "ckm"
+name = "fast"
+b = 2.0
+[[probe]]
+type = "velocity_profile"
+heights = [3.0, 5.0, 10.0, 15.0]
+[run]
+drained = 10.0
+"#;
+    let scene = Scene::parse(text, "wedge.toml", "wedge").unwrap();
+    let c = compare::compare(&scene, scene.seed, 2, false).unwrap();
+    for (model, b) in [("slow", 0.8), ("fast", 2.0)] {
+        let (fitted, _) = value(&c, model, "b_fit");
+        assert!(
+            (fitted - b).abs() < 1e-3 * b,
+            "{model}: b_fit {fitted} for b = {b}"
+        );
+    }
+}

@@ -176,6 +176,13 @@ fn mean_flow_of_a_model_against_an_identical_copy_is_zero_within_its_interval() 
         || noisy(&exact, sd, &mut rng_b),
     );
     let scored = MeanFlow.score(&Outcomes::new(&s, &jobs, None));
+    // The profile chart's caption says what is drawn, at which height, from how many runs.
+    let (chart, caption) = &scored.captions[0];
+    assert_eq!(chart, "profile_20.svg");
+    assert!(
+        caption.contains("at z = 20 d") && caption.contains("a 64 replicas, b 64 replicas"),
+        "{caption}"
+    );
     let l2 = find(&scored, "a", "mean_flow_l2", Some(20.0));
     let (low, high) = l2.interval.expect("an interval from 64 replicas");
     eprintln!("null: mean_flow_l2 = {} in [{low}, {high}]", l2.value);
@@ -329,7 +336,9 @@ fn b_fit_recovers_the_b_of_exact_kinematic_profiles() {
         fitted.value
     );
     assert!(
-        fitted.note.contains("least squares against the exact CKM"),
+        fitted
+            .note
+            .contains("least squares against the CKM of this silo"),
         "{}",
         fitted.note
     );

@@ -960,3 +960,97 @@ fn entry_sites_are_drawn_in_proportion_to_their_shares() {
         );
     }
 }
+
+/// A lattice cut by inclined or curved walls: every site at least d/2 inside them, sites
+/// reaching to within a spacing of them, no site below the top without an up-neighbour (a
+/// void would stall there), and while the silo drains, particles leave only from the
+/// orifice's sites and are all accounted for.
+#[test]
+fn lattices_cut_by_a_cone_and_a_wedge_keep_their_particles_and_their_voids_moving() {
+    use siloflow::silo::ShapeKeys;
+    let cone = Silo::shaped(
+        None,
+        None,
+        14.0,
+        Orifice::Disc {
+            center_x: 6.0,
+            center_y: 6.0,
+            radius: 1.6,
+        },
+        &ShapeKeys {
+            shape: Some("cone".into()),
+            radius: Some(6.0),
+            half_angle: Some(30.0),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let wedge = Silo::shaped(
+        Some(24.0),
+        None,
+        20.0,
+        Orifice::Slot {
+            center_x: 12.0,
+            half_width: 2.0,
+        },
+        &ShapeKeys {
+            shape: Some("wedge".into()),
+            half_angle: Some(20.0),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    for (silo, kind) in [
+        (&cone, LatticeKind::Fcc001),
+        (&cone, LatticeKind::Bcc001),
+        (&wedge, LatticeKind::Triangular),
+    ] {
+        let lattice = Lattice::build(kind, silo, "model[0]").unwrap();
+        let top_layer = lattice.layer_of(lattice.len() as u32 - 1);
+        let mut nearest = f64::INFINITY;
+        for (s, p) in lattice.positions.iter().enumerate() {
+            let wall = silo.nearest_wall(p[0], p[1], p[2]).distance;
+            assert!(
+                wall >= 0.5 - 1e-9,
+                "{} site {s} at {p:?}: {wall} d from the wall",
+                kind.name()
+            );
+            nearest = nearest.min(wall);
+            if lattice.layer_of(s as u32) < top_layer {
+                assert!(
+                    !lattice.up(s as u32).is_empty(),
+                    "{} site {s} at {p:?} is a dead end",
+                    kind.name()
+                );
+            }
+        }
+        assert!(
+            nearest < 1.0,
+            "{}: no site near the walls ({nearest} d)",
+            kind.name()
+        );
+        let sites = lattice.len();
+        let orifice: std::collections::HashSet<u32> =
+            lattice.orifice_sites.iter().copied().collect();
+        let mut state = VoidState::full(lattice, Regime::Draining);
+        let mut rng = rng::stream(4, 0, 0);
+        for _ in 0..3_000 {
+            let before = state.particle_sites();
+            state.step(&mut rng, 1, |_, _, _| {});
+            for (&a, &b) in before.iter().zip(&state.particle_sites()) {
+                assert!(
+                    !(a != EMPTY && b == EMPTY) || orifice.contains(&a),
+                    "{} left from {a}",
+                    kind.name()
+                );
+            }
+            assert_eq!(state.particles_in_packing() + state.drained as usize, sites);
+        }
+        assert!(
+            state.drained > 100,
+            "{} drained only {}",
+            kind.name(),
+            state.drained
+        );
+    }
+}

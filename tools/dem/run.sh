@@ -3,13 +3,25 @@
 # is missing, builds the initial packing, runs the steady drainage of tools/dem/silo.in in a
 # scratch folder, and writes the committed sample (tools/dem/subsample.py) with its
 # provenance to data/dem-silo/ (or the folder given as $1). About 13 minutes on one core.
+# With HALF_ANGLE (degrees) the silo is a wedge hopper 30 d wide whose walls end at the slot's
+# edges (data/dem-wedge-<angle>/ by default; comparisons/hopper.toml).
 #
 #   bash tools/dem/run.sh [OUT]
+#   HALF_ANGLE=30 bash tools/dem/run.sh [OUT]  # the wedge hopper
 #   DEM_WORK=DIR bash tools/dem/run.sh [OUT]   # sample an earlier run in DIR (its dump/ and
 #                                              # log.lammps) instead of running again
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
-out="${1:-$(cd "$here/../.." && pwd)/data/dem-silo}"
+root="$(cd "$here/../.." && pwd)"
+if [ -n "${HALF_ANGLE:-}" ]; then
+    width=30 lane=7.5 lanes=3 shape_args=(--width 30 --half-angle "$HALF_ANGLE")
+    out="${1:-$root/data/dem-wedge-$HALF_ANGLE}"
+    walls="a wedge hopper: W = 30 d across x, rough walls of frozen d = 1 particles inclined at ${HALF_ANGLE} degrees to the vertical from the slot's edges up to where they meet frictional flat walls at x = 0 and 30 d (make_packing.py --width 30 --half-angle ${HALF_ANGLE})"
+else
+    width=40 lane=7.5 lanes=5 shape_args=()
+    out="${1:-$root/data/dem-silo}"
+    walls="W = 40 d across x (frictional flat walls at x = 0 and 40 d)"
+fi
 if ! command -v lmp >/dev/null; then
     apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq lammps
 fi
@@ -20,12 +32,21 @@ else
     work="$(mktemp -d)"
     trap 'rm -rf "$work"' EXIT
     mkdir -p "$work/dump"
-    python3 "$here/make_packing.py" --out "$work/silo.data"
+    python3 "$here/make_packing.py" --out "$work/silo.data" "${shape_args[@]}"
     (cd "$work" && lmp -in "$here/silo.in" -log log.lammps -screen none \
         -var settle $settle -var transient $transient -var window $window -var every $every \
-        -var seed $seed)
+        -var seed $seed -var width $width -var lane $lane -var lanes $lanes)
 fi
 wall="$(sed -n 's/^Total wall time: //p' "$work/log.lammps" | tail -1)"
+# The window as dumped: a run LAMMPS stopped (a lost particle) holds less than was asked.
+dumps="$(ls "$work"/dump/dump.*.txt | wc -l)"
+dumped="$(python3 -c "print(($dumps - 1) * $every)")"
+stopped="$(grep -m1 '^ERROR' "$work/log.lammps" || true)"
+if [ -n "$stopped" ]; then
+    stopped_note=" (of ${window} tau asked: LAMMPS stopped the run with \"${stopped}\", a particle thrown out through the top of the box by a refill band landing on falling ones high above the packing; the sample holds the window up to it)"
+else
+    stopped_note=""
+fi
 # Flowing particles: the atoms of type 1 in the initial packing (the floor and plug are 2, 3).
 flowing="$(awk '/^Atoms/ {on = 1; next} on && NF == 7 && $2 == 1 {n++} END {print n}' "$work/silo.data")"
 mkdir -p "$out"
@@ -36,13 +57,13 @@ steps="$(awk '/^Loop time of/ {n += $9} END {print n}' "$work/log.lammps")"
 cat > "$out/PROVENANCE.md" <<MD
 # DEM sample: steady drainage of a quasi-2D silo (LAMMPS)
 
-Made by \`bash tools/dem/run.sh\` on $(date -u +%Y-%m-%d) ($(uname -m), $(nproc) cores; one core used).
+Made by \`${HALF_ANGLE:+HALF_ANGLE=$HALF_ANGLE }bash tools/dem/run.sh\` on $(date -u +%Y-%m-%d) ($(uname -m), $(nproc) cores; one core used).
 
 - Code: LAMMPS ${version:-unknown} (Debian package \`lammps\`), its GRANULAR package.
-- Deck: \`tools/dem/silo.in\`; initial packing \`tools/dem/make_packing.py\` (defaults); sample
+- Deck: \`tools/dem/silo.in\`; initial packing \`tools/dem/make_packing.py ${shape_args[*]}\`; sample
   \`tools/dem/subsample.py --every $keep --zcut 50 --digits 3\`.
-- Silo: W = 40 d across x (frictional flat walls at x = 0 and 40 d), thickness 4 d periodic in
-  y, a rough floor of frozen d = 1 particles (top at z = 0) with a 6 d slot from x = 17 to 23 d.
+- Silo: ${walls}, thickness 4 d periodic in
+  y, a rough floor of frozen d = 1 particles (top at z = 0) with a 6 d slot centred on x = $(python3 -c "print($width/2)") d.
 - Particles: ${flowing} flowing, diameters uniform in [0.9, 1.1] d, density 1 (mass pi/6 d^3 for
   d = 1), g = 1; lengths in d, time in tau = sqrt(d/g).
 - Contacts: Hookean with tangential history (\`gran/hooke/history\`), kn = 2e4 in lj units
@@ -57,8 +78,8 @@ Made by \`bash tools/dem/run.sh\` on $(date -u +%Y-%m-%d) ($(uname -m), $(nproc)
   about 7 sqrt(g d) and loosens the top few d of the packing (near 38 d). Both are far from
   the heights the comparison scores (profiles to 20 d, diffusion starting below 30 d).
 - Run: settle ${settle} tau with the slot plugged, open, ${transient} tau to a steady flow, then
-  ${window} tau dumped every ${every} tau. Particles that fall below z = -3 d are lifted 65 d back
-  on top in five lanes across the width, with their ids and velocities.
+  ${dumped} tau dumped every ${every} tau${stopped_note}. Particles that fall below z = -3 d are lifted 65 d back
+  on top in ${lanes} lanes ${lane} d apart across the width, with their ids and velocities.
 - Sample: every ${keep}th dumped snapshot (every $(python3 -c "print($keep*$every)") tau), particles above z = 50 d left out
   (in free fall after a lift), 3 decimals; columns \`id radius x y z vx vy vz\`.
 - Cost: ${wall:-unknown} wall (h:mm:ss, LAMMPS's own total) for the whole run, ${steps} time steps of ${flowing}

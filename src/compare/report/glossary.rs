@@ -35,9 +35,10 @@ pub struct Entry {
 }
 
 /// Family headings, in report order (that of the score families).
-pub const FAMILY_ORDER: [&str; 8] = [
+pub const FAMILY_ORDER: [&str; 9] = [
     "Mean flow",
     "b fitted from the mean flow",
+    "Mass flow",
     "Diffusion",
     "Mixing",
     "Packing",
@@ -47,7 +48,7 @@ pub const FAMILY_ORDER: [&str; 8] = [
 ];
 
 /// Every score the families write.
-pub const GLOSSARY: [Entry; 24] = [
+pub const GLOSSARY: [Entry; 25] = [
     Entry {
         score: "mean_flow_l2",
         family: "Mean flow",
@@ -78,7 +79,15 @@ pub const GLOSSARY: [Entry; 24] = [
         unit: "d",
         judge: Judge::NearTarget,
         direction: "nearer the reference's fitted b is better",
-        meaning: "The diffusion length b read from the mean flow: the constant b whose exact kinematic profiles on this silo (walls and orifice included) are nearest the model's in least squares over the heights below the plug flow, and per height the b of that height alone (a disc orifice: sigma^2 = 2 b z + c). The CKM at b reports b; a model whose b grows with height or whose flow starts narrower than the orifice reads between its values",
+        meaning: "The diffusion length b read from the mean flow: the constant b whose kinematic profiles on this silo (walls and orifice included; exact in a box or a cylinder, finite volumes on a hopper's or funnel's walls) are nearest the model's in least squares over the heights below the plug flow, and per height the b of that height alone (a disc orifice: sigma^2 = 2 b z + c). The CKM at b reports b; a model whose b grows with height or whose flow starts narrower than the orifice reads between its values",
+    },
+    Entry {
+        score: "flow_index",
+        family: "Mass flow",
+        unit: "",
+        judge: Judge::NearTarget,
+        direction: "nearer the reference's is better; 1 in mass flow, near 0 in funnel flow",
+        meaning: "The mass-flow index at one height: the mean flux-normalised v_z of the profile's bins within 1.5 d of the walls (of the section at that height: a hopper's inclined walls) over that within 1.5 d of the orifice's centre, replica by replica",
     },
     Entry {
         score: "b_p",

@@ -1,6 +1,7 @@
-//! b fitted from each model's mean flow (`b_fit`, overall and per height): the b whose exact
+//! b fitted from each model's mean flow (`b_fit`, overall and per height): the b whose
 //! kinematic profiles for the scene's silo (its walls, the orifice as the source: the CKM the
-//! comparison would run) are nearest the model's flux-normalised profiles in least squares,
+//! comparison would run; exact in a box and a cylinder, finite volumes on the walls' mapped
+//! grid in a hopper or funnel) are nearest the model's flux-normalised profiles in least squares,
 //! summed over the fitted heights' bins (per height: that height's bins alone), so that a CKM
 //! run at b reports b. A disc orifice has no exact solution; there b comes from the profile
 //! variances fitted as `sigma^2 = 2 b z + c` (biased where the walls bend the spread). The
@@ -15,7 +16,7 @@
 use super::{Outcomes, ScoreFamily, Scored};
 use crate::compare::stats::{b_from_variances, mean_ci, profile_variance};
 use crate::model::Needs;
-use crate::models::ckm::ExactField;
+use crate::models::ckm::kinematic_field;
 use crate::probe::profile::VelocityProfile;
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -114,8 +115,8 @@ impl<'a> Kinematic<'a> {
     /// `None` where the silo has no exact solution (a disc orifice).
     fn new(o: &'a Outcomes<'a>) -> Option<Self> {
         let silo = &o.scene.silo;
-        ExactField::of_silo(silo, 1.0)?;
         let (heights, bin) = crate::compare::jobs::heights(o.scene);
+        kinematic_field(silo, 1.0, &heights)?;
         // A slot's flow does not vary through the thickness: averaging through it (as the
         // probe does for any field) would only repeat the same values, at many times the cost.
         let thickness = match silo.orifice() {
@@ -130,8 +131,8 @@ impl<'a> Kinematic<'a> {
 
     /// The exact profile at height `h` (d) for `b` (d), flux-normalised on the probe's bins.
     fn profile(&self, b: f64, h: f64) -> Vec<f64> {
-        let field = ExactField::of_silo(&self.o.scene.silo, b).expect("checked in new");
-        let bins = self.probe.field_bins(&field, h);
+        let field = kinematic_field(&self.o.scene.silo, b, &[h]).expect("checked in new");
+        let bins = self.probe.field_bins(field.as_ref(), h);
         let width = self.o.scene.silo.width() / bins.len() as f64;
         let flux: f64 = bins.iter().map(|v| v[0]).sum::<f64>() * width;
         bins.iter().map(|v| v[0] / flux).collect()
@@ -234,8 +235,8 @@ fn fit_profiles(
 fn method(o: &Outcomes) -> (&'static str, &'static str) {
     if Kinematic::new(o).is_some() {
         (
-            "d, least squares against the exact CKM of this silo (orifice as source)",
-            "d, least squares against the exact CKM at this height",
+            "d, least squares against the CKM of this silo (orifice as source; exact, or finite volumes on the walls' mapped grid)",
+            "d, least squares against the CKM at this height",
         )
     } else {
         (

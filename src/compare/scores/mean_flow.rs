@@ -124,7 +124,7 @@ fn height(o: &Outcomes, k: usize, table: &mut Table, out: &mut Scored) -> (Strin
         series.push(Series {
             label: name.clone(),
             points: mean,
-            style: STYLES[m % STYLES.len()],
+            style: series_style(m),
             markers_only: false,
         });
     }
@@ -143,7 +143,7 @@ fn height(o: &Outcomes, k: usize, table: &mut Table, out: &mut Scored) -> (Strin
             label: "reference data".into(),
             points: reference,
             // The style after the models', so the data look like none of them.
-            style: STYLES[o.names.len() % STYLES.len()],
+            style: series_style(o.names.len()),
             markers_only: true,
         });
     }
@@ -160,6 +160,11 @@ fn height(o: &Outcomes, k: usize, table: &mut Table, out: &mut Scored) -> (Strin
         }
         .to_svg(),
     )
+}
+
+/// The style of chart series `index`: the list's, wrapping after its last.
+fn series_style(index: usize) -> crate::report::svg::Style {
+    STYLES[index % STYLES.len()]
 }
 
 /// The block bootstrap of a one-run reference (a DEM: one job that kept its profiles step
@@ -250,4 +255,100 @@ fn caption(o: &Outcomes, h: f64) -> String {
             ""
         }
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compare::jobs::JobOutcome;
+
+    /// Four bins: the replicas' mean 2, 2, 2, 5 with the mean's variance 1, 0, 1, 0 (two
+    /// replicas 1 | 3, 2 | 2, 3 | 1, 5 | 5: sample variance over 2); the data 1, 2, 4, 3 with
+    /// errors 1, 2, 0 and infinity. Only the first two bins count (a zero or infinite error
+    /// is no error bar): chi^2 = 1 / (1 + 1) + 0 / 4 = 0.5 on 2 - 1 = 1 degree of freedom,
+    /// p = P(chi^2_1 > 0.5) = 0.4795.
+    #[test]
+    fn chi_squared_counts_the_bins_with_errors_and_the_replica_means_own() {
+        let a = [(0.5, 1.0), (1.5, 2.0), (2.5, 3.0), (3.5, 5.0)];
+        let b = [(0.5, 3.0), (1.5, 2.0), (2.5, 1.0), (3.5, 5.0)];
+        let data = [(0.5, 1.0), (1.5, 2.0), (2.5, 4.0), (3.5, 3.0)];
+        let se = [1.0, 2.0, 0.0, f64::INFINITY];
+        let (value, note) = chi_squared(&[&a, &b], &data, &se);
+        assert!((value - 0.5).abs() < 1e-12, "{value}");
+        assert!(
+            note.contains("chi^2 = 0.5000 on 1 degrees") && note.contains("p = 4.795e-1"),
+            "{note}"
+        );
+        // One replica (the second): no variance of the mean; chi^2 = (3 - 1)^2 / 1 + 0 = 4
+        // on 1.
+        let (one, _) = chi_squared(&[&b], &data, &se);
+        assert!((one - 4.0).abs() < 1e-12, "{one}");
+        // A single bin with an error leaves no degree of freedom.
+        let (none, note) = chi_squared(&[&a, &b], &data, &[1.0, 0.0, 0.0, 0.0]);
+        assert!(
+            none.is_nan() && note.contains("fewer than two bins"),
+            "{none} {note}"
+        );
+    }
+
+    /// A one-run job with `steps` steps of summed displacements on four bins 0.5 d wide.
+    fn one_job(steps: usize) -> JobOutcome {
+        let bins: Vec<(f64, f64)> = (0..4).map(|i| (0.25 + 0.5 * i as f64, 0.5)).collect();
+        JobOutcome {
+            model: 0,
+            replica: 0,
+            run: crate::driver::ModelRun {
+                name: "dem".into(),
+                kind: "dem".into(),
+                description: String::new(),
+                tables: Vec::new(),
+                files: Vec::new(),
+                work: Default::default(),
+                setup_seconds: 0.0,
+                warm_up: (0, 0.0),
+                warm_up_seconds: 0.0,
+                run_seconds: 0.0,
+                cpu_seconds: 0.0,
+                drained: 1.0,
+                stop: crate::model::StopReason::Target,
+            },
+            profiles: vec![(5.0, bins)],
+            paths: Vec::new(),
+            particles: Vec::new(),
+            drained_origins: Vec::new(),
+            diffusion: Vec::new(),
+            passages: Vec::new(),
+            profile_steps: (0..steps)
+                .map(|s| vec![vec![1.0, 2.0 + s as f64, 3.0, 1.0]])
+                .collect(),
+            interface_points: Vec::new(),
+            predicts_particles: true,
+            slab_columns: false,
+            packing: Vec::new(),
+            map: Vec::new(),
+            residence: Vec::new(),
+        }
+    }
+
+    /// A one-run reference with steps is bootstrapped over them, its profile of unit flux on
+    /// its own bins' width (0.5 d here: the flux of the summed steps is their sum times 0.5);
+    /// replicas, or fewer than two steps, are none.
+    #[test]
+    fn a_one_run_reference_is_bootstrapped_over_its_steps_on_its_bins_width() {
+        let job = one_job(9);
+        let noisy = one_run(&[&job], 0).expect("one run with steps");
+        assert_eq!((noisy.steps, noisy.block), (9, 3));
+        let flux: f64 = noisy.full.iter().sum::<f64>() * 0.5;
+        assert!((flux - 1.0).abs() < 1e-12, "{flux}");
+        assert!(one_run(&[&one_job(2)], 0).is_some());
+        assert!(one_run(&[&one_job(1)], 0).is_none());
+        assert!(one_run(&[&job, &job], 0).is_none());
+        assert!(one_run(&[&job], 1).is_none());
+    }
+
+    #[test]
+    fn series_styles_wrap_after_the_last() {
+        assert_eq!(series_style(STYLES.len() + 1), STYLES[1]);
+        assert_eq!(series_style(2), STYLES[2]);
+    }
 }

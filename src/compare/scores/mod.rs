@@ -6,6 +6,7 @@ pub mod b_fit;
 pub mod cost;
 pub mod diffusion;
 pub mod first_passage;
+pub mod flow_index;
 pub mod flow_map;
 pub mod literature;
 pub mod mean_flow;
@@ -36,9 +37,10 @@ pub trait ScoreFamily: Sync {
 }
 
 /// Every family, in the order of the score table, the CSV files and the figures.
-pub const FAMILIES: [&dyn ScoreFamily; 11] = [
+pub const FAMILIES: [&dyn ScoreFamily; 12] = [
     &mean_flow::MeanFlow,
     &b_fit::BFit,
+    &flow_index::FlowIndex,
     &diffusion::Diffusion,
     &mixing::Mixing,
     &packing::PackingScores,

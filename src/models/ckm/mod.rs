@@ -28,4 +28,4 @@ pub mod tridiagonal;
 pub use config::{CkmConfig, CkmMethod, CkmSource, TRACER_TOLERANCE};
 pub use field::{ExactField, GridField, exact_profile};
 pub use model::CkmModel;
-pub use solve::orifice_cell_averages;
+pub use solve::{kinematic_field, orifice_cell_averages};

@@ -3,6 +3,7 @@
 //! until the Richardson estimate meets the tolerance.
 
 use super::bessel::CylinderField;
+use super::blaw::BLaw;
 use super::compact::CompactMarcher;
 use super::config::{CkmConfig, CkmMethod, CkmSource};
 use super::disc::DiscSource;
@@ -79,6 +80,53 @@ pub(super) fn solve(
         }
     };
     Ok(solved)
+}
+
+/// Cells across a fitting field's cross-section (`kinematic_field` in a silo other than a
+/// box): the mapped scheme's error there is about 1e-4 of the profile (check ckm), far below
+/// any model's noise, at a few milliseconds a march.
+const FITTING_CELLS: usize = 128;
+
+/// The CKM's field with constant `b` (d) on `silo`, the orifice as its source, good at
+/// `heights` (d): exact in a box with a slot or rectangle and in a cylinder, finite volumes
+/// on the mapped grid (`FITTING_CELLS` across) in the other shapes the CKM runs in; `None`
+/// where there is neither (a box's disc, an orifice off a round silo's axis). What b_fit
+/// fits each model's profiles against.
+pub fn kinematic_field(silo: &Silo, b: f64, heights: &[f64]) -> Option<Box<dyn SteadyField>> {
+    if silo.is_box() {
+        return ExactField::of_silo(silo, b).map(|f| Box::new(f) as Box<dyn SteadyField>);
+    }
+    if let Some(field) = CylinderField::of_silo(silo, BLaw::Constant(b)) {
+        return Some(Box::new(field));
+    }
+    let symmetric = match (silo.section(0.0), silo.orifice()) {
+        (Section::Band { .. }, Orifice::Slot { .. }) => true,
+        (
+            Section::Disc { cx, cy, radius, .. },
+            Orifice::Disc {
+                center_x, center_y, ..
+            },
+        ) => (center_x - cx).hypot(center_y - cy) <= 1e-9 * radius,
+        _ => false,
+    };
+    if !symmetric {
+        return None;
+    }
+    let top = heights.iter().copied().fold(0.0, f64::max);
+    let grid = MappedGrid::for_silo(silo, FITTING_CELLS);
+    let floor = match silo.section(0.0) {
+        Section::Band { lo, hi, .. } => hi - lo,
+        Section::Disc { radius, .. } => radius,
+    };
+    let (field, _, _) = mapped::march(
+        silo,
+        &BLaw::Constant(b),
+        grid,
+        (top.max(floor / 4.0), floor / FITTING_CELLS as f64, 2),
+        heights,
+        false,
+    );
+    Some(Box::new(field))
 }
 
 /// The field in a silo other than a box (the settings checked what applies): the

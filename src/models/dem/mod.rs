@@ -312,6 +312,22 @@ impl DemModel {
                     ));
                 }
             }
+            // Walls other than the bounding box's: the centre on or inside them.
+            let wall = silo.nearest_wall(p.x, p.y, p.z);
+            if !silo.is_box() && wall.distance < -SLACK {
+                return Err(self.invalid(
+                    "origin",
+                    format!(
+                        "the window's first snapshot (timestep {}) has particle {id} at ({:.4}, {:.4}, {:.4}) d, {:.4} d outside the {}'s walls: check origin, diameter and [silo]",
+                        s.timestep,
+                        p.x,
+                        p.y,
+                        p.z,
+                        -wall.distance,
+                        silo.shape_name()
+                    ),
+                ));
+            }
         }
         Ok(())
     }

@@ -60,10 +60,9 @@ impl ModelTable for DemSpec {
     fn validate(
         &self,
         path: &str,
-        silo: &Silo,
+        _silo: &Silo,
         default_name: String,
     ) -> Result<DemConfig, InvalidField> {
-        crate::settings::box_only(path, silo, "DEM model")?;
         // The dump is read by `DemConfig::resolve`, once the scene file's directory is known,
         // and checked against the silo when the model is set up.
         if self.dump.trim().is_empty() {

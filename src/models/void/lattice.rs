@@ -261,7 +261,8 @@ pub fn pick_entry(candidates: &[usize], weights: &[f64], rng: &mut SimRng) -> Op
 
 /// The sites of `kind` in `silo` (d), layer by layer for `layers` layers, with the index of
 /// each layer's first site (and one past the last): centres at least `d/2` from the walls
-/// and floor; with `period_y` (d), one period in y, half open.
+/// (inclined or curved ones included: the lattice is cut by the shape, so a void only moves
+/// to up-neighbours inside) and floor; with `period_y` (d), one period in y, half open.
 fn sites(
     kind: LatticeKind,
     silo: &Silo,
@@ -269,13 +270,19 @@ fn sites(
     layers: usize,
 ) -> (Vec<[f64; 3]>, Vec<u32>) {
     let (w, t) = (silo.width(), silo.thickness().unwrap_or(1.0));
-    let inside = |x: f64, y: f64| {
+    let boxed = silo.is_box();
+    let inside = |x: f64, y: f64, z: f64| {
         let inside_y = match period_y {
             // One period, half open: the site at y = T is the image of the one at 0.
             Some(t) => y >= -EPS && y < t - EPS,
             None => !kind.is_3d() || (y >= 0.5 - EPS && y <= t - 0.5 + EPS),
         };
-        x >= 0.5 - EPS && x <= w - 0.5 + EPS && inside_y
+        if boxed {
+            x >= 0.5 - EPS && x <= w - 0.5 + EPS && inside_y
+        } else {
+            // Cut by the walls: a particle's centre at least d/2 from every wall.
+            inside_y && silo.nearest_wall(x, y, z).distance >= 0.5 - EPS
+        }
     };
     let mid_plane = silo.thickness().map_or(0.0, |t| t / 2.0);
     let dz = kind.layer_spacing();
@@ -297,7 +304,7 @@ fn sites(
                 let (x, y) = kind.site(k, i, j);
                 // Shift so the first column sits at x = 1/2 (and y = 1/2).
                 let (x, y) = (x + 0.5, if kind.is_3d() { y + 0.5 } else { mid_plane });
-                if inside(x, y) {
+                if inside(x, y, z) {
                     // A periodic row within EPS below 0 is the row at 0.
                     let y = if period_y.is_some() { y.max(0.0) } else { y };
                     positions.push([x, y, z]);

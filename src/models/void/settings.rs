@@ -8,7 +8,7 @@ use crate::budget::{Footprint, RunPlan, Term, count};
 use crate::error::InvalidField;
 use crate::model::Model;
 use crate::settings::{ModelSettings, ModelTable, bad, choose, field, num, positive_as, unknown};
-use crate::silo::Silo;
+use crate::silo::{Section, Silo};
 use serde::Deserialize;
 
 /// `[[model]] type = "void"`.
@@ -99,7 +99,6 @@ impl ModelTable for VoidSpec {
         silo: &Silo,
         default_name: String,
     ) -> Result<VoidConfig, InvalidField> {
-        crate::settings::box_only(path, silo, "void model")?;
         // The orifice is checked against the lattice's sites when the model is set up.
         let lattice = LatticeKind::parse(&self.lattice).ok_or_else(|| {
             unknown(
@@ -109,6 +108,16 @@ impl ModelTable for VoidSpec {
                 &["triangular", "fcc111", "fcc001", "bcc001"],
             )
         })?;
+        if !lattice.is_3d() && matches!(silo.section(0.0), Section::Disc { .. }) {
+            return Err(bad(
+                field(path, "lattice"),
+                format!(
+                    "{} fills a slab's mid-plane; a {} needs a 3D lattice (fcc111, fcc001, bcc001)",
+                    lattice.name(),
+                    silo.shape_name()
+                ),
+            ));
+        }
         let spacing = check_spacing(field(path, "spacing"), self.spacing, lattice, silo)?;
         lattice_size(lattice, &silo.in_units_of(spacing), path)?;
         if let (Some(t), true) = (silo.period_y(), lattice.is_3d()) {
