@@ -179,6 +179,17 @@ pub enum Section {
     },
 }
 
+impl Section {
+    /// The extent (d) across which the flow varies: a band's width, a disc's radius (from
+    /// the axis to the wall).
+    pub fn across(&self) -> f64 {
+        match *self {
+            Section::Band { lo, hi, .. } => hi - lo,
+            Section::Disc { radius, .. } => radius,
+        }
+    }
+}
+
 /// The wall nearest a point: its signed distance (d; positive inside the silo) and the
 /// wall's inward unit normal there `(x, y, z)`.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -65,7 +65,15 @@ for file in "$@"; do
             > "$results/$f.new" || true
         mv "$results/$f.new" "$results/$f"
     done
+    # Outcomes of mutants the current code no longer has (a refactor moved or removed the
+    # line) are dropped: the lists always describe this code's mutants.
+    current=$out/current.txt
+    (cd "$scratch" && cargo mutants --list -f "$file") > "$current"
+    for f in caught.txt missed.txt timeout.txt unviable.txt; do
+        grep -xF -f "$current" "$results/$f" > "$results/$f.new" || true
+        mv "$results/$f.new" "$results/$f"
+    done
     echo "$file: caught $(wc -l < "$results/caught.txt" 2>/dev/null || echo 0)," \
         "missed $(wc -l < "$results/missed.txt" 2>/dev/null || echo 0)," \
-        "of $(cd "$scratch" && cargo mutants --list -f "$file" | wc -l)"
+        "of $(wc -l < "$current")"
 done

@@ -62,11 +62,7 @@ impl ScoreFamily for FlowIndex {
     }
 
     fn needs(&self, scene: &Scene) -> Needs {
-        if crate::compare::jobs::heights(scene).0.is_empty() {
-            Needs::NONE
-        } else {
-            Needs::VELOCITY
-        }
+        super::velocity_if_profiled(scene)
     }
 
     fn score(&self, o: &Outcomes) -> Scored {

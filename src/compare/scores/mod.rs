@@ -59,6 +59,16 @@ pub fn needs(scene: &Scene) -> Needs {
         .fold(Needs::NONE, |all, f| all | f.needs(scene))
 }
 
+/// Velocity when the scene has profile heights, else nothing: what the families read from
+/// the profiles need.
+pub fn velocity_if_profiled(scene: &Scene) -> Needs {
+    if jobs::heights(scene).0.is_empty() {
+        Needs::NONE
+    } else {
+        Needs::VELOCITY
+    }
+}
+
 /// What a family produced.
 #[derive(Debug, Default)]
 pub struct Scored {

@@ -141,6 +141,21 @@ impl MappedGrid {
     }
 }
 
+/// Whether `silo`'s flow has its walls' symmetry, which the mapped grid assumes: a slot
+/// through a band's thickness (no y dependence), or a disc on a round silo's axis.
+pub fn has_the_walls_symmetry(silo: &Silo) -> bool {
+    match (silo.section(0.0), silo.orifice()) {
+        (Section::Band { .. }, Orifice::Slot { .. }) => true,
+        (
+            Section::Disc { cx, cy, radius, .. },
+            Orifice::Disc {
+                center_x, center_y, ..
+            },
+        ) => (center_x - cx).hypot(center_y - cy) <= 1e-9 * radius,
+        _ => false,
+    }
+}
+
 /// The orifice's indicator averaged over each floor cell of `grid` (exact overlaps of the
 /// slot's interval, or of the axis's disc with each ring).
 pub fn floor_data(silo: &Silo, grid: MappedGrid) -> Vec<f64> {

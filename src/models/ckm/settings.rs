@@ -10,7 +10,7 @@ use crate::model::Model;
 use crate::settings::{
     ModelSettings, ModelTable, bad, choose, field, num, positive, positive_as, unknown, within,
 };
-use crate::silo::{Orifice, Section, Silo};
+use crate::silo::{Orifice, Silo};
 use serde::Deserialize;
 
 /// `[[model]] type = "ckm"`.
@@ -204,17 +204,7 @@ fn check_shaped(
             ),
         ));
     }
-    let along_walls = match (silo.section(0.0), silo.orifice()) {
-        (Section::Band { .. }, Orifice::Slot { .. }) => true,
-        (Section::Band { .. }, _) => false,
-        (
-            Section::Disc { cx, cy, radius, .. },
-            Orifice::Disc {
-                center_x, center_y, ..
-            },
-        ) => (center_x - cx).hypot(center_y - cy) <= 1e-9 * radius,
-        (Section::Disc { .. }, _) => false,
-    };
+    let along_walls = super::mapped::has_the_walls_symmetry(silo);
     if !along_walls {
         return Err(bad(
             format!("{path}.type"),

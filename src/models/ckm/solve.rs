@@ -12,7 +12,7 @@ use super::field::{ExactField, GridField, source_profile};
 use super::mapped::{self, MappedGrid};
 use crate::error::{Error, Result};
 use crate::model::SteadyField;
-use crate::silo::{Orifice, Section, Silo};
+use crate::silo::{Orifice, Silo};
 
 /// The field for `cfg` on `silo`, how it was computed (for the manifest) and the grid-point
 /// updates that took: the exact solution where the method allows it and the orifice has one,
@@ -99,25 +99,12 @@ pub fn kinematic_field(silo: &Silo, b: f64, heights: &[f64]) -> Option<Box<dyn S
     if let Some(field) = CylinderField::of_silo(silo, BLaw::Constant(b)) {
         return Some(Box::new(field));
     }
-    let symmetric = match (silo.section(0.0), silo.orifice()) {
-        (Section::Band { .. }, Orifice::Slot { .. }) => true,
-        (
-            Section::Disc { cx, cy, radius, .. },
-            Orifice::Disc {
-                center_x, center_y, ..
-            },
-        ) => (center_x - cx).hypot(center_y - cy) <= 1e-9 * radius,
-        _ => false,
-    };
-    if !symmetric {
+    if !mapped::has_the_walls_symmetry(silo) {
         return None;
     }
     let top = heights.iter().copied().fold(0.0, f64::max);
     let grid = MappedGrid::for_silo(silo, FITTING_CELLS);
-    let floor = match silo.section(0.0) {
-        Section::Band { lo, hi, .. } => hi - lo,
-        Section::Disc { radius, .. } => radius,
-    };
+    let floor = silo.section(0.0).across();
     let (field, _, _) = mapped::march(
         silo,
         &BLaw::Constant(b),
@@ -147,10 +134,7 @@ fn solve_shaped(
             0,
         ));
     }
-    let floor_width = match silo.section(0.0) {
-        Section::Band { lo, hi, .. } => hi - lo,
-        Section::Disc { radius, .. } => radius,
-    };
+    let floor_width = silo.section(0.0).across();
     let run = |cells: usize, keep: &[f64], every_step: bool| {
         let grid = MappedGrid::for_silo(silo, cells);
         let dz = cfg.dz.unwrap_or(floor_width / grid.cells as f64);
