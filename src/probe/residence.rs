@@ -76,9 +76,11 @@ impl Residence {
             (Some(t), Orifice::Slot { .. }) => vec![t / 2.0],
             (Some(t), _) => across(t),
         };
+        // Points of the bounding box outside the walls (a hopper's, a round silo's) are none.
         across(self.silo.width())
             .into_iter()
             .flat_map(|x| ys.iter().map(move |&y| Point3::new(x, y, z)))
+            .filter(|p| self.silo.contains(p.x, p.y, p.z))
             .collect()
     }
 }
@@ -168,5 +170,37 @@ impl Probe for Residence {
             ]);
         }
         table
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::silo::ShapeKeys;
+
+    /// In a cylinder of radius 4 d the CKM's release grid (1 d apart over the 8 d square)
+    /// keeps only the points inside the walls: the 52 lattice points (x, y) = (i + 0.5,
+    /// j + 0.5) within 4 d of the axis (4, 4), where the bounding box holds 64.
+    #[test]
+    fn a_round_silos_release_grid_lies_inside_its_walls() {
+        let keys = ShapeKeys {
+            shape: Some("cylinder".into()),
+            radius: Some(4.0),
+            ..Default::default()
+        };
+        let disc = Orifice::Disc {
+            center_x: 4.0,
+            center_y: 4.0,
+            radius: 1.0,
+        };
+        let silo = Silo::shaped(None, None, 20.0, disc, &keys).unwrap();
+        let release = Release {
+            heights: vec![10.0],
+            layer: 1.0,
+            spacing: 1.0,
+        };
+        let grid = Residence::new(&silo, release).grid(10.0);
+        assert!(grid.iter().all(|p| (p.x - 4.0).hypot(p.y - 4.0) <= 4.0));
+        assert_eq!(grid.len(), 52);
     }
 }
