@@ -611,6 +611,14 @@ fn the_datas_b_p_is_weighted_by_its_errors() {
         fit.value
     );
     assert!(fit.note.contains("weighted by variance_se"), "{}", fit.note);
+    // A fit whose objective names b_p scores this family too: it names what it writes.
+    let only = siloflow::compare::scores::score_only(&Outcomes::new(&s, &jobs, Some(&d)), &["b_p"]);
+    assert!(
+        only.scores
+            .iter()
+            .any(|r| r.model == "data" && r.score == "b_p"),
+        "score_only(b_p) left out the data's b_p"
+    );
 }
 
 /// Particles on a grid in the window, each dropping `drop` with a converging drift
@@ -1309,4 +1317,52 @@ fn a_scenes_needs_are_its_families_and_only_named_families_score() {
         assert!(all.scores.iter().any(|s| s.score == name), "{name}");
     }
     assert!(all.scores.iter().any(|s| s.model == "literature"));
+}
+
+/// The data's own b and b_p, read as the models' are: exact CKM profiles at b = 1.3 d at two
+/// heights or more give the data's b_fit 1.3 (none from one height alone); an exact variance
+/// line 2 x 0.05 x drop + 0.3 gives b_p 0.05 by the plain line fit, without errors and with
+/// an error of 0 among them (no error bar: not the weighted fit).
+#[test]
+fn the_datas_b_fit_and_unweighted_b_p_are_the_known_values() {
+    use siloflow::compare::scores::reference_data::ReferenceDataFits;
+    let heights = [2.0, 4.0, 8.0];
+    let s = scene(&heights, "");
+    let b = 1.3;
+    let mut jobs = Vec::new();
+    for m in 0..2 {
+        let mut j = job(m, 0);
+        j.profiles = heights
+            .iter()
+            .map(|&h| (h, ckm_profile(&s, b, h)))
+            .collect();
+        jobs.push(j);
+    }
+    let profiles = data(&heights, 0.01, |h| ckm_profile(&s, b, h));
+    let scored = ReferenceDataFits.score(&Outcomes::new(&s, &jobs, Some(&profiles)));
+    let fitted = find(&scored, "data", "b_fit", None).value;
+    assert!((fitted - b).abs() < 1e-6 * b, "data b_fit {fitted}");
+    let one = data(&heights[..1], 0.01, |h| ckm_profile(&s, b, h));
+    let scored = ReferenceDataFits.score(&Outcomes::new(&s, &jobs, Some(&one)));
+    assert!(
+        !scored
+            .scores
+            .iter()
+            .any(|r| r.model == "data" && r.score == "b_fit")
+    );
+    let drops: Vec<f64> = (2..=20).map(|k| k as f64 * 0.5).collect();
+    let line: Vec<(f64, f64)> = drops.iter().map(|&x| (x, 0.1 * x + 0.3)).collect();
+    let mut with_zero = vec![0.01; drops.len()];
+    with_zero[3] = 0.0;
+    for se in [None, Some(with_zero)] {
+        let d = ReferenceData {
+            diffusion: line.clone(),
+            diffusion_se: se,
+            ..ReferenceData::default()
+        };
+        let scored = ReferenceDataFits.score(&Outcomes::new(&s, &jobs, Some(&d)));
+        let fit = find(&scored, "data", "b_p", None);
+        assert!((fit.value - 0.05).abs() < 1e-12, "data b_p {}", fit.value);
+        assert!(!fit.note.contains("weighted"), "{}", fit.note);
+    }
 }

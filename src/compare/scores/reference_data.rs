@@ -114,3 +114,21 @@ impl ScoreFamily for ReferenceDataFits {
         out
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points (0, 1), (1, 2), (2, 5) with errors 1, 1, 0.5 (weights 1, 1, 4): the weighted
+    /// means are x 1.5 and y 3.75, sxx = 2.25 + 0.25 + 1 = 3.5, sxy = 4.125 + 0.875 + 2.5 = 7.5,
+    /// so the slope is 15/7 with standard error 1 / sqrt(3.5); drops that do not spread give
+    /// no slope and no error (NaN, NaN: not an infinite error).
+    #[test]
+    fn the_weighted_slope_and_its_error_are_the_closed_forms() {
+        let (slope, se) = weighted_slope(&[(0.0, 1.0), (1.0, 2.0), (2.0, 5.0)], &[1.0, 1.0, 0.5]);
+        assert!((slope - 15.0 / 7.0).abs() < 1e-12, "{slope}");
+        assert!((se - 1.0 / 3.5f64.sqrt()).abs() < 1e-12, "{se}");
+        let (flat, flat_se) = weighted_slope(&[(1.0, 1.0), (1.0, 2.0)], &[1.0, 1.0]);
+        assert!(flat.is_nan() && flat_se.is_nan(), "{flat} {flat_se}");
+    }
+}
