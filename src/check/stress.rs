@@ -21,16 +21,31 @@ pub fn run() -> CheckReport {
     let m = material();
     let mut text = String::new();
     let mut passed = true;
-    let mu_w = m.wall_friction.tan();
     let _ = writeln!(
         text,
         "limit-state stress of a quasi-2D slab, phi = 30 deg, phi_w = 20 deg, stresses in rho_b g d, active state"
     );
-    // 1. The saturated state in closed form (W = 40 d, the DEM's silo).
+    saturated_closed_form(&m, &mut text);
+    let (kept, worst_order, finest) = march_keeps_saturation(&m, &mut text);
+    passed &= kept;
+    // The free surface in the march's 10 d slab.
+    passed &= from_free_surface(&m, 10.0, &mut text);
+    let _ = writeln!(
+        text,
+        "{} stress-field: the saturated state kept at order {worst_order:.2} (criterion 1.8) to {:.1e} in P at 80 cells",
+        if passed { "PASS" } else { "FAIL" },
+        finest.0
+    );
+    CheckReport { text, passed }
+}
+
+/// Part 1: Janssen's saturated state in closed form (W = 40 d, the DEM's silo), into `text`.
+fn saturated_closed_form(m: &Material, text: &mut String) {
+    let mu_w = m.wall_friction.tan();
     let w = 40.0;
-    let centre = m.components(saturated(&m, LimitState::Active, w, 0.5 * w).expect("yield"));
-    let wall = saturated(&m, LimitState::Active, w, 0.0).expect("yield");
-    let mean = saturated_mean_vertical_stress(&m, w);
+    let centre = m.components(saturated(m, LimitState::Active, w, 0.5 * w).expect("yield"));
+    let wall = saturated(m, LimitState::Active, w, 0.0).expect("yield");
+    let mean = saturated_mean_vertical_stress(m, w);
     let k_eff = centre[0] / mean;
     let _ = writeln!(
         text,
@@ -44,7 +59,12 @@ pub fn run() -> CheckReport {
         wall.psi.to_degrees(),
         m.wall_psi(LimitState::Active, true).to_degrees()
     );
-    // 2. The march keeps the saturated state; its error and order over two widths.
+}
+
+/// Part 2: the march keeps the saturated state; its error and order over grids, into
+/// `text`. Returns whether it is kept, the worst observed order and the finest grid's errors
+/// `(P, s)`.
+fn march_keeps_saturation(m: &Material, text: &mut String) -> (bool, f64, (f64, f64)) {
     let (w, depth) = (10.0, 20.0);
     let _ = writeln!(
         text,
@@ -56,15 +76,16 @@ pub fn run() -> CheckReport {
         "cells", "P (relative)", "order", "psi (rad)", "order"
     );
     let mut previous: Option<(f64, f64)> = None;
+    let mut failed = false;
     let mut worst_order = f64::INFINITY;
     let mut finest = (0.0, 0.0);
     for cells in [10, 20, 40, 80] {
-        let exact = |x| saturated(&m, LimitState::Active, w, x).expect("yield");
-        let field = match march(&m, w, cells, w / cells as f64, depth, exact) {
+        let exact = |x| saturated(m, LimitState::Active, w, x).expect("yield");
+        let field = match march(m, w, cells, w / cells as f64, depth, exact) {
             Ok(f) => f,
             Err(e) => {
                 let _ = writeln!(text, "{cells:>8} march failed: {e}");
-                passed = false;
+                failed = true;
                 continue;
             }
         };
@@ -95,12 +116,18 @@ pub fn run() -> CheckReport {
         finest = (ep, es);
     }
     let kept = worst_order > 1.8 && finest.0 < 1e-4 && finest.1 < 1e-4;
-    passed &= kept;
-    // 3. From a free surface (the Rankine active state under q = 0.5) to saturation.
+    (kept && !failed, worst_order, finest)
+}
+
+/// Part 3: from a free surface (the Rankine active state under q = 0.5) to saturation in a
+/// slab `w` (d) wide, into `text`. Returns whether it passed.
+fn from_free_surface(m: &Material, w: f64, text: &mut String) -> bool {
+    let mu_w = m.wall_friction.tan();
+    let mut passed = true;
     let (cells, dz, q, depth) = (40, 0.25, 0.5, 400.0);
-    let sigma_inf = saturated_mean_vertical_stress(&m, w);
+    let sigma_inf = saturated_mean_vertical_stress(m, w);
     let k =
-        m.components(saturated(&m, LimitState::Active, w, 0.5 * w).expect("yield"))[0] / sigma_inf;
+        m.components(saturated(m, LimitState::Active, w, 0.5 * w).expect("yield"))[0] / sigma_inf;
     let length = w / (2.0 * mu_w * k);
     let _ = writeln!(
         text,
@@ -111,7 +138,7 @@ pub fn run() -> CheckReport {
         "{:>10} {:>12} {:>12} {:>10} {:>16}",
         "depth (d)", "mean s_zz", "Janssen", "ratio", "weight balance"
     );
-    match march(&m, w, cells, dz, depth, |_| rankine_active(&m, q)) {
+    match march(m, w, cells, dz, depth, |_| rankine_active(m, q)) {
         Ok(field) => {
             let mut wall_load = 0.0;
             let (mut worst_balance, mut worst_top) = (0.0f64, 0.0f64);
@@ -122,7 +149,7 @@ pub fn run() -> CheckReport {
             for j in 1..field.levels.len() {
                 let h = field.depth[j] - field.depth[j - 1];
                 wall_load += 0.5 * h * (shear(&field.levels[j - 1]) + shear(&field.levels[j]));
-                let mean = field.mean_vertical_stress(&m, j);
+                let mean = field.mean_vertical_stress(m, j);
                 let balance = (mean * w + wall_load) / (w * field.depth[j] + q * w) - 1.0;
                 let d = field.depth[j];
                 // The top corners, where the wall's psi meets the surface's, are a stress
@@ -141,7 +168,7 @@ pub fn run() -> CheckReport {
                     );
                 }
             }
-            let last = field.mean_vertical_stress(&m, field.levels.len() - 1);
+            let last = field.mean_vertical_stress(m, field.levels.len() - 1);
             let saturates = (last / sigma_inf - 1.0).abs() < 1e-3;
             let balanced = worst_balance < 1e-3;
             let _ = writeln!(
@@ -156,13 +183,7 @@ pub fn run() -> CheckReport {
             passed = false;
         }
     }
-    let _ = writeln!(
-        text,
-        "{} stress-field: the saturated state kept at order {worst_order:.2} (criterion 1.8) to {:.1e} in P at 80 cells",
-        if passed { "PASS" } else { "FAIL" },
-        finest.0
-    );
-    CheckReport { text, passed }
+    passed
 }
 
 #[cfg(test)]
