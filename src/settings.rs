@@ -82,21 +82,6 @@ pub fn choose<T: Copy>(
 /// A model's `[[model]]` table as parsed (its serde struct), which validation turns into the
 /// model's configuration. Each model implements it in its own `settings` module; the scene's
 /// model registry calls it.
-/// Refuses a silo other than a box for a model not yet written for other walls (`model`
-/// names it in the message).
-pub fn box_only(path: &str, silo: &Silo, model: &str) -> Result<(), InvalidField> {
-    if silo.is_box() {
-        return Ok(());
-    }
-    Err(InvalidField::new(
-        format!("{path}.type"),
-        format!(
-            "the {model} runs only in a box silo so far (this one is a {}); the CKM runs in every shape",
-            silo.shape_name()
-        ),
-    ))
-}
-
 pub trait ModelTable {
     /// The validated configuration the model is built from.
     type Config: ModelSettings;

@@ -146,6 +146,11 @@ pub struct Wall {
     pub normal: [f64; 3],
 }
 
+/// Passes of [`Silo::keep_off_side_walls`] along the normals before it falls back to the
+/// horizontal: one is exact off one wall; near a bend each pass leaves the cosine of the bend's
+/// angle of the shortfall.
+const PROJECTION_PASSES: usize = 8;
+
 /// The smallest periodic thickness (d): with `T >= 2 d` a particle overlaps at most one image
 /// of another, so nearest-image distances are the only contacts.
 pub const MIN_PERIODIC_THICKNESS: f64 = 2.0;
@@ -387,6 +392,24 @@ impl Silo {
     /// The wall nearest `(x, y, z)` (d): the side walls (and the front and back of a walled
     /// 3D band), not the floor. Its distance is negative outside the silo.
     pub fn nearest_wall(&self, x: f64, y: f64, z: f64) -> Wall {
+        let mut wall = self.nearest_side_wall(x, y, z);
+        if let (Form::Band, Some(t), false) = (self.walls.form, self.thickness, self.periodic_y) {
+            for (d, n) in [(y, 1.0), (t - y, -1.0)] {
+                if d < wall.distance {
+                    wall = Wall {
+                        distance: d,
+                        normal: [0.0, n, 0.0],
+                    };
+                }
+            }
+        }
+        wall
+    }
+
+    /// The side wall nearest `(x, y, z)` (d): one of the walls the profile shapes (vertical,
+    /// inclined or curved), not the front and back of a band (flat, the bounding box's own)
+    /// or the floor. Its distance is negative outside them.
+    pub fn nearest_side_wall(&self, x: f64, y: f64, z: f64) -> Wall {
         let mid = self.width / 2.0;
         // The horizontal unit vector away from the mid-plane or the axis, and the distance
         // along it.
@@ -406,21 +429,80 @@ impl Silo {
             }
         };
         let (distance, [ns, nz]) = profile_distance(self.walls.knots(), s, z);
-        let mut wall = Wall {
+        Wall {
             distance,
             normal: [ns * away[0], ns * away[1], nz],
-        };
-        if let (Form::Band, Some(t), false) = (self.walls.form, self.thickness, self.periodic_y) {
-            for (d, n) in [(y, 1.0), (t - y, -1.0)] {
-                if d < wall.distance {
-                    wall = Wall {
-                        distance: d,
-                        normal: [0.0, n, 0.0],
-                    };
-                }
+        }
+    }
+
+    /// Whether `p` (d) is at least `margin` (d) from every side wall.
+    #[inline]
+    pub fn clear_of_side_walls(&self, p: [f64; 3], margin: f64) -> bool {
+        self.nearest_side_wall(p[0], p[1], p[2]).distance >= margin
+    }
+
+    /// `p` (d) moved off the side walls until it is at least `margin` (d) from each, for a
+    /// particle pushed into one: along the nearest wall's inward normal (the nearest clear
+    /// point when one wall is in reach; a few passes at a bend, where two are), and if that
+    /// has not converged, horizontally towards the axis (or the mid-plane) at its height.
+    /// Unchanged when already clear.
+    pub fn keep_off_side_walls(&self, p: [f64; 3], margin: f64) -> [f64; 3] {
+        let mut q = p;
+        for _ in 0..PROJECTION_PASSES {
+            let wall = self.nearest_side_wall(q[0], q[1], q[2]);
+            if wall.distance >= margin {
+                return q;
+            }
+            // A hair beyond the margin, so that rounding leaves the point clear.
+            let push = (margin - wall.distance) * (1.0 + 1e-12) + 1e-12;
+            for (q, n) in q.iter_mut().zip(wall.normal) {
+                *q += push * n;
             }
         }
-        wall
+        if self.clear_of_side_walls(q, margin) {
+            return q;
+        }
+        let axis = self.axis_at(q);
+        self.truncate_step(axis, q, margin)
+    }
+
+    /// The point of the axis (a round silo's) or of the mid-plane (a band's) at `p`'s
+    /// height (d): a band keeps `p`'s y.
+    fn axis_at(&self, p: [f64; 3]) -> [f64; 3] {
+        match self.walls.form {
+            Form::Band => [self.width / 2.0, p[1], p[2]],
+            Form::Round => [self.width / 2.0, self.thickness.unwrap_or(0.0) / 2.0, p[2]],
+        }
+    }
+
+    /// A horizontal step from `from` (d) to `to` (d, at its own height) cut short where it
+    /// would come within `margin` (d) of a side wall: `from`'s horizontal position moved the
+    /// largest fraction of the way to `to`'s that keeps the margin, at `to`'s height (to
+    /// 1e-12 of the step, by bisection). `to` itself when it is clear. A spot's step
+    /// truncated at an inclined or curved wall (Rycroft's rule, which at a vertical wall is
+    /// the box's clamp): its rise is kept whole, which is safe because no shape narrows
+    /// upwards (a clear `from` raised straight up stays clear).
+    pub fn truncate_step(&self, from: [f64; 3], to: [f64; 3], margin: f64) -> [f64; 3] {
+        if self.clear_of_side_walls(to, margin) {
+            return to;
+        }
+        let at = |f: f64| {
+            [
+                from[0] + f * (to[0] - from[0]),
+                from[1] + f * (to[1] - from[1]),
+                to[2],
+            ]
+        };
+        let (mut lo, mut hi) = (0.0, 1.0);
+        while hi - lo > 1e-12 {
+            let f = 0.5 * (lo + hi);
+            if self.clear_of_side_walls(at(f), margin) {
+                lo = f;
+            } else {
+                hi = f;
+            }
+        }
+        at(lo)
     }
 
     /// Width across `x` (d).
@@ -741,6 +823,120 @@ mod tests {
         };
         let g = Silo::shaped(None, None, 40.0, disc(10.0, 2.0), &by_height).unwrap();
         assert_eq!(g.wall_bends(), vec![3.0, 11.0]);
+    }
+
+    /// Every shape the tests build, for properties all must have.
+    fn every_shape() -> Vec<Silo> {
+        let funnel = ShapeKeys {
+            radius: Some(10.0),
+            half_angle: Some(45.0),
+            outlet_radius: Some(2.0),
+            outlet_length: Some(3.0),
+            ..keys("funnel")
+        };
+        let cone = ShapeKeys {
+            radius: Some(10.0),
+            half_angle: Some(20.0),
+            ..keys("cone")
+        };
+        let cylinder = ShapeKeys {
+            radius: Some(10.0),
+            ..keys("cylinder")
+        };
+        vec![
+            wedge(45.0, None).unwrap(),
+            wedge(15.0, Some(12.0)).unwrap(),
+            Silo::shaped(None, None, 40.0, disc(10.0, 2.0), &funnel).unwrap(),
+            Silo::shaped(None, None, 40.0, disc(10.0, 2.0), &cone).unwrap(),
+            Silo::shaped(None, None, 40.0, disc(10.0, 2.0), &cylinder).unwrap(),
+            Silo::new(20.0, Some(6.0), 40.0, slot(20.0)).unwrap(),
+        ]
+    }
+
+    #[test]
+    fn no_shape_narrows_upwards() {
+        // The spot model's truncated step keeps a spot's rise whole on this (truncate_step).
+        for silo in every_shape() {
+            let mut last = 0.0;
+            for k in 0..=400 {
+                let across = silo.section(0.1 * k as f64).across();
+                assert!(
+                    across >= last,
+                    "{} at {} d",
+                    silo.shape_name(),
+                    0.1 * k as f64
+                );
+                last = across;
+            }
+        }
+    }
+
+    #[test]
+    fn points_kept_off_the_side_walls_are_clear_and_clear_points_stay() {
+        // Points on a grid through each shape's bounding box, inside and out, from the floor
+        // to above the bends: each comes back at least the margin from every side wall (to
+        // 1e-9 d), and a point already clear comes back unmoved.
+        let margin = 0.5;
+        for silo in every_shape() {
+            let (w, t) = (silo.width(), silo.thickness().unwrap_or(0.0));
+            for i in 0..=20 {
+                for j in 0..=4 {
+                    for k in 0..=30 {
+                        let p = [w * i as f64 / 20.0, t * j as f64 / 4.0, 0.5 * k as f64];
+                        let q = silo.keep_off_side_walls(p, margin);
+                        let clear = silo.nearest_side_wall(q[0], q[1], q[2]).distance;
+                        assert!(
+                            clear >= margin - 1e-9,
+                            "{} {p:?} -> {q:?}",
+                            silo.shape_name()
+                        );
+                        if silo.clear_of_side_walls(p, margin) {
+                            assert_eq!(q, p);
+                        }
+                    }
+                }
+            }
+        }
+        // Off the 45 degree wedge's right incline x = 11 + z along its normal (-1, 1) / sqrt 2:
+        // from (13, 4), 2 / sqrt 2 = 1.414 d inside, to 2 d inside.
+        let w = wedge(45.0, None).unwrap();
+        let q = w.keep_off_side_walls([13.0, 0.0, 4.0], 2.0);
+        let r = std::f64::consts::FRAC_1_SQRT_2;
+        let shortfall = 2.0 - 2.0 * r;
+        assert!(
+            (q[0] - (13.0 - shortfall * r)).abs() < 1e-9
+                && (q[2] - (4.0 + shortfall * r)).abs() < 1e-9
+        );
+    }
+
+    #[test]
+    fn a_step_is_truncated_at_the_margin_and_keeps_its_rise() {
+        // From the wedge's centre line at 4 d towards the right incline (x = 11 + z): at 4.5 d
+        // the margin 1 d is reached at x = 15.5 - sqrt 2.
+        let w = wedge(45.0, None).unwrap();
+        let to = w.truncate_step([10.0, 0.0, 4.0], [20.0, 0.0, 4.5], 1.0);
+        assert!(
+            (to[0] - (15.5 - std::f64::consts::SQRT_2)).abs() < 1e-9,
+            "{to:?}"
+        );
+        assert_eq!(to[2], 4.5);
+        // A clear step is kept as it is.
+        assert_eq!(
+            w.truncate_step([10.0, 0.0, 4.0], [11.0, 0.0, 4.5], 1.0),
+            [11.0, 0.0, 4.5]
+        );
+        // In a cylinder the step's direction is kept: from the axis along (3, 4) / 5, stopped
+        // 1 d inside the 10 d wall.
+        let k = ShapeKeys {
+            radius: Some(10.0),
+            ..keys("cylinder")
+        };
+        let c = Silo::shaped(None, None, 40.0, disc(10.0, 2.0), &k).unwrap();
+        let to = c.truncate_step([10.0, 10.0, 3.0], [16.0, 18.0, 3.1], 1.0);
+        assert!(
+            (to[0] - 15.4).abs() < 1e-9 && (to[1] - 17.2).abs() < 1e-9,
+            "{to:?}"
+        );
     }
 
     #[test]

@@ -18,7 +18,7 @@ use std::process::Command;
 use siloflow::compare::timing::mask;
 
 /// (command, scene) pairs: every shipped scene that runs in a second or two, and a fit.
-const CASES: [(&str, &str); 33] = [
+const CASES: [(&str, &str); 34] = [
     ("run", "comparisons/ckm-disc-3d.toml"),
     ("compare", "comparisons/ckm-disc-3d.toml"),
     ("run", "comparisons/ckm-slot-2d.toml"),
@@ -39,6 +39,7 @@ const CASES: [(&str, &str); 33] = [
     ("run", "tests/scenes/good/ckm-funnel.toml"),
     ("run", "tests/scenes/good/ckm-cylinder.toml"),
     ("run", "tests/scenes/good/void-wedge.toml"),
+    ("run", "tests/scenes/good/spot-wedge.toml"),
     ("run", "tests/scenes/good/periodic-slab.toml"),
     ("compare", "tests/scenes/good/compare-data.toml"),
     ("fit", "tests/scenes/good/fit-ckm.toml"),

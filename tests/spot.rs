@@ -847,3 +847,99 @@ fn striped_runs_are_the_same_on_any_number_of_threads() {
         }
     }
 }
+
+/// The shaped silos of the wall tests (d): a walled wedge slab, a cone and a funnel, each
+/// small enough for a few hundred steps.
+fn shaped_silos() -> Vec<Silo> {
+    use siloflow::silo::ShapeKeys;
+    let keys = |shape: &str| ShapeKeys {
+        shape: Some(shape.into()),
+        ..Default::default()
+    };
+    let slot = Orifice::Slot {
+        center_x: 8.0,
+        half_width: 2.5,
+    };
+    let disc = Orifice::Disc {
+        center_x: 7.0,
+        center_y: 7.0,
+        radius: 2.5,
+    };
+    let wedge = ShapeKeys {
+        half_angle: Some(25.0),
+        ..keys("wedge")
+    };
+    let cone = ShapeKeys {
+        radius: Some(7.0),
+        half_angle: Some(30.0),
+        ..keys("cone")
+    };
+    let funnel = ShapeKeys {
+        radius: Some(7.0),
+        half_angle: Some(40.0),
+        outlet_radius: Some(3.0),
+        outlet_length: Some(2.0),
+        ..keys("funnel")
+    };
+    vec![
+        Silo::shaped(Some(16.0), Some(5.0), 14.0, slot, &wedge).unwrap(),
+        Silo::shaped(None, None, 14.0, disc, &cone).unwrap(),
+        Silo::shaped(None, None, 14.0, disc, &funnel).unwrap(),
+    ]
+}
+
+#[test]
+fn particles_and_spots_keep_off_inclined_and_curved_walls() {
+    // Every shape with each packing and the relaxation on: after every step each particle
+    // is inside the silo and R_P = 0.5 d off every side wall, each spot is its wall buffer
+    // (1 d) off them, and the silo drains. Broken once each: without the side walls'
+    // confinement in the particle shift, a particle of the wedge's lattice packing is 0.4988 d
+    // off its wall at step 16; without the spots' truncated step, a spot 0.577 d at step 2.
+    const STEPS: usize = 150;
+    let relaxed = RelaxConfig {
+        when: Relaxation::Every,
+        push: 0.8,
+    };
+    for silo in shaped_silos() {
+        for packing in [Packing::Lattice(LatticeKind::Fcc001), Packing::Random] {
+            // The relaxation (the costly part) with the random packing only.
+            let relax = match packing {
+                Packing::Random => relaxed,
+                Packing::Lattice(_) => RelaxConfig::OFF,
+            };
+            let cfg = SpotConfig {
+                regime: Regime::Steady,
+                ..SpotConfig::rycroft_2010("spot", packing, relax)
+            };
+            let mut state = SpotState::new(cfg, &silo, None, &mut rng::stream(0, 0, 0)).unwrap();
+            let what = format!("{} {}", silo.shape_name(), packing.name());
+            let check = |state: &SpotState, step: usize| {
+                for id in 0..state.origins.len() as u32 {
+                    let Some(p) = state.position(id) else {
+                        continue;
+                    };
+                    let wall = silo.nearest_side_wall(p[0], p[1], p[2]).distance;
+                    assert!(
+                        silo.contains(p[0], p[1], p[2]) && wall >= 0.5 - 1e-9,
+                        "{what}: particle {id} at {p:?} is {wall} d off the wall at step {step}"
+                    );
+                }
+                for spot in &state.spots {
+                    let p = spot.position;
+                    let wall = silo.nearest_side_wall(p[0], p[1], p[2]).distance;
+                    assert!(
+                        wall >= 1.0 - 1e-9,
+                        "{what}: a spot {wall} d off the wall at step {step}"
+                    );
+                }
+            };
+            check(&state, 0);
+            let mut rng = rng::stream(3, 0, 0);
+            for step in 1..=STEPS {
+                state.step(&mut rng, |_, _, _| {});
+                check(&state, step);
+            }
+            assert!(state.drained > 20, "{what}: drained {}", state.drained);
+        }
+    }
+}

@@ -14,7 +14,10 @@ pub(super) enum Form {
 }
 
 /// The walls: their form and the half-width profile `h(z)`, piecewise linear through `knots`
-/// `(z, h)` (d), increasing in `z`, the first at the floor, constant above the last.
+/// `(z, h)` (d), increasing in `z`, the first at the floor, constant above the last. No
+/// shape narrows upwards (`h` never decreases: hoppers and funnels widen, the rest are
+/// vertical), which the spot model's wall rule relies on ([`Silo::truncate_step`]); a test
+/// holds every shape to it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Walls {
     pub(super) form: Form,

@@ -13,6 +13,14 @@ slot's edges unless the hopper height leaves it wider; those walls are rough, fr
 (type 2, d = 1, 1 d apart along the incline and in y) whose surfaces lie on the wedge's walls
 (centres 1/2 d outside them), and the flowing particles start at least 0.6 d inside them.
 Without it the output is the box's, unchanged.
+
+With --funnel, the pebble-bed reactor's funnel (siloflow's `shape = "funnel"`), 3D and walled
+all round: a cylinder of radius --radius over a cone at --half-angle into an outlet tube of
+radius --outlet-radius and length --outlet-length, open at its bottom (z = 0; the plug closes
+it while the packing settles). Its walls are rings of frozen particles (type 2, d = 1, about
+1 d apart along the wall and round it) whose surfaces lie on the walls; the axis is at
+x = y = radius, and the flowing particles start on a loose cubic lattice (spacing 1.1 d) at
+least 0.6 d inside the walls up to --fill-top.
 """
 import argparse
 import math
@@ -33,8 +41,18 @@ def main():
     ap.add_argument("--hopper-height", type=float, default=None,
                     help="height (d) above which the wedge's walls are vertical; by default "
                          "the walls end at the slot's edges")
+    ap.add_argument("--funnel", action="store_true",
+                    help="the reactor's funnel (with --radius, --half-angle, --outlet-radius, "
+                         "--outlet-length) instead of a quasi-2D silo")
+    ap.add_argument("--radius", type=float, default=8.0, help="funnel: cylinder radius (d)")
+    ap.add_argument("--outlet-radius", type=float, default=3.0, help="funnel: outlet radius (d)")
+    ap.add_argument("--outlet-length", type=float, default=3.0, help="funnel: outlet tube (d)")
+    ap.add_argument("--fill-top", type=float, default=48.0,
+                    help="funnel: top of the loose lattice (d); it settles to about 2/3")
     a = ap.parse_args()
     rng = random.Random(a.seed)
+    if a.funnel:
+        return funnel(a, rng)
     W, T = a.width, a.thickness
     atoms = []  # (type, diameter, x, y, z)
     centre = W / 2.0
@@ -92,6 +110,70 @@ def main():
         f.write("quasi-2D silo: flowing (1), floor (2), slot plug (3)\n\n")
         f.write(f"{len(atoms)} atoms\n3 atom types\n\n")
         f.write(f"0 {W} xlo xhi\n0 {T} ylo yhi\n-12 {a.top} zlo zhi\n\nAtoms # sphere\n\n")
+        for k, (t, d, x, y, z) in enumerate(atoms, start=1):
+            f.write(f"{k} {t} {d:.6f} 1.0 {x:.6f} {y:.6f} {z:.6f}\n")
+    flowing = sum(1 for t in atoms if t[0] == 1)
+    print(f"{a.out}: {len(atoms)} atoms, {flowing} flowing")
+
+
+def ring(atoms, kind, radius, z, centre):
+    """Frozen or plug particles round a circle of `radius` (d) at height z about the axis."""
+    n = max(1, int(round(2.0 * math.pi * radius)))
+    for k in range(n):
+        phi = 2.0 * math.pi * k / n
+        atoms.append((kind, 1.0, centre + radius * math.cos(phi), centre + radius * math.sin(phi), z))
+
+
+def funnel(a, rng):
+    """The funnel's data file: walls, plug and flowing particles (see the module docs)."""
+    R, r0, tube = a.radius, a.outlet_radius, a.outlet_length
+    tan = math.tan(math.radians(a.half_angle if a.half_angle is not None else 30.0))
+    cone_top = tube + (R - r0) / tan
+    c = R  # the axis is at x = y = R
+
+    def wall_radius(z):
+        return r0 if z <= tube else min(R, r0 + (z - tube) * tan)
+
+    atoms = []
+    # The plug: a disc of frozen particles (centres at z = -0.5) closing the tube's bottom.
+    m = int(math.ceil(r0 + 0.5))
+    for i in range(-m, m + 1):
+        for j in range(-m, m + 1):
+            if math.hypot(i, j) < r0 + 0.5:
+                atoms.append((3, 1.0, c + i, c + j, -0.5))
+    # The tube and the cylinder: rings 1 d apart, centres 1/2 d outside the wall.
+    z = 0.5
+    while z < tube:
+        ring(atoms, 2, r0 + 0.5, z, c)
+        z += 1.0
+    z = cone_top + 0.5
+    while z < a.top - 1.0:
+        ring(atoms, 2, R + 0.5, z, c)
+        z += 1.0
+    # The cone: rings 1 d apart along its slant, centres 1/2 d outside it (outward normal
+    # (cos, -sin) in the (r, z) plane).
+    cos, sin = 1.0 / math.hypot(1.0, tan), tan / math.hypot(1.0, tan)
+    length = (cone_top - tube) / cos
+    for k in range(int(math.floor(length)) + 1):
+        along = k + 0.5
+        ring(atoms, 2, r0 + along * sin + 0.5 * cos, tube + along * cos - 0.5 * sin, c)
+    # Flowing particles: a cubic lattice 1.1 d apart, 0.6 d inside the walls.
+    h = 1.1
+    n = int(R / h) + 1
+    z = 0.6
+    while z < a.fill_top:
+        limit = wall_radius(z) - 0.6
+        for i in range(-n, n + 1):
+            for j in range(-n, n + 1):
+                x, y = c + i * h + 0.55 * (int(round(z / 1.1)) % 2), c + j * h
+                if math.hypot(x - c, y - c) <= limit:
+                    atoms.append((1, rng.uniform(0.9, 1.1), x, y, z))
+        z += h
+    with open(a.out, "w") as f:
+        f.write("funnel: flowing (1), walls (2), outlet plug (3)\n\n")
+        f.write(f"{len(atoms)} atoms\n3 atom types\n\n")
+        f.write(f"{-2.0} {2.0 * R + 2.0} xlo xhi\n{-2.0} {2.0 * R + 2.0} ylo yhi\n"
+                f"-12 {a.top} zlo zhi\n\nAtoms # sphere\n\n")
         for k, (t, d, x, y, z) in enumerate(atoms, start=1):
             f.write(f"{k} {t} {d:.6f} 1.0 {x:.6f} {y:.6f} {z:.6f}\n")
     flowing = sum(1 for t in atoms if t[0] == 1)

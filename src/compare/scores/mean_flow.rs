@@ -279,6 +279,12 @@ mod tests {
         // on 1.
         let (one, _) = chi_squared(&[&b], &data, &se);
         assert!((one - 4.0).abs() < 1e-12, "{one}");
+        // Three replicas (1, 3, 2 in the first bin): the mean's variance is the sample
+        // variance 1 over 3, so chi^2 = 1 / (1 + 1/3) = 0.75 (two replicas cannot tell
+        // dividing by n - 1 = 1 from multiplying by it).
+        let c = [(0.5, 2.0), (1.5, 2.0), (2.5, 9.0), (3.5, 1.0)];
+        let (three, _) = chi_squared(&[&a, &b, &c], &data, &se);
+        assert!((three - 0.75).abs() < 1e-12, "{three}");
         // A single bin with an error leaves no degree of freedom.
         let (none, note) = chi_squared(&[&a, &b], &data, &[1.0, 0.0, 0.0, 0.0]);
         assert!(

@@ -31,6 +31,11 @@ pub(super) fn footprint(
             } else {
                 (0.80, w * h, std::f64::consts::PI / 4.0)
             };
+            let volume = if silo.is_box() {
+                volume
+            } else {
+                silo.volume_below(h)
+            };
             (fraction * volume / particle, h, 0.0)
         }
     };

@@ -378,6 +378,22 @@ pub fn wall_push(
     ]
 }
 
+/// Adds to `m` (d) the inclined or curved side walls' push on a particle centred at `p` (d):
+/// `push` times its overlap with the nearest, along that wall's inward normal (the flat walls
+/// are [`wall_push`]'s). Nothing below the floor, where a particle is leaving.
+pub fn add_side_wall_push(m: &mut [f64; 3], p: [f64; 3], silo: &Silo, push: f64) {
+    if p[2] < 0.0 {
+        return;
+    }
+    let wall = silo.nearest_side_wall(p[0], p[1], p[2]);
+    let overlap = 0.5 * D - wall.distance;
+    if overlap > 0.0 {
+        for (m, n) in m.iter_mut().zip(wall.normal) {
+            *m += push * overlap * n;
+        }
+    }
+}
+
 /// Solid fraction of the loose fill, over the whole column (below random sequential
 /// addition's jamming limit, 0.38 in 3D and 0.55 in 2D; counted over the volume centres can
 /// reach it is higher, 0.35 in the 50 x 8 d silo, so insertion gives up on 1-2 % of the
@@ -414,18 +430,28 @@ pub struct RandomFill {
 /// relaxation passes (pushing off each other, the walls, the closed floor and the lid) run
 /// until no overlap between two particles exceeds 1e-2 d; finally passes without the lid run
 /// until none exceeds 1e-4 d (or 1,000 passes).
+///
+/// In a shaped silo (inclined or curved walls) the fill is drawn inside the walls, the walls
+/// push as the flat ones do ([`add_side_wall_push`]), and the lid squeezes the volume below
+/// each particle rather than its height, so that a hopper's narrow bottom is not packed
+/// tighter than its top.
 pub fn random_fill(silo: &Silo, rng: &mut SimRng) -> RandomFill {
     let w = silo.width();
     let t = silo.thickness().unwrap_or(0.0);
     let h = silo.height();
+    let shaped = !silo.is_box();
+    let box_volume = if silo.is_3d() { w * t * h } else { w * h };
     let (loose, dense, volume, particle) = if silo.is_3d() {
-        (LOOSE_3D, DENSE_3D, w * t * h, std::f64::consts::PI / 6.0)
+        (LOOSE_3D, DENSE_3D, box_volume, std::f64::consts::PI / 6.0)
     } else {
-        (LOOSE_2D, DENSE_2D, w * h, std::f64::consts::PI / 4.0)
+        (LOOSE_2D, DENSE_2D, box_volume, std::f64::consts::PI / 4.0)
     };
+    let volume = if shaped { silo.volume_below(h) } else { volume };
     let count = (dense * volume / particle) as usize;
     let mut lid = h * dense / loose;
-    let mut points = random_sequential_addition(w, t, lid, count, rng);
+    let fits = |p: &[f64; 3]| !shaped || silo.clear_of_side_walls(*p, 0.5 * D);
+    let mut points = random_sequential_addition(w, t, lid, count, fits, rng);
+    let volumes = shaped.then(|| VolumeTable::new(silo, lid));
     let mut relaxer = Relaxer::default();
     let mut moves = Vec::new();
     let closed = |_: f64, _: f64| false;
@@ -435,6 +461,9 @@ pub fn random_fill(silo: &Silo, rng: &mut SimRng) -> RandomFill {
     let mut relax_until = |points: &mut Vec<[f64; 3]>, lid: f64, tolerance: f64, most: usize| {
         let walls = |p: [f64; 3]| {
             let mut m = wall_push(p, w, t, FILL_PUSH, closed);
+            if shaped {
+                add_side_wall_push(&mut m, p, silo, FILL_PUSH);
+            }
             if p[2] > lid - 0.5 * D {
                 m[2] -= FILL_PUSH * (p[2] - (lid - 0.5 * D));
             }
@@ -456,9 +485,22 @@ pub fn random_fill(silo: &Silo, rng: &mut SimRng) -> RandomFill {
     while lid > h {
         let next = (lid * (1.0 - COMPACTION_STEP)).max(h);
         // Centres between the floor's and the lid's contact heights keep their order.
-        let squeeze = (next - D) / (lid - D);
-        for p in points.iter_mut() {
-            p[2] = 0.5 * D + (p[2] - 0.5 * D) * squeeze;
+        match &volumes {
+            None => {
+                let squeeze = (next - D) / (lid - D);
+                for p in points.iter_mut() {
+                    p[2] = 0.5 * D + (p[2] - 0.5 * D) * squeeze;
+                }
+            }
+            Some(table) => {
+                let low = table.volume(0.5 * D);
+                let squeeze =
+                    (table.volume(next - 0.5 * D) - low) / (table.volume(lid - 0.5 * D) - low);
+                for p in points.iter_mut() {
+                    p[2] = table.height(low + (table.volume(p[2]) - low) * squeeze);
+                    *p = silo.keep_off_side_walls(*p, 0.5 * D);
+                }
+            }
         }
         lid = next;
         passes += relax_until(&mut points, lid, 1e-2, 50).1;
@@ -467,6 +509,13 @@ pub fn random_fill(silo: &Silo, rng: &mut SimRng) -> RandomFill {
     // holds overlaps in place (its top springs up about 0.1 d).
     let (max_overlap, last) = relax_until(&mut points, f64::INFINITY, 1e-4, 1000);
     passes += last;
+    if shaped {
+        // The passes' soft pushes leave overlaps with the walls of up to the tolerance; a
+        // shaped silo's particles start where its confinement would put them.
+        for p in points.iter_mut() {
+            *p = silo.keep_off_side_walls(*p, 0.5 * D);
+        }
+    }
     points.sort_by(|a, b| a[2].total_cmp(&b[2]));
     RandomFill {
         positions: points,
@@ -476,14 +525,59 @@ pub fn random_fill(silo: &Silo, rng: &mut SimRng) -> RandomFill {
     }
 }
 
+/// The volume of a shaped silo below each height (d^2 in 2D, d^3 in 3D) on a grid 0.02 d
+/// apart up to a top, for the fill's squeeze: [`Silo::volume_below`] once per grid height,
+/// then linear interpolation both ways.
+struct VolumeTable {
+    volumes: Vec<f64>,
+}
+
+impl VolumeTable {
+    const SPACING: f64 = 0.02;
+
+    fn new(silo: &Silo, top: f64) -> Self {
+        let n = (top / Self::SPACING).ceil() as usize + 2;
+        Self {
+            volumes: (0..n)
+                .map(|k| silo.volume_below(k as f64 * Self::SPACING))
+                .collect(),
+        }
+    }
+
+    /// The volume below `z` (d), clamped to the table.
+    fn volume(&self, z: f64) -> f64 {
+        let x = (z / Self::SPACING).clamp(0.0, (self.volumes.len() - 1) as f64);
+        let k = (x as usize).min(self.volumes.len() - 2);
+        let f = x - k as f64;
+        self.volumes[k] + f * (self.volumes[k + 1] - self.volumes[k])
+    }
+
+    /// The height (d) below which the volume is `v`.
+    fn height(&self, v: f64) -> f64 {
+        let k = self
+            .volumes
+            .partition_point(|&u| u <= v)
+            .clamp(1, self.volumes.len() - 1);
+        let (lo, hi) = (self.volumes[k - 1], self.volumes[k]);
+        let f = if hi > lo {
+            ((v - lo) / (hi - lo)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (k as f64 - 1.0 + f) * Self::SPACING
+    }
+}
+
 /// `count` particle centres placed uniformly at random in `[0.5, w - 0.5] x [0.5, t - 0.5] x
-/// [0.5, height]` (y = 0 when `t` is 0), each at least 1 d from those before it; gives up on a
-/// particle after 1,000 misses (fewer particles then, never a hang).
+/// [0.5, height]` (y = 0 when `t` is 0) where `fits` (inside a shape's walls), each at least
+/// 1 d from those before it; gives up on a particle after 1,000 misses (fewer particles then,
+/// never a hang).
 fn random_sequential_addition(
     w: f64,
     t: f64,
     height: f64,
     count: usize,
+    fits: impl Fn(&[f64; 3]) -> bool,
     rng: &mut SimRng,
 ) -> Vec<[f64; 3]> {
     let r = 0.5 * D;
@@ -509,6 +603,9 @@ fn random_sequential_addition(
                 },
                 r + (height - r) * rng.random::<f64>(),
             ];
+            if !fits(&p) {
+                continue;
+            }
             let c = [0, 1, 2].map(|a| ((p[a] / D) as usize).min(dims[a] - 1));
             let near = |a: usize| c[a].saturating_sub(1)..=(c[a] + 1).min(dims[a] - 1);
             let clear = near(2).all(|z| {

@@ -60,7 +60,14 @@ impl Mover<'_, '_> {
         let push = config.relax.push;
         let silo = env.silo;
         let mut moves = std::mem::take(&mut work.relax_moves);
-        let wall = |p| relax::wall_push(p, w, t, push, |x, y| silo.orifice_contains(x, y));
+        let shaped = !silo.is_box();
+        let wall = |p| {
+            let mut m = relax::wall_push(p, w, t, push, |x, y| silo.orifice_contains(x, y));
+            if shaped {
+                relax::add_side_wall_push(&mut m, p, silo, push);
+            }
+            m
+        };
         match env.period_y {
             Some(period) => work
                 .relaxer

@@ -164,7 +164,6 @@ impl ModelTable for SpotSpec {
         silo: &Silo,
         default_name: String,
     ) -> Result<SpotConfig, InvalidField> {
-        crate::settings::box_only(path, silo, "spot model")?;
         let v = self;
         let packing = parse_packing(v, path)?;
         match (packing, silo.period_y()) {

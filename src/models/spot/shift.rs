@@ -31,6 +31,9 @@ pub(super) struct MoveEnv<'a> {
     /// Where a particle's centre may be across x and through y (d): `R_P` from the walls
     /// (y unbounded without front and back walls).
     bounds: [[f64; 2]; 2],
+    /// Whether the silo has walls other than its bounding box's (inclined or curved), which
+    /// particles and spots are also kept off.
+    shaped: bool,
 }
 
 impl<'a> MoveEnv<'a> {
@@ -56,6 +59,7 @@ impl<'a> MoveEnv<'a> {
             period_y,
             entry_columns,
             bounds: [[R_P, w - R_P], y],
+            shaped: !silo.is_box(),
         }
     }
 }
@@ -158,8 +162,9 @@ impl MoveEnv<'_> {
         self.config.influence.weight(r2)
     }
 
-    /// Confines a shifted centre to the box; returns it and whether it left through the
-    /// orifice (its centre crossed the floor over the opening).
+    /// Confines a shifted centre to the silo (its bounding box, the closed floor and, in a
+    /// shaped silo, `R_P` off the side walls along their normals); returns it and whether it
+    /// left through the orifice (its centre crossed the floor over the opening).
     #[inline(always)]
     fn confine(&self, mut p: [f64; 3]) -> ([f64; 3], bool) {
         let [x, y] = self.bounds;
@@ -186,6 +191,9 @@ impl MoveEnv<'_> {
             if !open {
                 p[2] = R_P;
             }
+        }
+        if self.shaped {
+            p = self.silo.keep_off_side_walls(p, R_P);
         }
         (p, false)
     }
@@ -526,6 +534,9 @@ impl Mover<'_, '_> {
         // wrapped once the move is made).
         if silo.is_3d() && !config.planar && self.env.period_y.is_none() {
             target[1] = target[1].clamp(margin, t - margin);
+        }
+        if self.env.shaped {
+            target = silo.truncate_step(spot.position, target, margin);
         }
         self.work.spot_moves += 1;
         if target[2] > retire_above {

@@ -112,6 +112,9 @@ pub struct SpotState {
 /// Whether the orifice keeps an area (a length in 2D mode) at least `margin` (d) from the walls,
 /// where spots can be inserted.
 fn entry_has_room(silo: &Silo, margin: f64, planar: bool) -> bool {
+    if !silo.is_box() {
+        return shaped_entry_has_room(silo, margin, planar);
+    }
     let (w, t) = (silo.width(), silo.thickness().unwrap_or(0.0));
     let (cx, cy) = silo.orifice().center();
     let x =
@@ -142,6 +145,44 @@ fn entry_has_room(silo: &Silo, margin: f64, planar: bool) -> bool {
 }
 
 /// The scene path of the configuration's `name` field, e.g. `model[2].packing`, for errors.
+/// [`entry_has_room`] in a shaped silo: some point of a 65 x 65 grid over the orifice (its
+/// mid-line in 2D or planar) lies over the opening, `margin` (d) from the bounding box's walls
+/// and from the side walls at the floor, where spots enter ([`SpotState::insert_spots`]'s
+/// rejection then always ends).
+fn shaped_entry_has_room(silo: &Silo, margin: f64, planar: bool) -> bool {
+    const N: usize = 64;
+    let (w, t) = (silo.width(), silo.thickness().unwrap_or(0.0));
+    let (cx, cy) = silo.orifice().center();
+    let half_x = silo.orifice().half_x();
+    let half_y = match silo.orifice() {
+        Orifice::Slot { .. } => t / 2.0,
+        Orifice::Rect { half_y, .. } => half_y,
+        Orifice::Disc { radius, .. } => radius,
+    };
+    let flat = !silo.is_3d() || planar;
+    let walled_y = silo.is_3d() && !silo.periodic_y();
+    (0..=N).any(|i| {
+        let x = cx - half_x + 2.0 * half_x * i as f64 / N as f64;
+        // (the spot's y, the y its entry is tested at): a planar spot keeps to the
+        // mid-plane and enters where the orifice's mid-line spans x.
+        let ys: Vec<(f64, f64)> = if flat {
+            vec![(t / 2.0, cy)]
+        } else {
+            (0..=N)
+                .map(|j| cy - half_y + 2.0 * half_y * j as f64 / N as f64)
+                .map(|y| (y, y))
+                .collect()
+        };
+        ys.into_iter().any(|(y, entry_y)| {
+            let in_box = (margin..=w - margin).contains(&x)
+                && (flat || !walled_y || (margin..=t - margin).contains(&y));
+            in_box
+                && silo.orifice_contains(x, entry_y)
+                && silo.clear_of_side_walls([x, y, 0.0], margin)
+        })
+    })
+}
+
 fn config_field(config: &SpotConfig, name: &str) -> String {
     format!("{}.{name}", config.field_path)
 }
@@ -192,6 +233,21 @@ fn check_room(config: &SpotConfig, silo: &Silo) -> Result<(), InvalidField> {
         },
     );
     let walled_y = silo.is_3d() && !config.planar && !silo.periodic_y();
+    // Particles must pass the narrowest cross-section (the floor's: no shape narrows
+    // upwards), where the returning ones' rejection and the walls' projection need room.
+    let floor = match silo.section(0.0) {
+        crate::silo::Section::Band { lo, hi, .. } => hi - lo,
+        crate::silo::Section::Disc { radius, .. } => 2.0 * radius,
+    };
+    if floor <= 2.0 * R_P {
+        return Err(InvalidField::new(
+            "silo",
+            format!(
+                "the {}'s narrowest cross-section ({floor:.3} d across at the floor) lets no particle of the spot model through",
+                silo.shape_name(),
+            ),
+        ));
+    }
     if 2.0 * margin >= w || (walled_y && 2.0 * margin >= t) {
         return Err(InvalidField::new(
             margin_field,

@@ -18,13 +18,21 @@ impl SpotState {
         }
         let (w, t) = (self.silo.width(), self.silo.thickness().unwrap_or(0.0));
         while let Some(id) = self.waiting.pop_front() {
-            let x = R_P + (w - 2.0 * R_P) * rng.random::<f64>();
-            let y = match self.period_y {
-                Some(t) => self.silo.wrap_y(t * rng.random::<f64>()),
-                None if self.silo.is_3d() => R_P + (t - 2.0 * R_P) * rng.random::<f64>(),
-                None => 0.0,
+            let top = loop {
+                let x = R_P + (w - 2.0 * R_P) * rng.random::<f64>();
+                let y = match self.period_y {
+                    Some(t) => self.silo.wrap_y(t * rng.random::<f64>()),
+                    None if self.silo.is_3d() => R_P + (t - 2.0 * R_P) * rng.random::<f64>(),
+                    None => 0.0,
+                };
+                let p = [x, y, self.fill_top];
+                // Uniform over the top's cross-section: a round silo's by rejection from its
+                // bounding square (every shape's top is at least 1 d across, so this ends).
+                if self.silo.is_box() || self.silo.clear_of_side_walls(p, R_P) {
+                    break p;
+                }
             };
-            self.put_back(id, [x, y, self.fill_top]);
+            self.put_back(id, top);
         }
     }
 
@@ -82,6 +90,7 @@ impl SpotState {
                 if self
                     .silo
                     .orifice_contains(x, if self.config.planar { cy } else { y })
+                    && (self.silo.is_box() || self.silo.clear_of_side_walls([x, y, 0.0], margin))
                 {
                     break [x, y, 0.0];
                 }
