@@ -254,12 +254,21 @@ pub fn run_model(
     Ok(run_job(scene, index, 0, seed, scene.probes(), &bar)?.0)
 }
 
-/// Runs every model of `scene`.
+/// Runs every model of `scene`, returned in the scene's order. Models that read data (a DEM
+/// dump) run first: they take seconds, and a dump that does not fit the silo then fails the
+/// run before the other models' minutes (as in a comparison, `compare::jobs::run_jobs`).
 pub fn run_scene(scene: &Scene, seed: u64, mode: impl Into<ProgressMode>) -> Result<Vec<ModelRun>> {
     let mode = mode.into();
-    (0..scene.models.len())
-        .map(|k| run_model(scene, k, seed, mode))
-        .collect()
+    let (data, rest): (Vec<usize>, Vec<usize>) =
+        (0..scene.models.len()).partition(|&k| scene.models[k].kind() == "dem");
+    let mut runs: Vec<Option<ModelRun>> = (0..scene.models.len()).map(|_| None).collect();
+    for k in data.into_iter().chain(rest) {
+        runs[k] = Some(run_model(scene, k, seed, mode)?);
+    }
+    Ok(runs
+        .into_iter()
+        .map(|r| r.expect("every model ran"))
+        .collect())
 }
 
 /// Merges the models' tables by name, with a leading `model` column.

@@ -592,3 +592,36 @@ fn a_run_stopped_by_max_steps_says_so_and_plain_progress_reaches_a_pipe() {
         "{stderr}"
     );
 }
+
+#[test]
+fn a_comparison_whose_dump_does_not_fit_fails_before_any_model_runs() {
+    // tests/scenes/bad/dem-outside-wedge.toml (a dump outside the wedge's walls) compared with
+    // a spot model beside it: the DEM job runs first, alone, so the one line is the dump's and
+    // no other model has begun (it would print a progress line: before the data jobs ran
+    // first, the spot and CKM jobs, the larger, started first and ran to their end).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("tests/scenes/bad/dem-outside-wedge.toml"))
+        .unwrap()
+        .replace(
+            "../../data/dem-small/dump.gz",
+            &root
+                .join("tests/data/dem-small/dump.gz")
+                .display()
+                .to_string(),
+        )
+        + "\n[[model]]\npreset = \"spot-rycroft-2010\"\nname = \"spot\"\nradius = 1.2\nwall_buffer = 0.0\n";
+    let dir = scratch("dem-first");
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, text).unwrap();
+    let (code, _, stderr) = run_cli(&[
+        "compare".as_ref(),
+        scene.as_os_str(),
+        "--progress".as_ref(),
+        "plain".as_ref(),
+        "--out".as_ref(),
+        dir.join("out").as_os_str(),
+    ]);
+    assert_eq!(code, Some(2), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("model[0].origin"), "{stderr}");
+}

@@ -150,15 +150,26 @@ pub fn run_jobs(
     indices: &[usize],
 ) -> Result<Vec<JobOutcome>> {
     let jobs = job_list(scene);
-    let order = start_order(scene, &jobs, indices);
+    let (data_first, order): (Vec<usize>, Vec<usize>) = start_order(scene, &jobs, indices)
+        .into_iter()
+        .partition(|&slot| scene.models[jobs[indices[slot]].0].kind() == "dem");
+    let slots: Vec<Mutex<Option<Result<JobOutcome>>>> =
+        indices.iter().map(|_| Mutex::new(None)).collect();
+    // Models that read data (a DEM dump) run first, one after another, before any other job
+    // starts: they take seconds, and a dump that does not fit the silo then fails the
+    // comparison at once instead of after the other models' minutes (a funnel's dump above
+    // the scene's height was found 6 min 43 s into a run).
+    for &slot in &data_first {
+        let (m, r) = jobs[indices[slot]];
+        let outcome = run_one(scene, m, r, seed, progress, needs)?;
+        *slots[slot].lock().expect("no job panics holding its slot") = Some(Ok(outcome));
+    }
     let next = AtomicUsize::new(0);
     // The lowest position in `indices` of a job that failed: jobs after it are skipped, those
     // before it all run, so the error reported is the first in job order whatever the thread
     // count. A panicking job stops the queue (`StopOnPanic`) before the pool passes it on.
     let first_failed = AtomicUsize::new(usize::MAX);
     let panicked = AtomicBool::new(false);
-    let slots: Vec<Mutex<Option<Result<JobOutcome>>>> =
-        indices.iter().map(|_| Mutex::new(None)).collect();
     pool(threads)?.broadcast(|_| {
         let _guard = StopOnPanic(&panicked);
         while !panicked.load(Ordering::Relaxed) {

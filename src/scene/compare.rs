@@ -11,12 +11,13 @@ use std::collections::BTreeMap;
 
 /// Every score a comparison can report, as in `scores.csv` (a band must name one of them;
 /// `tests/compare.rs` checks that the shipped comparisons report no other).
-pub const SCORE_NAMES: [&str; 25] = [
+pub const SCORE_NAMES: [&str; 26] = [
     "mean_flow_l2",
     "data_l2",
     "data_chi2",
     "b_fit",
     "flow_index",
+    "residence_l2",
     "b_p",
     "b_p_ratio",
     "b_p_cell",

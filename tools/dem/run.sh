@@ -22,7 +22,7 @@ if [ -n "${FUNNEL:-}" ]; then
     # Axis at x = y = 8 d; five refill lanes on a circle of radius 3.5 d keep the lifted jet
     # (within 2.8 d of the axis) inside the cylinder (silo.in); lifted 45 d from z = -3 d, about
     # 12 d above the surface.
-    width=16 lane=3.5 lanes=5 funnel=1 lift=45 zcut=36
+    width=16 lane=3.5 lanes=5 funnel=1 lift=45 zcut=33
     # Residence times at 22 d need a long window: about 125 tau for the centre to drain.
     funnel_window=200
     shape_args=(--funnel --radius 8 --half-angle 30 --outlet-radius 3 --outlet-length 3 --top 70)

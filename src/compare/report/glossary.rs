@@ -35,7 +35,7 @@ pub struct Entry {
 }
 
 /// Family headings, in report order (that of the score families).
-pub const FAMILY_ORDER: [&str; 9] = [
+pub const FAMILY_ORDER: [&str; 10] = [
     "Mean flow",
     "b fitted from the mean flow",
     "Mass flow",
@@ -44,11 +44,12 @@ pub const FAMILY_ORDER: [&str; 9] = [
     "Packing",
     "Streamlines",
     "Velocity and temperature maps",
+    "Residence",
     "Cost",
 ];
 
 /// Every score the families write.
-pub const GLOSSARY: [Entry; 25] = [
+pub const GLOSSARY: [Entry; 26] = [
     Entry {
         score: "mean_flow_l2",
         family: "Mean flow",
@@ -88,6 +89,14 @@ pub const GLOSSARY: [Entry; 25] = [
         judge: Judge::NearTarget,
         direction: "nearer the reference's is better; 1 in mass flow, near 0 in funnel flow",
         meaning: "The mass-flow index at one height: the mean flux-normalised v_z of the profile's bins within 1.5 d of the walls (of the section at that height: a hopper's inclined walls) over that within 1.5 d of the orifice's centre, replica by replica",
+    },
+    Entry {
+        score: "residence_l2",
+        family: "Residence",
+        unit: "",
+        judge: Judge::Distance,
+        direction: "lower is better; 0 when the median residences agree",
+        meaning: "Relative L2 distance of the model's median residence (drained volume until a released particle leaves) by release radius from the reference's, per release height and replica; the reactor's question: how long a pebble stays against where it starts",
     },
     Entry {
         score: "b_p",

@@ -1,7 +1,9 @@
 //! Residence times: per model, release height and radius bin, the distribution of the drained
 //! volume until a released particle leaves (all replicas pooled): how many were released, how
 //! many left within the run, and the quartiles, as `residence.csv` and one chart panel per
-//! release height. No score: the distributions are read, not ranked.
+//! release height; and against a reference (the reactor's DEM), `residence_l2` per release
+//! height: the relative L2 distance of each replica's median residence by radius bin from the
+//! reference's (pooled), with the replicas' interval.
 //!
 //! A particle model's particles still inside at the end of its run are censored: they leave
 //! after more than the run drained, which is all that is known of them. A quartile is given
@@ -9,6 +11,7 @@
 //! The CKM follows its streamlines to the floor, so its residences are never censored.
 
 use super::{Outcomes, ScoreFamily, Scored};
+use crate::compare::jobs::JobOutcome;
 use crate::model::Needs;
 use crate::probe::Table;
 use crate::report::number;
@@ -20,7 +23,7 @@ pub struct ResidenceTimes;
 
 impl ScoreFamily for ResidenceTimes {
     fn names(&self) -> &'static [&'static str] {
-        &[]
+        &["residence_l2"]
     }
 
     fn needs(&self, scene: &Scene) -> Needs {
@@ -50,6 +53,45 @@ impl ScoreFamily for ResidenceTimes {
                 "q75 [V_p]",
             ],
         );
+        let released_at = |jobs: &[&JobOutcome], h: f64| -> Vec<(f64, f64)> {
+            jobs.iter()
+                .flat_map(|j| j.residence.iter())
+                .filter(|r| r.0 == h)
+                .map(|r| (r.1, r.2))
+                .collect()
+        };
+        for (m, name) in o.names.iter().enumerate() {
+            let Some(r) = o.reference_of(m) else {
+                continue;
+            };
+            for &h in &spec.heights {
+                let reference = released_at(&o.of(r), h);
+                let values: Vec<f64> = o
+                    .of(m)
+                    .iter()
+                    .map(|&j| {
+                        let replica = released_at(&[j], h);
+                        median_distance(&reference, &replica, spec.radius_bin, o.scene.drained)
+                    })
+                    .collect();
+                if values.is_empty() || reference.is_empty() {
+                    continue;
+                }
+                out.push(
+                    name,
+                    "residence_l2",
+                    Some(h),
+                    &values,
+                    &format!(
+                        "relative L2 of the median residence by {} d radius bin from {}'s, over the bins where {} has a median; a median beyond the model's run counts as the run's {} V_p (then a lower bound)",
+                        number::short(spec.radius_bin),
+                        o.names[r],
+                        o.names[r],
+                        number::short(o.scene.drained)
+                    ),
+                );
+            }
+        }
         let mut panels = Vec::new();
         for &h in &spec.heights {
             let mut series = Vec::new();
@@ -131,6 +173,37 @@ impl ScoreFamily for ResidenceTimes {
     }
 }
 
+/// The relative L2 distance `sqrt(sum (m - r)^2 / sum r^2)` of the median residences `m` of
+/// `model`'s releases (radius in d, drained volume at exit in V_p, NaN still inside) from the
+/// reference's `r`, by radius bins `width` (d) wide, over the bins where the reference has a
+/// median; a model's median beyond its run counts as `run_drained` (V_p), which the true
+/// median exceeds, so the distance is then a lower bound. NaN without a common bin.
+pub fn median_distance(
+    reference: &[(f64, f64)],
+    model: &[(f64, f64)],
+    width: f64,
+    run_drained: f64,
+) -> f64 {
+    let model_bins = radius_bins(model, width);
+    let (mut num, mut den) = (0.0, 0.0);
+    for bin in radius_bins(reference, width) {
+        let Some(r) = bin.quartiles[1] else {
+            continue;
+        };
+        let Some(own) = model_bins.iter().find(|b| b.from == bin.from) else {
+            continue;
+        };
+        let m = own.quartiles[1].unwrap_or(run_drained);
+        num += (m - r) * (m - r);
+        den += r * r;
+    }
+    if den > 0.0 {
+        (num / den).sqrt()
+    } else {
+        f64::NAN
+    }
+}
+
 /// One radius bin of a release's residence times.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RadiusBin {
@@ -191,4 +264,42 @@ pub fn quartiles_of(values: &[f64]) -> [Option<f64>; 3] {
         let (a, b) = (sorted[lo], sorted[hi]);
         (a.is_finite() && b.is_finite()).then_some(a + (b - a) * (at - lo as f64))
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_median_distance_is_zero_for_the_same_times_and_exact_for_known_ones() {
+        // Bins of 2 d: medians 200 and 500 V_p in the reference.
+        let reference = [
+            (0.5, 100.0),
+            (1.0, 200.0),
+            (1.5, 300.0),
+            (2.5, 400.0),
+            (3.0, 500.0),
+            (3.5, 600.0),
+        ];
+        let norm = (200.0f64.powi(2) + 500.0f64.powi(2)).sqrt();
+        assert_eq!(median_distance(&reference, &reference, 2.0, 800.0), 0.0);
+        // The inner median 300 instead of 200: 100 / sqrt(200^2 + 500^2).
+        let later = [(0.5, 300.0), (1.0, 300.0), (3.0, 500.0)];
+        let d = median_distance(&reference, &later, 2.0, 800.0);
+        assert!((d - 100.0 / norm).abs() < 1e-12, "{d}");
+        // An outer bin still inside at the end counts as the run's 800 V_p.
+        let stuck = [(1.0, 200.0), (3.0, f64::NAN)];
+        let d = median_distance(&reference, &stuck, 2.0, 800.0);
+        assert!((d - 300.0 / norm).abs() < 1e-12, "{d}");
+        // A reference bin beyond its own run is left out; so is one the model released
+        // nothing in; with no bin in common the distance is none.
+        let censored = [(1.0, 200.0), (3.0, f64::NAN)];
+        let d = median_distance(&censored, &[(1.0, 250.0), (3.0, 9.0)], 2.0, 800.0);
+        assert!((d - 0.25).abs() < 1e-12, "{d}");
+        assert_eq!(
+            median_distance(&reference, &[(1.0, 200.0)], 2.0, 800.0),
+            0.0
+        );
+        assert!(median_distance(&censored, &[(3.0, 1.0)], 2.0, 800.0).is_nan());
+    }
 }
