@@ -594,3 +594,46 @@ drained = 100.0
         assert!(bottom_moving > 2, "{preset}: the bottom row barely moves");
     }
 }
+
+#[test]
+fn a_steady_fields_map_is_masked_by_the_walls() {
+    // The CKM in a 20 degree wedge from a 4 d slot (half-width 2 + z tan 20 about x = 12):
+    // every cell whose centre lies outside the walls is NaN, every one inside finite (without
+    // the mask the field's zero velocity filled them, and the map's figure drew the walls'
+    // outside as flow at rest).
+    let text = r#"version = 1
+seed = 1
+[silo]
+shape = "wedge"
+width = 24.0
+height = 30.0
+half_angle = 20.0
+orifice = { type = "slot", width = 4.0 }
+[[model]]
+type = "ckm"
+b = 1.0
+tolerance = 1e-4
+[[probe]]
+type = "velocity_map"
+cell = 2.0
+[run]
+drained = 3.0
+"#;
+    let scene = Scene::parse(text, "map.toml", "map").unwrap();
+    let run = driver::run_model(&scene, 0, 1, false).unwrap();
+    let map = rows(&run, "velocity_map");
+    assert_eq!(map.len(), 12 * 15);
+    let tan = 20f64.to_radians().tan();
+    let (mut inside, mut outside) = (0, 0);
+    for row in &map {
+        let (x, z) = (row[0], row[2]);
+        if (x - 12.0).abs() <= (2.0 + z * tan).min(12.0) {
+            assert!(row[4].is_finite() && row[5].is_finite(), "{row:?}");
+            inside += 1;
+        } else {
+            assert!(row[4].is_nan() && row[5].is_nan(), "{row:?}");
+            outside += 1;
+        }
+    }
+    assert!(inside > 50 && outside > 30, "{inside} {outside}");
+}

@@ -1173,7 +1173,18 @@ fn residence_tables_pool_replicas_in_radius_bins_and_count_the_censored() {
     jobs[1].residence = vec![(10.0, 0.3, 200.0), (20.0, 0.1, 50.0), (10.0, 0.9, 400.0)];
     jobs[2].residence = vec![(10.0, 0.1, 70.0)];
     let scored = ResidenceTimes.score(&Outcomes::new(&s, &jobs, None));
-    assert!(scored.scores.is_empty(), "residences are read, not scored");
+    // Against the reference b (one particle at 10 d, radius 0.1: median 70 V_p), each of a's
+    // replicas has the inner bin's median 200 (100 and 300 pooled in the first, 200 alone in
+    // the second): residence_l2 = 130 / 70 in both; the outer bin, which b did not release
+    // in, and the release at 20 d, which b has none of, are not compared; b is not scored
+    // against itself.
+    assert_eq!(scored.scores.len(), 1, "{:?}", scored.scores);
+    let row = &scored.scores[0];
+    assert_eq!(
+        (row.model.as_str(), row.score.as_str(), row.height),
+        ("a", "residence_l2", Some(10.0))
+    );
+    assert!((row.value - 130.0 / 70.0).abs() < 1e-12, "{}", row.value);
     let table = scored
         .tables
         .iter()

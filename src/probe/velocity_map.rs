@@ -324,6 +324,10 @@ impl Probe for VelocityMap {
         for k in 0..self.grid.len() {
             let c = self.grid.centre(k, is_3d);
             let row = match view.field {
+                // Masked by the shape: a steady field is defined everywhere, but a cell whose
+                // centre lies outside the walls (beside a hopper's incline, a round silo's
+                // corners) holds no material (a particle model's has no samples there).
+                Some(_) if !self.silo.contains(c[0], c[1], c[2]) => [f64::NAN; 5],
                 Some(field) => {
                     let [ux, down] = self.field_cell(field, k);
                     let t = view.step_duration;

@@ -145,4 +145,85 @@ mod tests {
         );
         assert!(index(&boxed, 3.0, &profile(20.0, |_| 0.0)).is_nan());
     }
+
+    #[test]
+    fn a_round_silos_walls_a_bin_on_a_wall_and_a_centre_between_bins() {
+        // A cylinder of radius 8 d about x = 8: its walls at 0 and 16 d across the profile,
+        // whatever the bounding box; bins 1 d wide from 0.5 to 15.5 d, v = 1 at the walls'
+        // (0.5, 1.5; 14.5, 15.5), 2 at the centre's (6.5..9.5), 0 between: 1 / 2.
+        let disc = Orifice::Disc {
+            center_x: 8.0,
+            center_y: 8.0,
+            radius: 2.0,
+        };
+        let keys = ShapeKeys {
+            shape: Some("cylinder".into()),
+            radius: Some(8.0),
+            ..Default::default()
+        };
+        let round = Silo::shaped(None, None, 30.0, disc, &keys).unwrap();
+        let v = profile(16.0, |x| {
+            if (x - 8.0).abs() <= 1.5 {
+                2.0
+            } else if !(2.0..14.0).contains(&x) {
+                1.0
+            } else {
+                0.0
+            }
+        });
+        assert!((index(&round, 10.0, &v) - 0.5).abs() < 1e-12);
+        // Bins centred on whole d, so two lie exactly on a 45 degree wedge's walls at 3 d
+        // (5 and 15 d): a bin on a wall is outside the section and not counted; the walls'
+        // bins are 6, 14 (1 d in) at v 1 over the centre's 9..11 at v 2.
+        let slot = Orifice::Slot {
+            center_x: 10.0,
+            half_width: 2.0,
+        };
+        let wedge = Silo::shaped(
+            Some(20.0),
+            None,
+            40.0,
+            slot,
+            &ShapeKeys {
+                shape: Some("wedge".into()),
+                half_angle: Some(45.0),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let on_walls: Vec<(f64, f64)> = (0..=20)
+            .map(|i| {
+                let x = i as f64;
+                let v = match x {
+                    5.0 | 15.0 => 100.0,
+                    _ if (x - 10.0).abs() <= 1.5 => 2.0,
+                    _ if (5.0..=15.0).contains(&x) => 1.0,
+                    _ => 0.0,
+                };
+                (x, v)
+            })
+            .collect();
+        let got = index(&wedge, 3.0, &on_walls);
+        assert!((got - 0.5).abs() < 1e-12, "{got}");
+        // No bin within 1.5 d of an orifice centred at 8 d (bins 4 d wide at 2, 6, 10, 14,
+        // 18): the centre's is the nearest, 6 d, at v 4; the walls' (2 and 18) at v 1.
+        let off = Silo::new(
+            20.0,
+            None,
+            40.0,
+            Orifice::Slot {
+                center_x: 8.0,
+                half_width: 1.0,
+            },
+        )
+        .unwrap();
+        let coarse = [
+            (2.0, 1.0),
+            (6.0, 4.0),
+            (10.0, 3.0),
+            (14.0, 0.0),
+            (18.0, 1.0),
+        ];
+        assert!((index(&off, 10.0, &coarse) - 0.25).abs() < 1e-12);
+    }
 }
