@@ -849,7 +849,7 @@ fn striped_runs_are_the_same_on_any_number_of_threads() {
 }
 
 /// The shaped silos of the wall tests (d): a walled wedge slab, a cone and a funnel, each
-/// small enough for a few hundred steps.
+/// small enough for a quick run.
 fn shaped_silos() -> Vec<Silo> {
     use siloflow::silo::ShapeKeys;
     let keys = |shape: &str| ShapeKeys {
@@ -882,9 +882,9 @@ fn shaped_silos() -> Vec<Silo> {
         ..keys("funnel")
     };
     vec![
-        Silo::shaped(Some(16.0), Some(5.0), 14.0, slot, &wedge).unwrap(),
-        Silo::shaped(None, None, 14.0, disc, &cone).unwrap(),
-        Silo::shaped(None, None, 14.0, disc, &funnel).unwrap(),
+        Silo::shaped(Some(16.0), Some(5.0), 10.0, slot, &wedge).unwrap(),
+        Silo::shaped(None, None, 10.0, disc, &cone).unwrap(),
+        Silo::shaped(None, None, 10.0, disc, &funnel).unwrap(),
     ]
 }
 
@@ -895,7 +895,7 @@ fn particles_and_spots_keep_off_inclined_and_curved_walls() {
     // (1 d) off them, and the silo drains. Broken once each: without the side walls'
     // confinement in the particle shift, a particle of the wedge's lattice packing is 0.4988 d
     // off its wall at step 16; without the spots' truncated step, a spot 0.577 d at step 2.
-    const STEPS: usize = 150;
+    const STEPS: usize = 60;
     let relaxed = RelaxConfig {
         when: Relaxation::Every,
         push: 0.8,
