@@ -101,6 +101,16 @@ mod tests {
             .collect()
     }
 
+    /// A 20 d wide, 40 d high wedge whose 45 degree walls end at `slot`'s edges.
+    fn wedge_45(slot: Orifice) -> Silo {
+        let keys = ShapeKeys {
+            shape: Some("wedge".into()),
+            half_angle: Some(45.0),
+            ..Default::default()
+        };
+        Silo::shaped(Some(20.0), None, 40.0, slot, &keys).unwrap()
+    }
+
     #[test]
     fn plug_flow_is_one_a_channel_is_zero_and_a_hopper_reads_its_own_walls() {
         let slot = Orifice::Slot {
@@ -118,18 +128,7 @@ mod tests {
         assert!((index(&boxed, 10.0, &tent) - 0.1 / 0.9).abs() < 1e-12);
         // In a 45 degree wedge whose walls end at the slot's edges, at 3 d the section is
         // 5..15 d: its wall bins are 5.5, 6.5 and 13.5, 14.5, not the box's.
-        let wedge = Silo::shaped(
-            Some(20.0),
-            None,
-            40.0,
-            slot,
-            &ShapeKeys {
-                shape: Some("wedge".into()),
-                half_angle: Some(45.0),
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let wedge = wedge_45(slot);
         let v = profile(20.0, |x| {
             if (5.0..15.0).contains(&x) {
                 1.0 - (x - 10.0).abs() / 5.0
@@ -179,18 +178,7 @@ mod tests {
             center_x: 10.0,
             half_width: 2.0,
         };
-        let wedge = Silo::shaped(
-            Some(20.0),
-            None,
-            40.0,
-            slot,
-            &ShapeKeys {
-                shape: Some("wedge".into()),
-                half_angle: Some(45.0),
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let wedge = wedge_45(slot);
         let on_walls: Vec<(f64, f64)> = (0..=20)
             .map(|i| {
                 let x = i as f64;
