@@ -440,12 +440,12 @@ pub fn random_fill(silo: &Silo, rng: &mut SimRng) -> RandomFill {
     let t = silo.thickness().unwrap_or(0.0);
     let h = silo.height();
     let shaped = !silo.is_box();
-    let box_volume = if silo.is_3d() { w * t * h } else { w * h };
     let (loose, dense, volume, particle) = if silo.is_3d() {
-        (LOOSE_3D, DENSE_3D, box_volume, std::f64::consts::PI / 6.0)
+        (LOOSE_3D, DENSE_3D, w * t * h, std::f64::consts::PI / 6.0)
     } else {
-        (LOOSE_2D, DENSE_2D, box_volume, std::f64::consts::PI / 4.0)
+        (LOOSE_2D, DENSE_2D, w * h, std::f64::consts::PI / 4.0)
     };
+    // A box's own product, bit for bit as before; a shape's exact volume.
     let volume = if shaped { silo.volume_below(h) } else { volume };
     let count = (dense * volume / particle) as usize;
     let mut lid = h * dense / loose;

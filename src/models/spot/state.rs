@@ -144,7 +144,6 @@ fn entry_has_room(silo: &Silo, margin: f64, planar: bool) -> bool {
     }
 }
 
-/// The scene path of the configuration's `name` field, e.g. `model[2].packing`, for errors.
 /// [`entry_has_room`] in a shaped silo: some point of a 65 x 65 grid over the orifice (its
 /// mid-line in 2D or planar) lies over the opening, `margin` (d) from the bounding box's walls
 /// and from the side walls at the floor, where spots enter ([`SpotState::insert_spots`]'s
@@ -183,6 +182,7 @@ fn shaped_entry_has_room(silo: &Silo, margin: f64, planar: bool) -> bool {
     })
 }
 
+/// The scene path of the configuration's `name` field, e.g. `model[2].packing`, for errors.
 fn config_field(config: &SpotConfig, name: &str) -> String {
     format!("{}.{name}", config.field_path)
 }
