@@ -143,6 +143,9 @@ mod tests {
             index(&wedge, 3.0, &v)
         );
         assert!(index(&boxed, 3.0, &profile(20.0, |_| 0.0)).is_nan());
+        // Flow at the walls only: a centre at rest gives no index (not an infinite one).
+        let walls_only = profile(20.0, |x| if (x - 10.0).abs() > 8.0 { 0.1 } else { 0.0 });
+        assert!(index(&boxed, 10.0, &walls_only).is_nan());
     }
 
     #[test]
